@@ -1,0 +1,1 @@
+"""Operator station: input sources, retargeting, video jitter buffer, viewer."""

@@ -1,0 +1,1 @@
+"""Robot station: simulated iCub, whole-body controller, predictor, blending, cameras."""

@@ -1,0 +1,103 @@
+"""The umbrella command ``teleop``: one entry point, subcommands implemented where they belong.
+
+``teleop <command> [<subcommand>] [args...]``. Each entry maps to ``module:function``; the function takes
+``argv: list[str] | None`` and returns an exit code. Modules are imported lazily so an operator host without
+the robot extras (MuJoCo, PlaCo) can still run ``teleop operator`` and ``teleop netem``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from typing import Callable, Mapping, Union
+
+__all__ = ["COMMANDS", "main"]
+
+Entry = Union[str, Mapping[str, str]]
+
+#: command -> "module:function", or subcommand -> "module:function" for grouped commands
+COMMANDS: Mapping[str, Entry] = {
+    "robot": "robot_station.cli:main",
+    "operator": "operator_station.cli:main",
+    "netem": "netem.cli:main",
+    "demo": "shared.demo:main",
+    "dataset": "operator_station.dataset_cli:main",
+    "train": "robot_station.prediction.train:main",
+    "report": "shared.report:main",
+    "certs": "shared.certs:main",
+    "bench": {
+        "netem": "netem.bench:main",
+        "clock": "shared.bench_clock:main",
+        "robot": "robot_station.bench:main",
+        "predictor": "robot_station.prediction.bench:main",
+        "faults": "shared.bench_faults:main",
+        "soak": "shared.bench_soak:main",
+    },
+    "experiment": {
+        "prediction": "robot_station.prediction.experiment:main",
+        "compensation": "shared.experiment_compensation:main",
+    },
+}
+
+_HELP = {
+    "robot": "run the robot station (simulated iCub, controller, predictor, cameras)",
+    "operator": "run the operator station (input source, jitter buffer, viewer)",
+    "netem": "run the delay/jitter emulator between the two stations",
+    "demo": "run emulator + robot + operator on loopback and write a report",
+    "dataset": "generate, inspect and plot operator motion datasets",
+    "train": "train a ProMP model from a dataset",
+    "report": "regenerate a report from session recordings",
+    "certs": "create a CA, certificates and keys for a secure deployment",
+    "bench": "benchmarks that print their figures (netem, clock, robot, predictor, faults, soak)",
+    "experiment": "the paper's experiments (prediction: Fig. 4/5, compensation: Table S2, Fig. 6/7)",
+}
+
+
+def _usage() -> str:
+    lines = ["usage: teleop <command> [<subcommand>] [args...]", "", "commands:"]
+    for name, entry in COMMANDS.items():
+        sub = f" {{{','.join(entry)}}}" if isinstance(entry, Mapping) else ""
+        lines.append(f"  {name + sub:<40} {_HELP.get(name, '')}")
+    lines.append("")
+    lines.append("Run `teleop <command> --help` for the options of a command (units are in each help).")
+    return "\n".join(lines)
+
+
+def _load(target: str) -> Callable[[list[str] | None], int]:
+    module_name, func_name = target.split(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as e:
+        if e.name and (e.name == module_name or module_name.startswith(e.name + ".")):
+            raise SystemExit(f"teleop: {module_name} is not available in this version of Prescient") from e
+        raise SystemExit(
+            f"teleop: this command needs the Python package {e.name!r}, which is not installed; "
+            f"install the robot extras with `pip install -e '.[robot]'` (or the package itself)"
+        ) from e
+    return getattr(module, func_name)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(_usage())
+        return 0
+    name, rest = args[0], args[1:]
+    entry = COMMANDS.get(name)
+    if entry is None:
+        print(f"teleop: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    if isinstance(entry, Mapping):
+        if not rest or rest[0] in ("-h", "--help"):
+            print(f"usage: teleop {name} {{{','.join(entry)}}} [args...]\n\n{_HELP.get(name, '')}")
+            return 0 if rest else 2
+        sub = entry.get(rest[0])
+        if sub is None:
+            print(f"teleop {name}: unknown subcommand {rest[0]!r}; valid: {', '.join(entry)}", file=sys.stderr)
+            return 2
+        return int(_load(sub)(rest[1:]) or 0)
+    return int(_load(entry)(rest) or 0)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
