@@ -1,0 +1,345 @@
+"""Clock offset estimation from NTP-style four-timestamp exchanges (pure: no I/O, time passed in).
+
+Sign convention, used everywhere in Prescient: **theta = operator clock - robot clock**, so
+``t_operator_ns = t_robot_ns + theta_ns``.
+
+One exchange (the robot owns the estimate because it needs the forward delay):
+
+- ``t1_ns`` robot clock when the ping leaves the robot,
+- ``t2_ns`` operator clock when the ping arrives at the operator,
+- ``t3_ns`` operator clock when the pong leaves the operator,
+- ``t4_ns`` robot clock when the pong arrives at the robot.
+
+With ``b`` the robot -> operator (backward) delay of the ping and ``f`` the operator -> robot (forward)
+delay of the pong, both in true time::
+
+    offset_sample = ((t2 - t1) + (t3 - t4)) / 2 = theta + (b - f) / 2
+    round_trip    = (t4 - t1) - (t3 - t2)        = b + f
+
+So **each sample's error is exactly half the asymmetry of its own exchange**, ``|error| <= round_trip / 2``.
+A difference between the *mean* delays of the two directions is **unobservable** from two-way timestamps:
+with a mean forward delay 750 ms and a mean backward delay 50 ms every estimator built on these timestamps
+(this one, NTP, chrony) is off by (b - f) / 2 = -350 ms, and nothing in the data says so. This estimator is
+unbiased exactly when the two directions have the same mean delay (the deterministic parts are equal and the
+jitter's mean is the same), which is the case of the paper's profile (forward Normal(750 ms, 100 ms),
+backward 750 ms constant) and of symmetric queueing jitter.
+
+Why not the classic minimum-delay filter (NTP's clock filter, chrony's)? On the paper's profile the sample
+with the smallest round trip is the one whose forward delay happened to be smallest, so its error
+(b - f) / 2 is systematically positive: about +104 ms on a window of 32 (it favours the tail of
+Normal(750, 100)). A mean (here: a robust linear fit) is unbiased on both profiles; it is noisier than the
+minimum-delay filter on queueing-type jitter, which a long window makes up for (the error of a mean over n
+samples scales as sigma / sqrt(n)).
+
+The estimator (:class:`OffsetEstimator`):
+
+1. keeps a sliding window of samples (``window_s`` long, at most ``max_samples``),
+2. fits ``theta(t) = a + b (t - t_ref)`` by iteratively reweighted least squares with Huber weights (scale
+   from the median absolute deviation), so drift is tracked (b is the operator clock's rate error) and rare
+   spikes (a scheduling stall on one side) barely move the estimate,
+3. reports ``theta_std_ns``, the standard error of the fit at the query time (it does not include the
+   unobservable mean asymmetry),
+4. detects a step of either clock (an NTP step on a real host): when the last ``step_window`` residuals
+   are consistently on one side, with a mean beyond ``step_sigmas`` standard errors and beyond
+   ``step_min_ns``, the window is restarted from those samples and the estimate re-converges.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from shared.errors import ClockError, ConfigError
+
+__all__ = [
+    "ClockSample",
+    "ClockSyncConfig",
+    "ClockEstimate",
+    "OffsetEstimator",
+    "sample_from_timestamps",
+    "offset_and_delay_ns",
+]
+
+
+def offset_and_delay_ns(t1_ns: int, t2_ns: int, t3_ns: int, t4_ns: int) -> tuple[float, int]:
+    """The NTP offset and round-trip delay of one exchange.
+
+    Args:
+        t1_ns: robot clock at ping send [ns].
+        t2_ns: operator clock at ping receipt [ns].
+        t3_ns: operator clock at pong send [ns].
+        t4_ns: robot clock at pong receipt [ns].
+
+    Returns:
+        (offset_ns, round_trip_ns): offset = ((t2 - t1) + (t3 - t4)) / 2 (theta = operator - robot, plus half
+        the exchange's asymmetry), round_trip = (t4 - t1) - (t3 - t2) [ns].
+    """
+    offset = ((t2_ns - t1_ns) + (t3_ns - t4_ns)) / 2.0
+    round_trip = (t4_ns - t1_ns) - (t3_ns - t2_ns)
+    return offset, int(round_trip)
+
+
+@dataclass(frozen=True)
+class ClockSample:
+    """One completed exchange.
+
+    Attributes:
+        t_robot_ns: robot clock at which the sample is dated: the midpoint (t1 + t4) / 2 [ns].
+        offset_ns: the exchange's offset sample (theta + half the asymmetry) [ns].
+        round_trip_ns: the exchange's round trip, operator processing excluded [ns].
+    """
+
+    t_robot_ns: int
+    offset_ns: float
+    round_trip_ns: int
+
+
+def sample_from_timestamps(t1_ns: int, t2_ns: int, t3_ns: int, t4_ns: int) -> ClockSample:
+    """Build a :class:`ClockSample` from the four timestamps (see :func:`offset_and_delay_ns`).
+
+    Raises:
+        ClockError: the timestamps are inconsistent (t4 < t1, or a negative round trip).
+    """
+    if t4_ns < t1_ns:
+        raise ClockError(f"pong received before its ping was sent (t1={t1_ns}, t4={t4_ns})")
+    offset, rtt = offset_and_delay_ns(t1_ns, t2_ns, t3_ns, t4_ns)
+    if rtt < 0:
+        raise ClockError(
+            f"negative round trip {rtt} ns: the operator's answer time (t3 - t2 = {t3_ns - t2_ns} ns) exceeds "
+            f"the robot's (t4 - t1 = {t4_ns - t1_ns} ns); one of the clocks jumped during the exchange"
+        )
+    return ClockSample(t_robot_ns=(t1_ns + t4_ns) // 2, offset_ns=offset, round_trip_ns=rtt)
+
+
+@dataclass(frozen=True)
+class ClockSyncConfig:
+    """Settings of :class:`OffsetEstimator`.
+
+    Attributes:
+        window_s: length of the sliding window of samples [s].
+        max_samples: most samples kept (the oldest are dropped first).
+        min_samples: samples needed before an estimate exists.
+        converged_std_ns: the estimate counts as converged once its standard error is below this [ns] ...
+        converged_min_samples: ... and at least this many samples are in the window.
+        huber_k: Huber threshold in robust standard deviations (1.345 gives 95 % efficiency on Gaussian noise).
+        irls_iterations: reweighting iterations of the robust fit.
+        scale_floor_ns: smallest noise scale assumed [ns] (keeps weights sane when samples are nearly equal).
+        fit_drift_min_span_s: the drift term is fitted only once the window spans this long [s] (before
+            that, a constant offset: a slope from a second of noisy samples would be worse than none).
+        step_window: consecutive samples examined by the step detector.
+        step_sigmas: a step is declared when the mean residual of ``step_window`` samples exceeds this many of
+            its standard errors ...
+        step_min_ns: ... and this absolute size [ns] ...
+        step_same_sign_fraction: ... and at least this fraction of them have the same sign.
+    """
+
+    window_s: float = 30.0
+    max_samples: int = 1024
+    min_samples: int = 3
+    converged_std_ns: float = 5e6
+    converged_min_samples: int = 8
+    huber_k: float = 1.345
+    irls_iterations: int = 4
+    scale_floor_ns: float = 2e3
+    fit_drift_min_span_s: float = 5.0
+    step_window: int = 12
+    step_sigmas: float = 6.0
+    step_min_ns: float = 2e6
+    step_same_sign_fraction: float = 0.9
+
+    def __post_init__(self) -> None:
+        if not self.window_s > 0:
+            raise ConfigError(f"window_s = {self.window_s!r} must be > 0 s")
+        if self.max_samples < 4:
+            raise ConfigError(f"max_samples = {self.max_samples!r} must be >= 4")
+        if not 1 <= self.min_samples <= self.max_samples:
+            raise ConfigError(f"min_samples = {self.min_samples!r} must be in [1, max_samples]")
+        if self.converged_min_samples < self.min_samples:
+            raise ConfigError("converged_min_samples must be >= min_samples")
+        if not self.converged_std_ns > 0 or not self.scale_floor_ns > 0:
+            raise ConfigError("converged_std_ns and scale_floor_ns must be > 0 ns")
+        if not self.huber_k > 0 or self.irls_iterations < 1:
+            raise ConfigError("huber_k must be > 0 and irls_iterations >= 1")
+        if not 2 <= self.step_window < self.max_samples:
+            raise ConfigError(f"step_window = {self.step_window!r} must be in [2, max_samples)")
+        if not 0.5 < self.step_same_sign_fraction <= 1.0:
+            raise ConfigError("step_same_sign_fraction must be in (0.5, 1]")
+        if not self.step_sigmas > 0 or self.step_min_ns < 0:
+            raise ConfigError("step_sigmas must be > 0 and step_min_ns >= 0")
+
+
+@dataclass(frozen=True)
+class ClockEstimate:
+    """The offset estimate at one robot time.
+
+    Attributes:
+        theta_ns: operator clock - robot clock at ``t_robot_ns`` [ns].
+        theta_std_ns: standard error of ``theta_ns`` (excludes the unobservable mean delay asymmetry) [ns].
+        drift_ppm: operator clock rate relative to the robot's, minus one [ppm] (0 while not fitted).
+        converged: standard error below the configured threshold with enough samples.
+        n_samples: samples in the window.
+        noise_scale_ns: robust standard deviation of a single sample's residual [ns].
+        round_trip_ns_median: median round trip of the window [ns].
+        t_robot_ns: robot clock the estimate is for [ns].
+        steps_detected: clock steps detected so far.
+    """
+
+    theta_ns: float
+    theta_std_ns: float
+    drift_ppm: float
+    converged: bool
+    n_samples: int
+    noise_scale_ns: float
+    round_trip_ns_median: float
+    t_robot_ns: int
+    steps_detected: int
+
+
+class OffsetEstimator:
+    """Robust sliding-window linear fit of theta(t) (see the module docstring).
+
+    Not thread-safe: callers serialise :meth:`add` and :meth:`estimate` (the links hold a lock).
+    """
+
+    def __init__(self, config: ClockSyncConfig | None = None) -> None:
+        self.config = config or ClockSyncConfig()
+        self._samples: deque[ClockSample] = deque(maxlen=self.config.max_samples)
+        self._fit: tuple[float, float, float, float, np.ndarray] | None = None  # t_ref, a, b, scale, cov
+        self._steps = 0
+        self._added = 0
+
+    # ------------------------------------------------------------------ samples
+    @property
+    def n_samples(self) -> int:
+        return len(self._samples)
+
+    @property
+    def steps_detected(self) -> int:
+        return self._steps
+
+    def reset(self) -> None:
+        """Forget every sample (for example after the operator restarted)."""
+        self._samples.clear()
+        self._fit = None
+
+    def add(self, sample: ClockSample) -> bool:
+        """Add one exchange; refits. Returns True when this sample completed a detected clock step."""
+        cfg = self.config
+        if self._samples and sample.t_robot_ns < self._samples[-1].t_robot_ns:
+            # out-of-order completion (reordering network): keep the window sorted
+            items = sorted([*self._samples, sample], key=lambda s: s.t_robot_ns)
+            self._samples = deque(items, maxlen=cfg.max_samples)
+        else:
+            self._samples.append(sample)
+        self._added += 1
+        horizon = sample.t_robot_ns - int(cfg.window_s * 1e9)
+        while self._samples and self._samples[0].t_robot_ns < horizon:
+            self._samples.popleft()
+        self._refit()
+        if self._detect_step():
+            self._steps += 1
+            recent = list(self._samples)[-cfg.step_window :]
+            self._samples = deque(recent, maxlen=cfg.max_samples)
+            self._refit()
+            return True
+        return False
+
+    # ------------------------------------------------------------------ fit
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray, int, float]:
+        t_ref = self._samples[-1].t_robot_ns
+        t_s = np.array([(s.t_robot_ns - t_ref) * 1e-9 for s in self._samples])
+        y0 = self._samples[-1].offset_ns
+        y = np.array([s.offset_ns - y0 for s in self._samples])
+        return t_s, y, t_ref, y0
+
+    def _refit(self) -> None:
+        cfg = self.config
+        n = len(self._samples)
+        if n < cfg.min_samples:
+            self._fit = None
+            return
+        t_s, y, t_ref, y0 = self._arrays()
+        span_s = float(t_s[-1] - t_s[0])
+        with_drift = span_s >= cfg.fit_drift_min_span_s and n >= 4
+        X = np.column_stack([np.ones(n), t_s]) if with_drift else np.ones((n, 1))
+        w = np.ones(n)
+        scale = cfg.scale_floor_ns
+        beta = np.zeros(X.shape[1])
+        for _ in range(cfg.irls_iterations + 1):
+            sw = np.sqrt(w)
+            beta, *_ = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)
+            r = y - X @ beta
+            scale = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), cfg.scale_floor_ns)
+            u = np.abs(r) / (cfg.huber_k * scale)
+            w = np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-12))
+        # covariance of the weighted fit: scale^2 (X^T W X)^-1 (the Huber weights make it a sandwich-free
+        # approximation; adequate as an uncertainty, and it shrinks as 1/sqrt(n) as it must)
+        XtWX = X.T @ (X * w[:, None])
+        try:
+            cov = scale**2 * np.linalg.inv(XtWX)
+        except np.linalg.LinAlgError:
+            cov = np.full((X.shape[1], X.shape[1]), np.inf)
+        a = float(beta[0]) + y0
+        b = float(beta[1]) if with_drift else 0.0  # [ns of theta per s]
+        if not with_drift:
+            cov = np.array([[cov[0, 0], 0.0], [0.0, 0.0]])
+        self._fit = (float(t_ref), a, b, scale, cov)
+
+    def _residuals_recent(self) -> np.ndarray:
+        assert self._fit is not None
+        t_ref, a, b, _, _ = self._fit
+        recent = list(self._samples)[-self.config.step_window :]
+        return np.array([s.offset_ns - (a + b * (s.t_robot_ns - t_ref) * 1e-9) for s in recent])
+
+    def _detect_step(self) -> bool:
+        cfg = self.config
+        n = len(self._samples)
+        if self._fit is None or n < 3 * cfg.step_window:
+            return False
+        # the fit includes the recent samples; after a step they pull it a little, but the older majority
+        # dominates, so recent residuals stay consistently on the step's side
+        r = self._residuals_recent()
+        scale = self._fit[3]
+        mean = float(np.mean(r))
+        same = max(np.mean(r > 0), np.mean(r < 0))
+        threshold = max(cfg.step_sigmas * scale / math.sqrt(len(r)), cfg.step_min_ns)
+        return abs(mean) > threshold and same >= cfg.step_same_sign_fraction
+
+    # ------------------------------------------------------------------ queries
+    def has_estimate(self) -> bool:
+        return self._fit is not None
+
+    def estimate(self, t_robot_ns: int | None = None) -> ClockEstimate:
+        """The estimate at robot time ``t_robot_ns`` (default: the newest sample's time).
+
+        Raises:
+            ClockError: fewer than ``min_samples`` samples so far.
+        """
+        if self._fit is None:
+            raise ClockError(
+                f"no clock estimate yet: {len(self._samples)} of {self.config.min_samples} exchanges completed "
+                "(is the other station answering clock pings?)"
+            )
+        t_ref, a, b, scale, cov = self._fit
+        t = int(t_ref) if t_robot_ns is None else int(t_robot_ns)
+        dt_s = (t - t_ref) * 1e-9
+        theta = a + b * dt_s
+        var = cov[0, 0] + 2 * dt_s * cov[0, 1] + dt_s * dt_s * cov[1, 1]
+        std = math.sqrt(max(float(var), 0.0))
+        n = len(self._samples)
+        converged = n >= self.config.converged_min_samples and std < self.config.converged_std_ns
+        rtt = float(np.median([s.round_trip_ns for s in self._samples]))
+        return ClockEstimate(
+            theta_ns=theta,
+            theta_std_ns=std,
+            drift_ppm=b / 1e9 * 1e6,
+            converged=converged,
+            n_samples=n,
+            noise_scale_ns=scale,
+            round_trip_ns_median=rtt,
+            t_robot_ns=t,
+            steps_detected=self._steps,
+        )
