@@ -1,0 +1,99 @@
+"""Configuration of the ProMP predictor: every parameter of the method in one frozen, validated dataclass.
+
+Defaults follow the paper and its authors' code (METHOD.md): m = 20 basis functions, ridge lambda = 1e-10,
+observation variance 1e-4 (m^2 for positions, rad^2 for angles), recognition after the early part of the motion,
+a grid search over the time modulation alpha.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from shared.errors import ConfigError
+
+__all__ = ["PrompConfig", "OnlineConfig"]
+
+
+def _positive(name: str, value: float) -> None:
+    if not value > 0:
+        raise ConfigError(f"{name} must be > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class PrompConfig:
+    """Training and inference parameters of a task library.
+
+    Attributes:
+        n_basis: number m of normalised Gaussian RBFs on the phase z in [0, 1] (METHOD.md: 20).
+        ridge_lambda: ridge regularisation of the per-demo weight fit (eq. 5 of Paraschos et al.; 1e-10).
+        cov_reg: variance added to the diagonal of every task's weight covariance so it stays positive
+            definite and lets conditioning move outside the span of the few demos [unit^2 of the channel].
+        single_demo_var: isotropic weight variance used when a task has a single demo [unit^2].
+        obs_var: observation variance sigma^2 of eq. 9 [m^2 for positions, rad^2 for angles] (1e-4).
+        alpha_min: smallest time modulation searched (alpha < 1: slower than the task's mean demo).
+        alpha_max: largest time modulation searched (alpha > 1: faster).
+        n_alpha: number of log-spaced alpha values of the coarse grid.
+        n_alpha_fine: number of values of the fine grid around the best coarse value (0: no refinement).
+        recognition_weighting: ``"scaled"`` divides each channel's L1 residual of eq. 8 by the channel's
+            spread in the training data (makes metres and radians commensurable); ``"plain"`` is the paper's
+            unweighted L1 distance.
+        max_recognition_samples: the observed prefix is subsampled to at most this many samples for eq. 8
+            (bounds the cost of a recognition).
+        n_mean_table: number of phase points of the precomputed mean trajectory used by recognition.
+    """
+
+    n_basis: int = 20
+    ridge_lambda: float = 1e-10
+    cov_reg: float = 1e-6
+    single_demo_var: float = 1e-4
+    obs_var: float = 1e-4
+    alpha_min: float = 0.5
+    alpha_max: float = 2.0
+    n_alpha: int = 41
+    n_alpha_fine: int = 21
+    recognition_weighting: Literal["scaled", "plain"] = "scaled"
+    max_recognition_samples: int = 60
+    n_mean_table: int = 501
+
+    def __post_init__(self) -> None:
+        if self.n_basis < 2:
+            raise ConfigError(f"n_basis must be >= 2, got {self.n_basis!r}")
+        for name in ("ridge_lambda", "cov_reg", "single_demo_var", "obs_var", "alpha_min"):
+            _positive(name, getattr(self, name))
+        if not self.alpha_max > self.alpha_min:
+            raise ConfigError(f"alpha_max ({self.alpha_max!r}) must be > alpha_min ({self.alpha_min!r})")
+        if self.n_alpha < 2 or self.n_alpha_fine < 0:
+            raise ConfigError(f"n_alpha must be >= 2 and n_alpha_fine >= 0, got {self.n_alpha!r}, {self.n_alpha_fine!r}")
+        if self.recognition_weighting not in ("scaled", "plain"):
+            raise ConfigError(f"recognition_weighting must be 'scaled' or 'plain', got {self.recognition_weighting!r}")
+        if self.max_recognition_samples < 2 or self.n_mean_table < 11:
+            raise ConfigError("max_recognition_samples must be >= 2 and n_mean_table >= 11")
+
+
+@dataclass(frozen=True)
+class OnlineConfig:
+    """How the robot station runs the predictor each 100 Hz tick.
+
+    Attributes:
+        correlated: condition the full weight covariance over all channels (one (C m) x (C m) update per sample)
+            instead of one independent m x m Kalman update per channel (the default: about 30x cheaper).
+        recognize_after_s: recognition is made once this much of the motion has been received [s] (the offline
+            experiments use 10 % of the motion's known duration instead).
+        rerecognize_every_s: re-run recognition over the whole received prefix this often [s] after the first
+            recognition (0 disables re-recognition: the paper's plain method). A changed task or speed restarts
+            the conditioning from the prior on every received sample.
+        min_confidence: below this recognition confidence, :meth:`Prediction.usable` is False.
+    """
+
+    correlated: bool = False
+    recognize_after_s: float = 1.0
+    rerecognize_every_s: float = 0.5
+    min_confidence: float = 0.6
+
+    def __post_init__(self) -> None:
+        _positive("recognize_after_s", self.recognize_after_s)
+        if self.rerecognize_every_s < 0:
+            raise ConfigError(f"rerecognize_every_s must be >= 0, got {self.rerecognize_every_s!r}")
+        if not 0.0 <= self.min_confidence <= 1.0:
+            raise ConfigError(f"min_confidence must be in [0, 1], got {self.min_confidence!r}")

@@ -1,0 +1,214 @@
+"""The incremental predictor the robot station runs each 100 Hz tick.
+
+Per motion: :meth:`OnlinePredictor.reset` at the onset, :meth:`add_sample` for every received command (on the
+operator's timeline; out-of-order samples are inserted in time order), :meth:`recognize` once enough of the
+motion has arrived (done automatically after ``recognize_after_s`` unless ``auto_recognize=False``), then
+:meth:`predict` at the future time the controller needs (eq. 4: newest received time + tau_f + tau_b_hat).
+
+After recognition every new sample costs one Kalman update (eq. 9), per channel by default (C rank-one
+m x m updates) or over the full correlated covariance. Re-recognition over the whole received prefix every
+``rerecognize_every_s`` corrects an early wrong task or speed; when task or speed change, the posterior is
+rebuilt from the prior on every received sample (conditioning first and modulating afterwards would corrupt
+the model).
+
+Before recognition, :meth:`predict` returns the newest received sample (what delayed teleoperation shows)
+with ``usable = False``.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot_station.prediction.basis import rbf_basis
+from robot_station.prediction.conditioning import (
+    CorrelatedKalman,
+    PerChannelKalman,
+    condition_blocks_batch,
+    condition_full_batch,
+)
+from robot_station.prediction.config import OnlineConfig
+from robot_station.prediction.recognition import Recognition, recognize
+from robot_station.prediction.task_library import TaskLibrary
+from robot_station.prediction.time_modulation import phase
+from shared.errors import PredictionError
+
+__all__ = ["Prediction", "OnlinePredictor"]
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """What the predictor says about one future time.
+
+    Attributes:
+        t_query_s: the queried time [s, operator's timeline].
+        values: predicted command, shape (C,) [channel units]; the newest sample before recognition.
+        std: posterior std of each channel, shape (C,) [channel units]; NaN before recognition.
+        is_recognized: a task has been recognised for this motion.
+        task: recognised task (``None`` before recognition).
+        alpha: estimated speed (``nan`` before).
+        duration_s: expected motion duration D_k / alpha [s] (``nan`` before).
+        phase: phase of the query under (task, alpha), in [0, 1] (``nan`` before).
+        confidence: calibrated probability the task is right (0 before recognition).
+        novelty: best-task residual / calibrated threshold (>= 1: the motion fits no task; ``nan`` before).
+        usable: recognised, confidence >= ``min_confidence`` and not novel: the station may execute it;
+            otherwise it should fall back to the delayed command.
+    """
+
+    t_query_s: float
+    values: np.ndarray
+    std: np.ndarray
+    is_recognized: bool
+    task: str | None
+    alpha: float
+    duration_s: float
+    phase: float
+    confidence: float
+    novelty: float
+    usable: bool
+
+
+class OnlinePredictor:
+    """Per-tick ProMP predictor for one robot station.
+
+    Args:
+        library: the trained task library (channels must match the commands added).
+        config: per-channel or correlated updates, recognition timing, re-recognition, confidence threshold.
+        auto_recognize: recognise after ``config.recognize_after_s`` of motion and re-recognise every
+            ``config.rerecognize_every_s`` inside :meth:`add_sample`; with False the station calls
+            :meth:`recognize` itself.
+    """
+
+    def __init__(self, library: TaskLibrary, config: OnlineConfig = OnlineConfig(), *, auto_recognize: bool = True) -> None:
+        self.library = library
+        self.config = config
+        self.auto_recognize = auto_recognize
+        self._r = np.full(library.n_channels, library.config.obs_var)
+        self.reset()
+
+    # ---- motion lifecycle -------------------------------------------------------------------------------
+    def reset(self, t_onset_s: float | None = None) -> None:
+        """Forget the current motion; the next motion starts at ``t_onset_s`` (default: its first sample) [s]."""
+        self._t: list[float] = []
+        self._v: list[np.ndarray] = []
+        self._onset = t_onset_s
+        self._rec: Recognition | None = None
+        self._filter: PerChannelKalman | CorrelatedKalman | None = None
+        self._t_last_recognition = -np.inf
+
+    @property
+    def recognition(self) -> Recognition | None:
+        """The current recognition, ``None`` before the first."""
+        return self._rec
+
+    @property
+    def n_samples(self) -> int:
+        return len(self._t)
+
+    @property
+    def t_onset_s(self) -> float | None:
+        return self._onset if self._onset is not None else (self._t[0] if self._t else None)
+
+    # ---- per tick ---------------------------------------------------------------------------------------
+    def add_sample(self, t_s: float, values: np.ndarray) -> None:
+        """Add one received command.
+
+        Args:
+            t_s: its time on the operator's timeline [s]; may be older than samples already added.
+            values: shape (C,), in the library's channel order [channel units].
+
+        Raises:
+            PredictionError: wrong shape, NaN/inf, or a time already present (a duplicate).
+        """
+        v = np.asarray(values, dtype=np.float64)
+        if v.shape != (self.library.n_channels,):
+            raise PredictionError(
+                f"sample has shape {v.shape}, expected ({self.library.n_channels},) in the order of TaskLibrary.channels"
+            )
+        t = float(t_s)
+        if not (np.isfinite(t) and np.all(np.isfinite(v))):
+            raise PredictionError("sample contains NaN or inf; drop it")
+        i = bisect.bisect_left(self._t, t)
+        if i < len(self._t) and self._t[i] == t:
+            raise PredictionError(f"a sample at t = {t!r} s was already added (duplicate); drop duplicates before adding")
+        self._t.insert(i, t)
+        self._v.insert(i, v)
+        if self._filter is not None and self._rec is not None:
+            tp = self.library.task(self._rec.task)
+            z = float(phase(t - self.t_onset_s, tp.duration_s, self._rec.alpha))
+            self._filter.update(rbf_basis(z, tp.n_basis), v)
+        if self.auto_recognize:
+            self._maybe_recognize()
+
+    def _maybe_recognize(self) -> None:
+        t_rel = self._t[-1] - self.t_onset_s
+        if self._rec is None:
+            if t_rel >= self.config.recognize_after_s:
+                self.recognize()
+        elif self.config.rerecognize_every_s > 0 and t_rel - self._t_last_recognition >= self.config.rerecognize_every_s:
+            self.recognize()
+
+    def needs_recognition(self) -> bool:
+        """Whether the recognition schedule asks for a (re-)recognition now (for stations that run it
+        themselves, outside the tick)."""
+        if not self._t:
+            return False
+        t_rel = self._t[-1] - self.t_onset_s
+        if self._rec is None:
+            return t_rel >= self.config.recognize_after_s
+        return self.config.rerecognize_every_s > 0 and t_rel - self._t_last_recognition >= self.config.rerecognize_every_s
+
+    def recognize(self) -> Recognition:
+        """(Re-)recognise task and speed over every sample received since the onset (eq. 8); rebuild the
+        posterior from the prior when the task or speed changed."""
+        if not self._t:
+            raise PredictionError("no samples yet: add the motion's first samples before recognising")
+        t = np.asarray(self._t) - self.t_onset_s
+        v = np.stack(self._v)
+        lib = self.library
+        rec = recognize(lib.tasks, lib.channel_scale, lib.config, lib.calibration, t, v)
+        self._t_last_recognition = float(t[-1])
+        changed = self._rec is None or rec.task != self._rec.task or rec.alpha != self._rec.alpha
+        self._rec = rec
+        if changed:
+            self._rebuild(t, v)
+        return rec
+
+    def set_recognition(self, recognition: Recognition) -> None:
+        """Impose a recognition (e.g. made offline at a known fraction of the motion) and rebuild the posterior."""
+        self._rec = recognition
+        t = np.asarray(self._t) - (self.t_onset_s or 0.0)
+        self._rebuild(t, np.stack(self._v) if self._v else np.zeros((0, self.library.n_channels)))
+
+    def _rebuild(self, t_rel: np.ndarray, v: np.ndarray) -> None:
+        tp = self.library.task(self._rec.task)
+        if self.config.correlated:
+            mu, sigma = tp.mu_w, tp.sigma_w
+            if t_rel.shape[0]:
+                psi = rbf_basis(phase(t_rel, tp.duration_s, self._rec.alpha), tp.n_basis)
+                mu, sigma = condition_full_batch(mu, sigma, psi, v, self._r)
+            self._filter = CorrelatedKalman(mu, sigma, self._r, tp.n_channels)
+        else:
+            mu, sigma = tp.mu_blocks, tp.sigma_blocks
+            if t_rel.shape[0]:
+                psi = rbf_basis(phase(t_rel, tp.duration_s, self._rec.alpha), tp.n_basis)
+                mu, sigma = condition_blocks_batch(mu, sigma, psi, v, self._r)
+            self._filter = PerChannelKalman(mu, sigma, self._r)
+
+    def predict(self, t_query_s: float) -> Prediction:
+        """The command predicted for ``t_query_s`` [s, operator's timeline] (see :class:`Prediction`)."""
+        if not self._t:
+            raise PredictionError("no samples yet: nothing to predict from")
+        if self._rec is None or self._filter is None:
+            n = self.library.n_channels
+            return Prediction(float(t_query_s), self._v[-1].copy(), np.full(n, np.nan), False, None, np.nan, np.nan, np.nan, 0.0, np.nan, False)
+        rec = self._rec
+        tp = self.library.task(rec.task)
+        z = float(phase(float(t_query_s) - self.t_onset_s, tp.duration_s, rec.alpha))
+        mean, std = self._filter.mean_std(rbf_basis(z, tp.n_basis)[None, :])
+        usable = rec.confidence >= self.config.min_confidence and not rec.is_novel
+        return Prediction(
+            float(t_query_s), mean[0], std[0], True, rec.task, rec.alpha, rec.duration_s, z, rec.confidence, rec.novelty, usable
+        )

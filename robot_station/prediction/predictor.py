@@ -1,0 +1,119 @@
+"""The public offline API: recognise, then condition on an observed motion and predict its future.
+
+Used by the experiments and by any outside evaluation. Give it the ongoing motion as sample times (n,) and
+values (n, C) (sorted by time, the library's channel order) and the times to predict; no task label or
+duration is needed: both come out of the recognition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot_station.prediction.basis import rbf_basis
+from robot_station.prediction.conditioning import condition_blocks_batch, condition_full_batch
+from robot_station.prediction.recognition import Recognition
+from robot_station.prediction.task_library import TaskLibrary
+from robot_station.prediction.time_modulation import phase
+from robot_station.prediction.validation import check_observations, check_query_times
+from shared.errors import PredictionError
+
+__all__ = ["MotionPrediction", "PrompPredictor"]
+
+
+@dataclass(frozen=True)
+class MotionPrediction:
+    """Prediction of an ongoing motion.
+
+    Attributes:
+        recognition: task, speed, duration, confidence and novelty used.
+        t_query_s: query times (q,) [s, same timeline as the observations].
+        mean: posterior mean at the query times, shape (q, C) [channel units].
+        std: posterior standard deviation of the underlying trajectory, shape (q, C) [channel units].
+        channels: channel names of the columns.
+    """
+
+    recognition: Recognition
+    t_query_s: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    channels: tuple[str, ...]
+
+
+class PrompPredictor:
+    """Task ProMPs with recognition (eq. 8), time modulation and conditioning (eq. 9).
+
+    Args:
+        library: the trained task library.
+        correlated: condition the full covariance across channels instead of each channel alone.
+    """
+
+    name = "promp"
+
+    def __init__(self, library: TaskLibrary, *, correlated: bool = False) -> None:
+        self.library = library
+        self.correlated = correlated
+
+    def posterior(
+        self, t_rel_s: np.ndarray, values: np.ndarray, recognition: Recognition
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Weight posterior given the observations (t_rel_s (n,) since onset [s], values (n, C)).
+
+        Returns:
+            mean (C, m) and covariance: (C, m, m) per channel, or (C m, C m) when ``correlated``.
+        """
+        tp = self.library.task(recognition.task)
+        r = np.full(tp.n_channels, self.library.config.obs_var)
+        if t_rel_s.shape[0] == 0:
+            return tp.mu_blocks.copy(), (tp.sigma_w.copy() if self.correlated else tp.sigma_blocks.copy())
+        psi = rbf_basis(phase(t_rel_s, tp.duration_s, recognition.alpha), tp.n_basis)
+        if self.correlated:
+            mu, sigma = condition_full_batch(tp.mu_w, tp.sigma_w, psi, values, r)
+            return mu.reshape(tp.n_channels, tp.n_basis), sigma
+        return condition_blocks_batch(tp.mu_blocks, tp.sigma_blocks, psi, values, r)
+
+    def predict(
+        self,
+        t_s: np.ndarray,
+        values: np.ndarray,
+        t_query_s: np.ndarray | float,
+        *,
+        t_onset_s: float | None = None,
+        recognition: Recognition | None = None,
+        condition: bool = True,
+    ) -> MotionPrediction:
+        """Recognise (unless given) and predict.
+
+        Args:
+            t_s: observed sample times (n,), strictly increasing [s].
+            values: observed values (n, C) in the library's channel order.
+            t_query_s: times to predict, any shape (q,) [s, same timeline].
+            t_onset_s: time of the motion's onset [s]; default ``t_s[0]``.
+            recognition: reuse a recognition (e.g. the one made at 10 % of the motion) instead of recognising
+                on all of ``t_s``.
+            condition: False returns the prior mean of the recognised task at the recognised speed.
+
+        Returns:
+            a :class:`MotionPrediction`.
+        """
+        t, v = check_observations(t_s, values, self.library.n_channels)
+        q = check_query_times(t_query_s)
+        if t.shape[0] == 0 and recognition is None:
+            raise PredictionError("no observations: at least one sample is needed to recognise the task")
+        onset = float(t[0]) if t_onset_s is None else float(t_onset_s)
+        t_rel = t - onset
+        rec = recognition if recognition is not None else self.library.recognize(t_rel, v)
+        tp = self.library.task(rec.task)
+        if condition:
+            mu, sigma = self.posterior(t_rel, v, rec)
+        else:
+            mu, sigma = tp.mu_blocks, (tp.sigma_w if self.correlated else tp.sigma_blocks)
+        psi_q = rbf_basis(phase(q - onset, tp.duration_s, rec.alpha), tp.n_basis)
+        mean = psi_q @ mu.T
+        if self.correlated:
+            c, m = tp.n_channels, tp.n_basis
+            idx = np.arange(c)
+            sigma = sigma.reshape(c, m, c, m)[idx, :, idx, :]
+        var = np.einsum("qi,cij,qj->qc", psi_q, sigma, psi_q)
+        return MotionPrediction(rec, q, mean, np.sqrt(np.maximum(var, 0.0)), self.library.channels)

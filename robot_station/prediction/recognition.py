@@ -1,0 +1,162 @@
+"""Task recognition jointly with the speed (eq. 8 of the paper), with a calibrated confidence and novelty.
+
+For every task k and speed alpha on a grid, the observed prefix (t_rel, y) is compared with the task's prior
+mean replayed at that speed:
+
+    s_k(alpha) = 1/(n C) sum_t sum_c | y_c(t) - Phi(z_k,alpha(t)) mu_{c,w_k} | / scale_c,   z = t_rel alpha / D_k
+
+(eq. 8 sums the same L1 residuals; ``scale_c`` = 1 for the paper's ``"plain"`` weighting, the channel's spread in
+the training data for ``"scaled"``). k_hat, alpha_hat = argmin. The motion's expected duration is D_k / alpha.
+
+Confidence: p(k | prefix) = softmax_k(-s_k / T), where the temperature T is fitted on held-out training demos
+(leave-one-out) so that these probabilities are calibrated (:mod:`.calibration`). Novelty: s_k_hat divided by
+the calibrated threshold (a high quantile of the scores of held-out demos of their own task, times a margin):
+>= 1 means the motion fits no known task as well as the held-out demos fit theirs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Mapping, Sequence
+
+import numpy as np
+
+from robot_station.prediction.config import PrompConfig
+from robot_station.prediction.promp import TaskPromp
+from robot_station.prediction.time_modulation import alpha_grid, fine_alpha_grid, phase
+
+if TYPE_CHECKING:
+    from robot_station.prediction.calibration import Calibration
+
+__all__ = ["Recognition", "score_tasks", "recognize"]
+
+
+@dataclass(frozen=True)
+class Recognition:
+    """Result of a recognition.
+
+    Attributes:
+        task: recognised task k_hat.
+        alpha: estimated speed (1 = the task's mean demo speed; 2 = twice as fast).
+        duration_s: expected duration of the whole motion, D_k / alpha [s].
+        confidence: calibrated probability that ``task`` is right, in [0, 1].
+        novelty: residual of the best task over the calibrated threshold; >= 1 means novel.
+        is_novel: ``novelty >= 1``.
+        observed_phase: fraction of the motion the prefix covers under (task, alpha), in [0, 1].
+        scores: per task, the residual s_k at its best speed [dimensionless if scaled, else channel units].
+        alphas: per task, its best speed.
+        probabilities: per task, the calibrated probability.
+    """
+
+    task: str
+    alpha: float
+    duration_s: float
+    confidence: float
+    novelty: float
+    is_novel: bool
+    observed_phase: float
+    scores: Mapping[str, float]
+    alphas: Mapping[str, float]
+    probabilities: Mapping[str, float]
+
+
+def _subsample(t_rel_s: np.ndarray, values: np.ndarray, n_max: int) -> tuple[np.ndarray, np.ndarray]:
+    n = t_rel_s.shape[0]
+    if n <= n_max:
+        return t_rel_s, values
+    idx = np.unique(np.linspace(0, n - 1, n_max).round().astype(int))
+    return t_rel_s[idx], values[idx]
+
+
+def _residuals(tp: TaskPromp, alphas: np.ndarray, t_rel_s: np.ndarray, y_scaled: np.ndarray, inv_scale: np.ndarray) -> np.ndarray:
+    """s_k(alpha) for every alpha, shape (A,), by linear interpolation in the task's mean table."""
+    g = tp.mean_table.shape[0] - 1
+    x = phase(t_rel_s[None, :], tp.duration_s, alphas[:, None]) * g  # (A, n)
+    i0 = np.minimum(x.astype(int), g - 1)
+    f = (x - i0)[..., None]
+    table = tp.mean_table * inv_scale
+    mean = table[i0] * (1.0 - f) + table[i0 + 1] * f  # (A, n, C)
+    return np.abs(mean - y_scaled[None]).mean(axis=(1, 2))
+
+
+def score_tasks(
+    tasks: Sequence[TaskPromp],
+    channel_scale: np.ndarray,
+    config: PrompConfig,
+    t_rel_s: np.ndarray,
+    values: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 8 for every task: best residual and the speed that gives it.
+
+    Args:
+        tasks: the K task ProMPs.
+        channel_scale: per-channel divisor of the residual, shape (C,).
+        config: speed grid and subsampling.
+        t_rel_s: sample times since the motion's onset, shape (n,) [s].
+        values: (n, C).
+
+    Returns:
+        scores (K,) and alphas (K,).
+    """
+    t, y = _subsample(t_rel_s, values, config.max_recognition_samples)
+    inv_scale = 1.0 / channel_scale
+    y_scaled = y * inv_scale
+    coarse = alpha_grid(config.alpha_min, config.alpha_max, config.n_alpha)
+    scores = np.empty(len(tasks))
+    alphas = np.empty(len(tasks))
+    for k, tp in enumerate(tasks):
+        s = _residuals(tp, coarse, t, y_scaled, inv_scale)
+        j = int(np.argmin(s))
+        best_s, best_a = float(s[j]), float(coarse[j])
+        if config.n_alpha_fine > 0:
+            fine = fine_alpha_grid(best_a, coarse, config.n_alpha_fine)
+            sf = _residuals(tp, fine, t, y_scaled, inv_scale)
+            jf = int(np.argmin(sf))
+            if sf[jf] < best_s:
+                best_s, best_a = float(sf[jf]), float(fine[jf])
+        scores[k], alphas[k] = best_s, best_a
+    return scores, alphas
+
+
+def recognize(
+    tasks: Sequence[TaskPromp],
+    channel_scale: np.ndarray,
+    config: PrompConfig,
+    calibration: "Calibration | None",
+    t_rel_s: np.ndarray,
+    values: np.ndarray,
+) -> Recognition:
+    """Recognise the ongoing motion's task and speed from its observed prefix (eq. 8).
+
+    Args:
+        tasks, channel_scale, config: as in :func:`score_tasks`.
+        calibration: temperature and novelty thresholds; ``None`` gives an uncalibrated softmax (T = 0.1) and
+            no novelty detection.
+        t_rel_s: (n,) times since onset [s], strictly increasing; values: (n, C).
+    """
+    scores, alphas = score_tasks(tasks, channel_scale, config, t_rel_s, values)
+    k = int(np.argmin(scores))
+    tp = tasks[k]
+    observed_phase = float(phase(t_rel_s[-1], tp.duration_s, alphas[k]))
+    if calibration is not None:
+        temperature = calibration.temperature_at(observed_phase)
+        threshold = calibration.threshold_at(observed_phase)
+    else:
+        temperature, threshold = 0.1, np.inf
+    logits = -(scores - scores[k]) / temperature
+    p = np.exp(logits)
+    p /= p.sum()
+    novelty = float(scores[k] / threshold)
+    names = [t.task for t in tasks]
+    return Recognition(
+        task=tp.task,
+        alpha=float(alphas[k]),
+        duration_s=float(tp.duration_s / alphas[k]),
+        confidence=float(p[k]),
+        novelty=novelty,
+        is_novel=bool(novelty >= 1.0),
+        observed_phase=observed_phase,
+        scores=dict(zip(names, scores.tolist())),
+        alphas=dict(zip(names, alphas.tolist())),
+        probabilities=dict(zip(names, p.tolist())),
+    )
