@@ -1,0 +1,374 @@
+"""The MuJoCo scene, composed in code: floor, table, bottle, box, optional obstacles, cameras, and the robot.
+
+All positions are in the robot frame (x forward, y left, z up, origin on the floor midway between the feet),
+which is also MuJoCo's world frame. A scene *variant* fixes where things are for one of the paper's tasks;
+variants are registered by name (:data:`SCENE_VARIANTS`) or loaded from a JSON file holding the same fields as
+:class:`SceneVariant` (see ``deploy/scenes/``).
+
+Collision classes: the robot (contype 2, conaffinity 0) touches only the movable objects (contype 1,
+conaffinity 3); the static world (floor, table, stands, obstacles; contype 1, conaffinity 1) touches the
+objects but not the robot, whose base is held kinematically (its feet need no floor contact) and whose hands
+pass through furniture rather than fight the controller. Robot self-collision is off.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from robot_station.model import JOINT_NAMES, mujoco_urdf_text
+from shared.errors import ConfigError, SimulationError
+
+__all__ = [
+    "Obstacle",
+    "SceneVariant",
+    "SCENE_VARIANTS",
+    "scene_variant",
+    "load_scene_variant",
+    "build_scene_spec",
+    "ROBOT_PREFIX",
+    "HEAD_CAMERA",
+    "EXTERNAL_CAMERA",
+    "BOX_SIZE_M",
+    "BOTTLE_RADIUS_M",
+    "BOTTLE_HEIGHT_M",
+]
+
+ROBOT_PREFIX = "icub/"
+HEAD_CAMERA = "head"
+EXTERNAL_CAMERA = "external"
+
+#: box full extents (x depth, y width between the hands, z height) [m]
+BOX_SIZE_M: tuple[float, float, float] = (0.12, 0.20, 0.12)
+BOX_MASS_KG = 0.3
+BOTTLE_RADIUS_M = 0.03
+BOTTLE_HEIGHT_M = 0.20
+BOTTLE_MASS_KG = 0.3
+
+_ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 2, 0
+_OBJECT_CONTYPE, _OBJECT_CONAFFINITY = 1, 3
+_STATIC_CONTYPE, _STATIC_CONAFFINITY = 1, 1
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A static box the hands should go around (it blocks objects, not the robot).
+
+    Attributes:
+        center: (x, y, z) of the box centre [m].
+        size: full extents (x, y, z) [m].
+    """
+
+    center: tuple[float, float, float]
+    size: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        if len(self.center) != 3 or len(self.size) != 3 or min(self.size) <= 0:
+            raise ConfigError(f"obstacle needs a 3-vector centre and a positive 3-vector size, got {self!r}")
+
+
+@dataclass(frozen=True)
+class SceneVariant:
+    """Where things are for one task (robot frame, metres).
+
+    Attributes:
+        name: variant name.
+        description: what the task is.
+        table_front_x_m: x of the table's front edge (the side facing the robot).
+        table_height_m: height of the table top.
+        table_size_m: (depth along x, width along y) of the table top.
+        bottle_xy_m: bottle position on its support, or ``None`` for no bottle.
+        bottle_on_box: the bottle stands on top of the box instead of the table.
+        box_xy_m: box position, or ``None`` for no box.
+        box_support_height_m: height of the surface the box rests on (a stand is added when it is not the table).
+        place_xy_m: where the box is to be put down (a marker), or ``None``.
+        place_height_m: height of the surface it is put down on (a stand is added when it is not the table).
+        obstacles: static obstacles.
+    """
+
+    name: str
+    description: str = ""
+    table_front_x_m: float = 0.20
+    table_height_m: float = 0.50
+    table_size_m: tuple[float, float] = (0.50, 0.90)
+    bottle_xy_m: tuple[float, float] | None = None
+    bottle_on_box: bool = False
+    box_xy_m: tuple[float, float] | None = None
+    box_support_height_m: float | None = None
+    place_xy_m: tuple[float, float] | None = None
+    place_height_m: float | None = None
+    obstacles: tuple[Obstacle, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise ConfigError("a scene variant needs a name")
+        if not 0.12 <= self.table_front_x_m <= 1.5:
+            raise ConfigError(f"table_front_x_m must be in [0.12, 1.5] m (the feet reach 0.11 m), got {self.table_front_x_m!r}")
+        if not 0.2 <= self.table_height_m <= 1.2:
+            raise ConfigError(f"table_height_m must be in [0.2, 1.2] m, got {self.table_height_m!r}")
+        if self.bottle_on_box and self.box_xy_m is None:
+            raise ConfigError(f"scene {self.name!r}: bottle_on_box needs a box")
+        obstacles = tuple(o if isinstance(o, Obstacle) else Obstacle(**o) for o in self.obstacles)
+        object.__setattr__(self, "obstacles", obstacles)
+
+    def support_height(self, xy: Sequence[float], height: float | None) -> float:
+        return self.table_height_m if height is None else float(height)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any]) -> "SceneVariant":
+        known = set(cls.__dataclass_fields__)
+        unknown = [k for k in data if k not in known]
+        if unknown:
+            raise ConfigError(f"scene file has unknown fields {unknown}; valid: {sorted(known)}")
+        d = dict(data)
+        for k in ("table_size_m", "bottle_xy_m", "box_xy_m", "place_xy_m"):
+            if d.get(k) is not None:
+                d[k] = tuple(float(x) for x in d[k])
+        d["obstacles"] = tuple(Obstacle(tuple(o["center"]), tuple(o["size"])) for o in d.get("obstacles", ()))
+        return cls(**d)
+
+    def to_mapping(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _goal_variants() -> dict[str, SceneVariant]:
+    """``goals_<k>``: the bottle at ten positions on the table (the paper's Goals dataset)."""
+    xs = (0.27, 0.33)
+    ys = (-0.24, -0.16, -0.08, 0.0, 0.08)
+    out = {}
+    for k, (x, y) in enumerate((x, y) for x in xs for y in ys):
+        out[f"goals_{k}"] = SceneVariant(
+            name=f"goals_{k}", description=f"reach the bottle at ({x:.2f}, {y:.2f}) m on the table", bottle_xy_m=(x, y)
+        )
+    return out
+
+
+#: scene variants by name (the paper's tasks, METHOD.md "Datasets")
+SCENE_VARIANTS: Mapping[str, SceneVariant] = {
+    v.name: v
+    for v in (
+        SceneVariant("bottle_table", "BottleTable: reach the bottle standing on the table", bottle_xy_m=(0.30, -0.10)),
+        SceneVariant(
+            "bottle_box", "BottleBox: reach the bottle standing on a box on the table",
+            bottle_xy_m=(0.30, -0.10), box_xy_m=(0.30, -0.10), bottle_on_box=True,
+        ),
+        SceneVariant(
+            "box_low", "PickBoxLow: pick the box from a low stand in front of the table",
+            table_front_x_m=0.50, box_xy_m=(0.27, 0.0), box_support_height_m=0.36,
+        ),
+        SceneVariant(
+            "box_mid", "PickBoxMid: pick the box from a stand lower than the table",
+            table_front_x_m=0.50, box_xy_m=(0.27, 0.0), box_support_height_m=0.43,
+        ),
+        SceneVariant("box_table", "PickBoxTable: pick the box from the table", box_xy_m=(0.27, 0.0)),
+        SceneVariant(
+            "place_down", "PlaceBoxDown: put the box down on a low stand",
+            box_xy_m=(0.27, 0.0), place_xy_m=(0.20, -0.34), place_height_m=0.36,
+        ),
+        SceneVariant("place_table", "PlaceBoxTable: put the box down further on the table",
+                     box_xy_m=(0.27, 0.0), place_xy_m=(0.36, 0.0)),
+        SceneVariant("place_side", "PlaceBoxSide: put the box down on the table, to the robot's right",
+                     box_xy_m=(0.27, 0.0), place_xy_m=(0.27, -0.26)),
+        SceneVariant(
+            "place_high", "PlaceBoxHigh: put the box on a shelf above the table",
+            box_xy_m=(0.27, 0.0), place_xy_m=(0.34, 0.0), place_height_m=0.64,
+        ),
+        SceneVariant(
+            "obstacles", "Obstacles: reach the bottle on the table around obstacles between the robot and it",
+            bottle_xy_m=(0.32, -0.08),
+            obstacles=(Obstacle((0.24, -0.02, 0.56), (0.04, 0.08, 0.12)),
+                       Obstacle((0.24, -0.20, 0.54), (0.04, 0.06, 0.08))),
+        ),
+        *_goal_variants().values(),
+    )
+}  # fmt: skip
+
+
+def scene_variant(name: str) -> SceneVariant:
+    """The registered variant called ``name``; raises ConfigError listing the valid names."""
+    try:
+        return SCENE_VARIANTS[name]
+    except KeyError:
+        raise ConfigError(f"unknown scene variant {name!r}; valid: {', '.join(SCENE_VARIANTS)}") from None
+
+
+def load_scene_variant(name_or_path: str | os.PathLike[str]) -> SceneVariant:
+    """A registered variant by name, or one read from a JSON file (fields of :class:`SceneVariant`)."""
+    s = str(name_or_path)
+    if s in SCENE_VARIANTS:
+        return SCENE_VARIANTS[s]
+    p = Path(s)
+    if p.suffix == ".json" or p.exists():
+        try:
+            data = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise ConfigError(f"cannot read scene file {s}: {e}") from e
+        return SceneVariant.from_mapping(data)
+    return scene_variant(s)
+
+
+def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).reshape(9))
+    return q
+
+
+def _look_at(eye: Sequence[float], target: Sequence[float]) -> np.ndarray:
+    """Quaternion of a MuJoCo camera at ``eye`` looking at ``target`` with world z up (camera looks along -z)."""
+    e, t = np.asarray(eye, float), np.asarray(target, float)
+    back = (e - t) / np.linalg.norm(e - t)
+    right = np.cross([0.0, 0.0, 1.0], back)
+    right /= np.linalg.norm(right)
+    up = np.cross(back, right)
+    return _quat_from_matrix(np.column_stack([right, up, back]))
+
+
+#: head camera pose in the ``head`` frame (x = robot left, y = up, z = forward): eye height/forward offset [m]
+#: and downward tilt [rad] added to the neck's own pitch
+HEAD_CAMERA_POS_M = (0.0, 0.06, 0.07)
+HEAD_CAMERA_TILT_RAD = 0.35
+HEAD_CAMERA_FOVY_DEG = 70.0
+
+
+def build_scene_spec(variant: SceneVariant, *, mesh_reduction: float = 0.9, max_image_size: tuple[int, int] = (640, 480)):
+    """Compose the scene for ``variant`` as an ``mujoco.MjSpec`` (not compiled).
+
+    The robot is attached with the prefix :data:`ROBOT_PREFIX`; its ``root_link`` is a mocap body, so the
+    simulation holds the base exactly on the controller's base pose. One position actuator per joint is added by
+    :mod:`robot_station.simulation` (gains are a simulation setting, not a scene one).
+
+    Args:
+        variant: where things are.
+        mesh_reduction: fraction of mesh triangles removed for rendering speed.
+        max_image_size: (width, height) of the largest offscreen image [px].
+    """
+    import mujoco
+
+    spec = mujoco.MjSpec()
+    spec.modelname = f"prescient_{variant.name}"
+    spec.compiler.fusestatic = True  # the URDF's own setting is lost after attach
+    spec.option.timestep = 0.002
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.visual.global_.offwidth = max(640, int(max_image_size[0]))
+    spec.visual.global_.offheight = max(480, int(max_image_size[1]))
+    spec.visual.quality.shadowsize = 0  # shadows off: CPU rendering cost (STACK.md)
+    spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
+    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+
+    wb = spec.worldbody
+    wb.add_light(pos=[0.5, -0.5, 2.5], dir=[-0.2, 0.2, -1.0], castshadow=False, diffuse=[0.5, 0.5, 0.5])
+    tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                           rgb1=[0.32, 0.34, 0.36], rgb2=[0.26, 0.28, 0.30], width=64, height=64)  # fmt: skip
+    mat = spec.add_material(name="floor")
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
+    mat.texrepeat = [8, 8]
+    wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[4, 4, 0.1], material="floor",
+                contype=_STATIC_CONTYPE, conaffinity=_STATIC_CONAFFINITY)  # fmt: skip
+
+    def static_box(name: str, center, size, rgba):
+        wb.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(center), size=[s / 2 for s in size],
+                    rgba=rgba, contype=_STATIC_CONTYPE, conaffinity=_STATIC_CONAFFINITY)  # fmt: skip
+
+    # the table: a top and four legs
+    depth, width = variant.table_size_m
+    h = variant.table_height_m
+    cx = variant.table_front_x_m + depth / 2
+    wood = [0.55, 0.38, 0.22, 1]
+    static_box("table_top", (cx, 0.0, h - 0.015), (depth, width, 0.03), wood)
+    for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
+        static_box(f"table_leg{i}", (cx + sx * (depth / 2 - 0.03), sy * (width / 2 - 0.03), (h - 0.03) / 2),
+                   (0.04, 0.04, h - 0.03), wood)  # fmt: skip
+
+    def stand(name: str, xy, top_z: float):
+        if abs(top_z - h) < 1e-9 and _on_table(variant, xy):
+            return
+        static_box(name, (xy[0], xy[1], top_z / 2), (0.16, 0.26, top_z), [0.35, 0.4, 0.5, 1])
+
+    for i, o in enumerate(variant.obstacles):
+        static_box(f"obstacle{i}", o.center, o.size, [0.8, 0.25, 0.2, 1])
+
+    if variant.box_xy_m is not None:
+        z0 = variant.support_height(variant.box_xy_m, variant.box_support_height_m)
+        stand("box_stand", variant.box_xy_m, z0)
+        b = wb.add_body(name="box", pos=[variant.box_xy_m[0], variant.box_xy_m[1], z0 + BOX_SIZE_M[2] / 2])
+        b.add_freejoint(name="box_free")
+        b.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=[s / 2 for s in BOX_SIZE_M], mass=BOX_MASS_KG,
+                   rgba=[0.85, 0.65, 0.3, 1], contype=_OBJECT_CONTYPE, conaffinity=_OBJECT_CONAFFINITY,
+                   friction=[1.2, 0.01, 0.001], condim=4)  # fmt: skip
+    if variant.bottle_xy_m is not None:
+        if variant.bottle_on_box:
+            z0 = variant.support_height(variant.box_xy_m, variant.box_support_height_m) + BOX_SIZE_M[2]
+        else:
+            z0 = variant.table_height_m
+        b = wb.add_body(name="bottle", pos=[variant.bottle_xy_m[0], variant.bottle_xy_m[1], z0 + BOTTLE_HEIGHT_M / 2])
+        b.add_freejoint(name="bottle_free")
+        b.add_geom(name="bottle", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[BOTTLE_RADIUS_M, BOTTLE_HEIGHT_M / 2, 0],
+                   mass=BOTTLE_MASS_KG, rgba=[0.2, 0.55, 0.85, 1], contype=_OBJECT_CONTYPE,
+                   conaffinity=_OBJECT_CONAFFINITY)  # fmt: skip
+    if variant.place_xy_m is not None:
+        z0 = variant.support_height(variant.place_xy_m, variant.place_height_m)
+        stand("place_stand", variant.place_xy_m, z0)
+        wb.add_site(name="place_marker", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[*variant.place_xy_m, z0 + 0.001],
+                    size=[BOX_SIZE_M[0] / 2, BOX_SIZE_M[1] / 2, 0.001], rgba=[0.2, 0.8, 0.3, 0.6])  # fmt: skip
+
+    # external camera: front-right of the robot, looking at the hands' workspace
+    eye, target = (1.35, -0.95, 1.15), (0.22, 0.0, 0.55)
+    wb.add_camera(name=EXTERNAL_CAMERA, pos=list(eye), quat=list(_look_at(eye, target)), fovy=45.0)
+
+    _attach_robot(spec, mesh_reduction)
+    return spec
+
+
+def _on_table(variant: SceneVariant, xy) -> bool:
+    depth, width = variant.table_size_m
+    return variant.table_front_x_m <= xy[0] <= variant.table_front_x_m + depth and abs(xy[1]) <= width / 2
+
+
+def _attach_robot(spec, mesh_reduction: float) -> None:
+    import mujoco
+
+    try:
+        robot = mujoco.MjSpec.from_string(mujoco_urdf_text(mesh_reduction=mesh_reduction))
+    except Exception as e:  # mujoco raises ValueError on parse errors
+        raise SimulationError(f"MuJoCo could not load the iCub URDF: {e}") from e
+    frame = spec.worldbody.add_frame()
+    spec.attach(robot, prefix=ROBOT_PREFIX, frame=frame)
+    root = spec.body(ROBOT_PREFIX + "root_link")
+    if root is None:
+        raise SimulationError("the attached robot has no root_link body; the URDF changed?")
+    root.mocap = True
+    grey = [0.82, 0.82, 0.84, 1]
+    for g in spec.geoms:
+        if g.name.startswith(ROBOT_PREFIX) or _belongs_to_robot(g):
+            g.contype, g.conaffinity = _ROBOT_CONTYPE, _ROBOT_CONAFFINITY
+            g.rgba = grey
+    for b in spec.bodies:
+        if b.name.startswith(ROBOT_PREFIX):
+            b.gravcomp = 1.0  # gravity compensation of every robot body (the real iCub's low-level control)
+    # the head camera, in the head frame (x = robot left, y = up, z = forward); a MuJoCo camera looks along its
+    # -z with y up, so camera x = -head x, camera y = head y, camera z = -head z, then tilted down
+    head = spec.body(ROBOT_PREFIX + "head")
+    a = HEAD_CAMERA_TILT_RAD
+    R0 = np.array([[-1.0, 0, 0], [0, 1.0, 0], [0, 0, -1.0]])
+    Rx = np.array([[1, 0, 0], [0, np.cos(-a), -np.sin(-a)], [0, np.sin(-a), np.cos(-a)]])
+    head.add_camera(name=HEAD_CAMERA, pos=list(HEAD_CAMERA_POS_M), quat=list(_quat_from_matrix(R0 @ Rx)),
+                    fovy=HEAD_CAMERA_FOVY_DEG)  # fmt: skip
+    for name in JOINT_NAMES:
+        if spec.joint(ROBOT_PREFIX + name) is None:
+            raise SimulationError(f"joint {name!r} missing in the MuJoCo model")
+
+
+def _belongs_to_robot(geom) -> bool:
+    b = geom.parent
+    while b is not None and b.name not in ("world", ""):
+        if b.name.startswith(ROBOT_PREFIX):
+            return True
+        b = b.parent
+    return False
