@@ -13,6 +13,12 @@ order (a sample older than the last one processed is skipped here; it still goes
   dated at the first of those samples. ``end_speed_m_s < onset_speed_m_s`` gives hysteresis, and the minimum
   durations keep a brief pause (a grasp) or a noise spike from splitting or starting a motion.
 
+Defaults: an operator at rest has tremor and sensor noise; on the generated operator motions
+(:mod:`operator_station.inputs`) the windowed rest speed stays below 0.021 m/s with a 0.3 s window while the
+slowest motions peak above 0.12 m/s, and holds inside a task (grasping, waiting) last up to about 2 s: hence a
+0.3 s window, onset above 0.04 m/s, end below 0.03 m/s for 2 s. A stream must rest longer than
+``end_min_duration_s`` between two motions for them to be told apart.
+
 Pure: times are the commands' operator timestamps, nothing reads a clock.
 """
 
@@ -27,7 +33,7 @@ import numpy as np
 from shared.channels import CHANNEL_NAMES, LEFT_HAND, RIGHT_HAND
 from shared.errors import ConfigError
 
-__all__ = ["SegmentationConfig", "SegmentEvent", "MotionSegmenter"]
+__all__ = ["SegmentationConfig", "SegmentEvent", "MotionSegmenter", "find_motion"]
 
 
 @dataclass(frozen=True)
@@ -45,13 +51,13 @@ class SegmentationConfig:
         hands: the channel names of the hands, one (x, y, z) triple per hand.
     """
 
-    speed_window_s: float = 0.1
-    onset_speed_m_s: float = 0.05
+    speed_window_s: float = 0.3
+    onset_speed_m_s: float = 0.04
     onset_min_duration_s: float = 0.1
-    rest_speed_m_s: float = 0.01
+    rest_speed_m_s: float = 0.025
     max_backdate_s: float = 1.0
-    end_speed_m_s: float = 0.02
-    end_min_duration_s: float = 0.5
+    end_speed_m_s: float = 0.03
+    end_min_duration_s: float = 2.0
     hands: tuple[tuple[str, str, str], ...] = (LEFT_HAND, RIGHT_HAND)
 
     def __post_init__(self) -> None:
@@ -206,3 +212,42 @@ class MotionSegmenter:
     def reset(self) -> None:
         """Forget everything (a new session)."""
         self.__init__(self.config, self._channels)  # type: ignore[misc]
+
+
+def find_motion(
+    t_s: np.ndarray, values: np.ndarray, config: SegmentationConfig = SegmentationConfig(),
+    channels: Sequence[str] = CHANNEL_NAMES,
+) -> tuple[float, float] | None:
+    """Where the rule of this module puts the motion of a recorded trajectory: (onset, end) [s], with the end
+    at the last detected end; when the recording stops before an end is confirmed, at the first sample of the
+    final stretch below ``end_speed_m_s`` (the last sample if there is none); None without an onset.
+
+    Training demonstrations are cut with this, so the ProMPs' time origin is the same instant the robot
+    finds online on the received stream.
+
+    Args:
+        t_s: sample times, shape (n,) [s], increasing.
+        values: shape (n, C) in the order of ``channels``.
+    """
+    seg = MotionSegmenter(config, channels)
+    onset: float | None = None
+    end: float | None = None
+    t_below: float | None = None
+    for t, v in zip(np.asarray(t_s, dtype=np.float64), np.asarray(values, dtype=np.float64)):
+        for ev in seg.update(int(round(t * 1e9)), v):
+            if ev.kind == "onset" and onset is None:
+                onset = ev.t_event_ns * 1e-9
+            elif ev.kind == "end":
+                end = ev.t_event_ns * 1e-9
+        if seg.in_motion:
+            if seg.last_speed_m_s < config.end_speed_m_s:
+                t_below = float(t) if t_below is None else t_below
+            else:
+                t_below = None
+    if onset is None:
+        return None
+    if seg.in_motion:
+        end = t_below if t_below is not None else float(t_s[-1])
+    if end is None or end <= onset:
+        end = float(t_s[-1])
+    return onset, end

@@ -43,10 +43,10 @@ def test_two_motions_with_rest_give_two_onsets_and_two_ends() -> None:
     assert kinds == ["onset", "end", "onset", "end"]
     onsets = [e.t_event_ns * 1e-9 for e in events if e.kind == "onset"]
     ends = [e.t_event_ns * 1e-9 for e in events if e.kind == "end"]
-    # back-dated: within 0.15 s of where the reach really starts (the hand moves less than 3 mm by then),
+    # back-dated: within 0.25 s of where the reach really starts, where the hand has moved less than 3 mm,
     # although detected later
     for (t0, d, dist), on, ev in zip(moves, onsets, [e for e in events if e.kind == "onset"]):
-        assert t0 - 0.02 <= on <= t0 + 0.15
+        assert t0 - 0.02 <= on <= t0 + 0.25
         tau = (on - t0) / d
         assert abs(dist) * max(tau, 0) ** 3 * 10 < 3e-3
         assert ev.t_detected_ns * 1e-9 > on
@@ -81,3 +81,14 @@ def test_config_is_validated() -> None:
         SegmentationConfig(onset_speed_m_s=0.02, end_speed_m_s=0.05)
     with pytest.raises(ConfigError, match="valid channels"):
         SegmentationConfig(hands=(("r_hand_x", "r_hand_y", "nope"),))
+
+
+def test_find_motion_on_a_recording_that_stops_before_the_end_is_confirmed() -> None:
+    from robot_station.motion_segmentation import find_motion
+
+    t = np.arange(0, 4.0, 0.01)
+    v = _stream(t, [(1.0, 1.5, 0.3)])
+    onset, end = find_motion(t, v)
+    assert 0.98 <= onset <= 1.25
+    assert 2.1 <= end <= 2.7  # the min-jerk reach ends at 2.5 s; the recording 1.5 s later
+    assert find_motion(t, np.tile(v[0], (t.shape[0], 1))) is None
