@@ -16,7 +16,8 @@ What the buffer does (GStreamer rtpjitterbuffer in "synced" mode / WebRTC video,
 * reorder: frames leave in sequence order whatever order they arrived in;
 * ``duplicates``: a sequence number already received is dropped;
 * ``late_dropped``: a frame arriving after its playout time, or older than the last frame shown, is dropped
-  (late frames are never shown);
+  (late frames are never shown); before L is known there is no playout time, and a frame older than the last
+  one shown is counted apart (``unscheduled_dropped``);
 * ``lost``: a sequence number skipped over when a later frame was shown and never received since;
 * freeze: when a frame is missing at its expected playout time, the last frame stays on screen: the buffer
   emits a ``freeze`` display event (the repeated frame) at each missing frame's expected playout time,
@@ -146,11 +147,12 @@ class StreamStats:
         lost: sequence numbers skipped over and never received.
         duplicates: frames whose sequence number had already been received.
         overflow_dropped: frames evicted because the buffer was full.
+        unscheduled_dropped: frames dropped before L was known because a newer frame had been shown.
         freezes: freeze episodes (a frame missing at its playout time).
         freeze_events: repeated-frame display events.
         total_freeze_ms, longest_freeze_ms: time the screen stayed frozen, in total and the longest episode,
             until the next frame was scheduled [ms] (an ongoing freeze counts up to ``now_ns`` of the query).
-        late_drop_rate: late_dropped / distinct frames received.
+        late_drop_rate: late_dropped / distinct frames received with a playout time (once L was known).
         display_error_ms: handed-to-viewer time - scheduled playout time, over display events [ms].
         glass_to_glass_ms: handed-to-viewer time - capture time (operator clock), new frames only [ms].
         arrival_margin_ms: scheduled playout - arrival, queued frames [ms] (slack the buffer had).
@@ -166,6 +168,7 @@ class StreamStats:
     lost: int
     duplicates: int
     overflow_dropped: int
+    unscheduled_dropped: int
     freezes: int
     freeze_events: int
     total_freeze_ms: float
@@ -190,6 +193,7 @@ class JitterBufferStats:
     lost: int
     duplicates: int
     overflow_dropped: int
+    unscheduled_dropped: int
     freezes: int
     freeze_events: int
     longest_freeze_ms: float
@@ -270,6 +274,8 @@ class _Stream:
     late_dropped: int = 0
     duplicates: int = 0
     overflow_dropped: int = 0
+    unscheduled_dropped: int = 0
+    scheduled_received: int = 0
     freezes: int = 0
     freeze_events: int = 0
     total_freeze_ns: int = 0
@@ -405,6 +411,12 @@ class JitterBuffer:
         s.max_seen_seq = max(s.max_seen_seq, seq)
         latency = s.latency_for(seq)
         due = now_ns if latency is None else frame.t_capture_ns + frame.theta_ns + latency
+        if latency is not None:
+            s.scheduled_received += 1
+        if latency is None and s.last is not None and seq <= s.last.seq:
+            s.unscheduled_dropped += 1
+            s.skipped.discard(seq)
+            return PushOutcome.LATE
         if (s.last is not None and seq <= s.last.seq) or now_ns > due:
             s.late_dropped += 1
             s.skipped.discard(seq)  # it did arrive: late, not lost
@@ -506,7 +518,6 @@ class JitterBuffer:
         if s.freeze_start_ns is not None and now_ns is not None and now_ns > s.freeze_start_ns:
             longest = max(longest, now_ns - s.freeze_start_ns)
             total += now_ns - s.freeze_start_ns
-        distinct = s.received - s.duplicates
         lat = s.eff_latency[-1]
         return StreamStats(
             camera=camera,
@@ -516,11 +527,12 @@ class JitterBuffer:
             lost=len(s.skipped),
             duplicates=s.duplicates,
             overflow_dropped=s.overflow_dropped,
+            unscheduled_dropped=s.unscheduled_dropped,
             freezes=s.freezes,
             freeze_events=s.freeze_events,
             total_freeze_ms=total / _MS,
             longest_freeze_ms=longest / _MS,
-            late_drop_rate=s.late_dropped / distinct if distinct else 0.0,
+            late_drop_rate=s.late_dropped / s.scheduled_received if s.scheduled_received else 0.0,
             display_error_ms=Percentiles.of(s.display_error_ms),
             glass_to_glass_ms=Percentiles.of(s.glass_to_glass_ms),
             arrival_margin_ms=Percentiles.of(s.arrival_margin_ms),
@@ -535,8 +547,8 @@ class JitterBuffer:
         received = sum(x.received for x in streams)
         duplicates = sum(x.duplicates for x in streams)
         late = sum(x.late_dropped for x in streams)
-        distinct = received - duplicates
         all_s = self._streams.values()
+        scheduled = sum(x.scheduled_received for x in all_s)
         return JitterBufferStats(
             streams=streams,
             received=received,
@@ -545,10 +557,11 @@ class JitterBuffer:
             lost=sum(x.lost for x in streams),
             duplicates=duplicates,
             overflow_dropped=sum(x.overflow_dropped for x in streams),
+            unscheduled_dropped=sum(x.unscheduled_dropped for x in streams),
             freezes=sum(x.freezes for x in streams),
             freeze_events=sum(x.freeze_events for x in streams),
             longest_freeze_ms=max(x.longest_freeze_ms for x in streams),
-            late_drop_rate=late / distinct if distinct else 0.0,
+            late_drop_rate=late / scheduled if scheduled else 0.0,
             display_error_ms=Percentiles.of(v for s in all_s for v in s.display_error_ms),
             glass_to_glass_ms=Percentiles.of(v for s in all_s for v in s.glass_to_glass_ms),
             occupancy_max=int(max((max(s.occupancy, default=0) for s in all_s), default=0)),

@@ -118,7 +118,8 @@ def test_duplicates_dropped_and_size_bounded(order, dup_idx, max_frames):
     s = buf.stats()
     assert s.duplicates == len(dup_idx)
     assert s.received == len(arrivals)
-    assert s.received == s.shown + s.late_dropped + s.duplicates + s.overflow_dropped + buf.occupancy("head")
+    assert s.received == (s.shown + s.late_dropped + s.duplicates + s.overflow_dropped + s.unscheduled_dropped
+                          + buf.occupancy("head"))
     if max_frames >= 30:
         assert shown == list(range(30)) and s.overflow_dropped == 0
 
@@ -183,6 +184,8 @@ def test_pass_through_before_latency_is_known_then_scheduled():
     arrivals = [(f.t_capture_operator_ns + 30 * MS, f) for f in frames]
     ev1 = _simulate(buf, arrivals[:10], t_end_ns=arrivals[9][0])
     assert [e.frame.seq for e in ev1] == list(range(10))
+    # out of order before L is known: shown on arrival, an older one behind it is dropped apart from "late"
+    assert buf.push(FrameMeta("head", 3, frames[3].t_capture_ns, 0), arrivals[9][0]) == PushOutcome.DUPLICATE
     assert all(e.latency_ns is None and e.scheduled_ns == arrivals[e.frame.seq][0] for e in ev1)
     eff = buf.set_latency(80 * MS)
     assert eff == {"head": 10}
@@ -233,3 +236,14 @@ def test_config_is_validated():
         JitterBufferConfig(max_frames=0)
     with pytest.raises(ValidationError):
         JitterBuffer(latency_ns=-1)
+
+
+def test_out_of_order_before_latency_is_known_is_not_counted_late():
+    buf = JitterBuffer(JitterBufferConfig(cameras=("head",)))
+    f = _frames(6, theta_ns=0)
+    t = f[5].t_capture_ns + 50 * MS
+    assert buf.push(f[5], t) == PushOutcome.QUEUED
+    assert [e.frame.seq for e in buf.pop_due(t)] == [5]
+    assert buf.push(f[4], t + 1) == PushOutcome.LATE
+    s = buf.stats()
+    assert (s.unscheduled_dropped, s.late_dropped, s.late_drop_rate) == (1, 0, 0.0)

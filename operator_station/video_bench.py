@@ -1,0 +1,396 @@
+"""Benchmark of the operator's video path in real time: a synthetic robot camera source across a jittery
+return path into :class:`~operator_station.video_pipeline.OperatorVideoPipeline`.
+
+What runs for real: JPEG frames drawn and encoded with OpenCV at the camera rate, msgpack VideoFrame messages
+(encoded and decoded), the pipeline's threads (jitter buffer, display loop waking at each playout time, view
+composition, MP4 recording, web page). What is synthetic: the images (a drawn scene with the two hands, not
+MuJoCo), the robot's motion and the network: each message is released by an in-process delay line after a
+delay drawn per message from Normal(delay_ms, jitter_ms) (independent draws, so jitter reorders frames), with
+optional loss and duplication. The two stations' clocks differ by an offset the robot "knows" up to a
+configurable error, as after clock synchronisation.
+
+The robot's hands: the operator moves both hands on circles; a *prescient* robot executes at capture what the
+operator will be doing when the frame is shown (capture + L ahead, eq. 4 with a perfect predictor) plus a
+tracking noise, so the sync error measures the bookkeeping (display-time error, freezes); with
+``--no-compensation`` it executes the command issued tau_f ago (the delayed robot), and the sync error grows
+with the round trip.
+
+Run: ``python3 -m operator_station.video_bench --duration-s 20 --delay-ms 750 --jitter-ms 30``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import json
+import math
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from operator_station.playout_latency import PlayoutLatencyConfig
+from operator_station.video_pipeline import OperatorVideoPipeline, VideoPipelineConfig, VideoPipelineStats
+from shared.channels import CHANNEL_INDEX, LEFT_HAND, N_CHANNELS, RIGHT_HAND
+from shared.clock import MonotonicClock
+from shared.errors import ConfigError
+from shared.messages import ClockState, RobotState, VideoFrame
+
+__all__ = ["VideoBenchConfig", "VideoBenchResult", "operator_hands", "render_scene", "run", "main"]
+
+_S = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class VideoBenchConfig:
+    """Settings of a bench run.
+
+    Attributes:
+        duration_s: capture duration [s].
+        fps: capture rate per camera [Hz].
+        cameras: camera names.
+        width_px, height_px: frame size [px].
+        jpeg_quality: 1..100.
+        delay_ms, jitter_ms: backward delay ~ Normal(delay_ms, jitter_ms), clipped at 0 [ms].
+        loss: probability that a frame is lost [-].
+        duplicate: probability that a frame is delivered twice (the copy with its own delay) [-].
+        theta_s: operator clock - robot clock [s].
+        theta_error_ms: error of the robot's offset estimate carried by the frames [ms].
+        theta_std_ms: the uncertainty the frames announce [ms].
+        converge_after_s: frames captured before this are marked "not converged" [s].
+        compensation: prescient robot (True) or delayed robot (False).
+        tau_f_ms: forward delay the delayed robot lags by [ms].
+        tracking_mm: one-sigma tracking noise of the achieved hands [mm].
+        latency: choice of L.
+        record_path: MP4 of the view (None: none).
+        web_port: live page port (None: none; 0: any).
+        compose: run the view thread (decode, compose, record, web).
+        seed: random seed.
+    """
+
+    duration_s: float = 20.0
+    fps: float = 30.0
+    cameras: tuple[str, ...] = ("head", "external")
+    width_px: int = 320
+    height_px: int = 240
+    jpeg_quality: int = 80
+    delay_ms: float = 750.0
+    jitter_ms: float = 30.0
+    loss: float = 0.0
+    duplicate: float = 0.0
+    theta_s: float = 3.2
+    theta_error_ms: float = 0.5
+    theta_std_ms: float = 1.0
+    converge_after_s: float = 1.0
+    compensation: bool = True
+    tau_f_ms: float = 750.0
+    tracking_mm: float = 2.0
+    latency: PlayoutLatencyConfig = field(default_factory=PlayoutLatencyConfig)
+    record_path: str | None = None
+    web_port: int | None = None
+    compose: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.1 <= self.duration_s <= 3600:
+            raise ConfigError(f"duration_s={self.duration_s!r} must be in [0.1, 3600] s")
+        if not 1 <= self.fps <= 120:
+            raise ConfigError(f"fps={self.fps!r} must be in [1, 120] Hz")
+        if self.delay_ms < 0 or self.jitter_ms < 0 or self.tau_f_ms < 0 or self.tracking_mm < 0:
+            raise ConfigError("delay_ms, jitter_ms, tau_f_ms and tracking_mm must be >= 0")
+        if not (0 <= self.loss < 1 and 0 <= self.duplicate < 1):
+            raise ConfigError(f"loss={self.loss!r} and duplicate={self.duplicate!r} must be in [0, 1)")
+
+
+@dataclass(frozen=True)
+class VideoBenchResult:
+    """A run's outcome: the pipeline's statistics plus what the source and the delay line did.
+
+    Attributes:
+        stats: the pipeline's final statistics.
+        frames_sent: frames captured and submitted, per camera total.
+        frames_lost_by_link: dropped by the emulated link.
+        frames_duplicated_by_link: delivered twice by the link.
+        release_error_ms: delay line release time - intended release [ms] (p50, p99, max).
+        capture_overrun: capture ticks that started more than one period late.
+    """
+
+    stats: VideoPipelineStats
+    frames_sent: int
+    frames_lost_by_link: int
+    frames_duplicated_by_link: int
+    release_error_ms: tuple[float, float, float]
+    capture_overrun: int
+
+
+def operator_hands(t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The operator's hand positions at operator time ``t_s`` [s]: circles of 10 cm radius in the frontal
+    plane, period 4 s (peak speed about 16 cm/s), robot frame [m], shapes (3,), (3,)."""
+    w = 2 * math.pi / 4.0
+    left = np.array([0.25, 0.18 + 0.10 * math.cos(w * t_s), 0.75 + 0.10 * math.sin(w * t_s)])
+    right = np.array([0.25, -0.18 - 0.10 * math.cos(w * t_s), 0.75 + 0.10 * math.sin(w * t_s)])
+    return left, right
+
+
+def _background(width: int, height: int, camera: str) -> np.ndarray:
+    img = np.zeros((height, width, 3), np.uint8)
+    horizon = int(height * 0.55)
+    for v in range(horizon):  # sky-like gradient
+        img[v, :] = (200 - v * 60 // horizon, 170 - v * 40 // horizon, 120)
+    tile = max(8, width // 16)
+    for v in range(horizon, height):  # checkered floor
+        for u0 in range(0, width, tile):
+            shade = 90 if ((u0 // tile) + (v // tile)) % 2 else 130
+            img[v, u0 : u0 + tile] = (shade, shade, shade)
+    if camera == "head":
+        cv2.rectangle(img, (width // 4, int(height * 0.6)), (3 * width // 4, int(height * 0.75)), (40, 80, 140), -1)
+    else:
+        cv2.rectangle(img, (width // 2, int(height * 0.6)), (width - 10, int(height * 0.72)), (40, 80, 140), -1)
+    return img
+
+
+def render_scene(background: np.ndarray, camera: str, l_hand: np.ndarray, r_hand: np.ndarray, seq: int) -> np.ndarray:
+    """A rendered-like camera image: the background with both hands drawn where they are (BGR uint8)."""
+    img = background.copy()
+    h, w = img.shape[:2]
+    scale = 0.8 * w
+    for p, color in ((l_hand, (60, 200, 60)), (r_hand, (60, 60, 220))):
+        if camera == "head":  # looking forward: image u from -y, v from -z
+            u, v = w / 2 - p[1] * scale, h * 0.9 - (p[2] - 0.4) * scale
+        else:  # side view: u from x, v from -z
+            u, v = w * 0.3 + p[0] * scale + 0.2 * p[1] * scale, h * 0.9 - (p[2] - 0.4) * scale
+        cv2.circle(img, (int(u), int(v)), max(4, w // 32), color, -1, cv2.LINE_AA)
+    cv2.putText(img, f"{camera} #{seq}", (6, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+    return img
+
+
+def _command(t_op_s: float) -> np.ndarray:
+    v = np.zeros(N_CHANNELS)
+    left, right = operator_hands(t_op_s)
+    for names, p in ((LEFT_HAND, left), (RIGHT_HAND, right)):
+        for n, x in zip(names, p):
+            v[CHANNEL_INDEX[n]] = x
+    return v
+
+
+def run(cfg: VideoBenchConfig, *, progress: bool = False) -> VideoBenchResult:
+    """Run the source, the delay line and the pipeline for ``cfg.duration_s`` in real time."""
+    rng = np.random.default_rng(cfg.seed)
+    theta_ns = int(round(cfg.theta_s * _S))
+    op_clock = MonotonicClock(offset_ns=theta_ns)
+    robot_clock = MonotonicClock(offset_ns=0)
+    theta_est_ns = theta_ns + int(round(rng.normal(0.0, 1.0) * cfg.theta_error_ms * 1e6))
+    pipeline = OperatorVideoPipeline(
+        op_clock,
+        VideoPipelineConfig(
+            cameras=cfg.cameras, reference_camera=cfg.cameras[0], latency=cfg.latency, compose=cfg.compose,
+            record_path=cfg.record_path, web_port=cfg.web_port, record_fps=cfg.fps,
+        ),
+    )
+    backgrounds = {c: _background(cfg.width_px, cfg.height_px, c) for c in cfg.cameras}
+    heap: list[tuple[int, int, bytes]] = []
+    cond = threading.Condition()
+    done = threading.Event()
+    release_err: list[float] = []
+    counters = {"sent": 0, "lost": 0, "dup": 0, "overrun": 0}
+
+    def deliver() -> None:
+        while True:
+            with cond:
+                while True:
+                    if done.is_set() and not heap:
+                        return
+                    now = time.monotonic_ns()
+                    if heap and heap[0][0] <= now:
+                        t_rel, _, payload = heapq.heappop(heap)
+                        break
+                    timeout = 0.2 if not heap else (heap[0][0] - now) / 1e9
+                    cond.wait(timeout)
+            release_err.append((time.monotonic_ns() - t_rel) / 1e6)
+            pipeline.on_payload(payload)
+
+    def commands(stop: threading.Event) -> None:
+        period = 0.01
+        nxt = time.monotonic()
+        while not stop.is_set():
+            t_op = op_clock.now_ns()
+            pipeline.record_command(t_op, _command(t_op / _S))
+            nxt += period
+            time.sleep(max(0.0, nxt - time.monotonic()))
+
+    stop_cmd = threading.Event()
+    cmd_thread = threading.Thread(target=commands, args=(stop_cmd,), name="bench-commands", daemon=True)
+    net_thread = threading.Thread(target=deliver, name="bench-delay-line", daemon=True)
+    pipeline.start()
+    cmd_thread.start()
+    net_thread.start()
+    seq = 0
+    t_last_capture = robot_clock.now_ns()
+    t_start = time.monotonic()
+    n_ticks = int(round(cfg.duration_s * cfg.fps))
+    try:
+        for k in tqdm(range(n_ticks), desc="video bench", unit="frame", disable=not progress):
+            t_tick = t_start + k / cfg.fps
+            lag = t_tick - time.monotonic()
+            if lag > 0:
+                time.sleep(lag)
+            elif -lag > 1.0 / cfg.fps:
+                counters["overrun"] += 1
+            converged = (time.monotonic() - t_start) >= cfg.converge_after_s
+            L = pipeline.playout_latency_ns()
+            for cam in cfg.cameras:
+                t_cap = robot_clock.now_ns()
+                t_op_at_capture_s = (t_cap + theta_ns) / _S
+                if cfg.compensation:
+                    t_ref_s = t_op_at_capture_s + (0 if L is None else L / _S)
+                else:
+                    t_ref_s = t_op_at_capture_s - cfg.tau_f_ms / 1e3
+                l_ref, r_ref = operator_hands(t_ref_s)
+                noise = rng.normal(0.0, cfg.tracking_mm / 1e3, size=(2, 3))
+                l_ach, r_ach = l_ref + noise[0], r_ref + noise[1]
+                img = render_scene(backgrounds[cam], cam, l_ach, r_ach, seq)
+                ok, jpeg = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality])
+                assert ok
+                msg = VideoFrame(
+                    seq=seq, camera=cam, t_capture_ns=t_cap, width=cfg.width_px, height=cfg.height_px,
+                    jpeg=jpeg.tobytes(),
+                    state=RobotState(t_robot_ns=t_cap, l_hand=l_ach, r_hand=r_ach, com=np.array([0.0, 0.0, 0.53]),
+                                     l_hand_ref=l_ref, r_hand_ref=r_ref, reference_seq=seq,
+                                     mode="compensated" if cfg.compensation else "delayed"),
+                    clock=ClockState(theta_ns=theta_est_ns, theta_std_ns=int(cfg.theta_std_ms * 1e6),
+                                     converged=converged, t_robot_ns=t_cap),
+                )
+                payload = msg.encode()
+                counters["sent"] += 1
+                if rng.random() < cfg.loss:
+                    counters["lost"] += 1
+                    continue
+                copies = 2 if rng.random() < cfg.duplicate else 1
+                counters["dup"] += copies - 1
+                now = time.monotonic_ns()
+                with cond:
+                    for i in range(copies):
+                        d_ms = max(0.0, rng.normal(cfg.delay_ms, cfg.jitter_ms))
+                        heapq.heappush(heap, (now + int(d_ms * 1e6), counters["sent"] * 2 + i, payload))
+                    cond.notify_all()
+            seq += 1
+            t_last_capture = t_cap
+        with cond:
+            done.set()
+            cond.notify_all()
+        net_thread.join(timeout=cfg.delay_ms / 1e3 + 10 * cfg.jitter_ms / 1e3 + 5)
+        # let the last frames play out (L after their capture), and stop before the end of the stream would be
+        # taken for a freeze (less than one period after the last playout)
+        L = pipeline.playout_latency_ns() or 0
+        t_end_op = t_last_capture + theta_est_ns + L + int(0.3 * _S / cfg.fps)
+        time.sleep(min(max(0.0, (t_end_op - op_clock.now_ns()) / _S), 10.0))
+    finally:
+        done.set()
+        with cond:
+            cond.notify_all()
+        stop_cmd.set()
+        cmd_thread.join(timeout=2)
+        stats = pipeline.stop()
+    e = np.asarray(release_err) if release_err else np.zeros(1)
+    return VideoBenchResult(
+        stats=stats,
+        frames_sent=counters["sent"],
+        frames_lost_by_link=counters["lost"],
+        frames_duplicated_by_link=counters["dup"],
+        release_error_ms=(float(np.median(e)), float(np.percentile(e, 99)), float(e.max())),
+        capture_overrun=counters["overrun"],
+    )
+
+
+def summary(result: VideoBenchResult) -> dict[str, Any]:
+    """The figures of a run as a flat dict (ms, cm, counts)."""
+    s = result.stats
+    b = s.buffer
+    distinct = b.received - b.duplicates
+    return {
+        "frames_sent": result.frames_sent,
+        "link_lost": result.frames_lost_by_link,
+        "link_duplicated": result.frames_duplicated_by_link,
+        "received": b.received,
+        "shown": b.shown,
+        "late_dropped": b.late_dropped,
+        "late_drop_pct": 100.0 * b.late_drop_rate,
+        "lost": b.lost,
+        "duplicates": b.duplicates,
+        "overflow_dropped": b.overflow_dropped,
+        "freezes": b.freezes,
+        "freeze_events": b.freeze_events,
+        "longest_freeze_ms": b.longest_freeze_ms,
+        "playout_latency_ms": s.playout_latency_ms,
+        "latency_choice": None if s.latency_choice is None else asdict(s.latency_choice),
+        "capture_to_arrival_ms_p50": s.capture_to_arrival_ms.p50,
+        "capture_to_arrival_ms_p99": s.capture_to_arrival_ms.p99,
+        "display_error_ms_p50": b.display_error_ms.p50,
+        "display_error_ms_p99": b.display_error_ms.p99,
+        "display_error_ms_max": b.display_error_ms.max,
+        "display_events": b.display_error_ms.n,
+        "glass_to_glass_ms_p50": b.glass_to_glass_ms.p50,
+        "glass_to_glass_ms_p99": b.glass_to_glass_ms.p99,
+        "occupancy_max": b.occupancy_max,
+        "sync_error_cm_p50": s.sync_error_cm.p50,
+        "sync_error_cm_p95": s.sync_error_cm.p95,
+        "sync_error_freeze_cm_p50": s.sync_error_freeze_cm.p50,
+        "tracking_cm_p50": s.tracking_cm.p50,
+        "views_composed": s.views_composed,
+        "view_lag_ms_p50": s.view_lag_ms.p50,
+        "view_lag_ms_p99": s.view_lag_ms.p99,
+        "recorded_frames": None if s.recording is None else s.recording.frames_written,
+        "delay_line_release_error_ms_p50_p99_max": list(result.release_error_ms),
+        "capture_overrun": result.capture_overrun,
+        "distinct_received": distinct,
+    }
+
+
+def _finite(x: Any) -> Any:
+    """NaN/inf -> None, recursively (JSON has no NaN)."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    return x
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python3 -m operator_station.video_bench",
+        description="Real-time benchmark of the operator's video path (jitter buffer, display loop, view) over a "
+        "synthetic camera source and an in-process jittery return path. Prints the figures as JSON.",
+    )
+    p.add_argument("--duration-s", type=float, default=20.0, help="capture duration [s] (default 20)")
+    p.add_argument("--fps", type=float, default=30.0, help="capture rate per camera [Hz] (default 30)")
+    p.add_argument("--delay-ms", type=float, default=750.0, help="mean backward delay [ms] (default 750)")
+    p.add_argument("--jitter-ms", type=float, default=30.0, help="std of the backward delay [ms] (default 30)")
+    p.add_argument("--loss", type=float, default=0.0, help="frame loss probability [0-1] (default 0)")
+    p.add_argument("--duplicate", type=float, default=0.0, help="frame duplication probability [0-1] (default 0)")
+    p.add_argument("--latency-ms", type=float, default=None,
+                   help="impose the playout latency L [ms] instead of choosing it from measured delays")
+    p.add_argument("--no-compensation", action="store_true", help="the robot lags by tau_f instead of predicting")
+    p.add_argument("--record", default=None, help="write the operator's view to this MP4 file")
+    p.add_argument("--web-port", type=int, default=None, help="serve the live view on 127.0.0.1:PORT (0: any)")
+    p.add_argument("--no-view", action="store_true", help="run only the jitter buffer and display loop")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    a = p.parse_args(argv)
+    lat = PlayoutLatencyConfig() if a.latency_ms is None else PlayoutLatencyConfig(fixed_latency_ns=int(a.latency_ms * 1e6))
+    cfg = VideoBenchConfig(
+        duration_s=a.duration_s, fps=a.fps, delay_ms=a.delay_ms, jitter_ms=a.jitter_ms, loss=a.loss,
+        duplicate=a.duplicate, latency=lat, compensation=not a.no_compensation, record_path=a.record,
+        web_port=a.web_port, compose=not a.no_view, seed=a.seed, tau_f_ms=a.delay_ms,
+    )
+    result = run(cfg, progress=True)
+    print(json.dumps(_finite(summary(result)), indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
