@@ -80,8 +80,8 @@ class OperatorConfig:
     sensor_drift_m: float = 0.0020
     joint_noise_rad: float = 0.005
     sway_m: float = 0.003
-    rest_start_s: tuple[float, float] = (0.5, 1.0)
-    rest_end_s: tuple[float, float] = (0.8, 1.4)
+    rest_start_s: tuple[float, float] = (0.6, 1.2)
+    rest_end_s: tuple[float, float] = (1.0, 1.8)
     comfortable_reach_m: float = 0.26
     body: HumanBody = field(default_factory=HumanBody)
 

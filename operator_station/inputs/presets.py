@@ -69,10 +69,10 @@ PRESETS: tuple[str, ...] = tuple(TABLE_I)
 _PRESET_ID = {p: i for i, p in enumerate(PRESETS)}
 
 #: region of training bottle positions (Goals): a small cluster around the usual place [m]
-_GOAL_TRAIN_CENTRE_M = (0.23, -0.11)
+_GOAL_TRAIN_CENTRE_M = (0.27, -0.11)
 _GOAL_TRAIN_RADIUS_M = 0.03
 #: region of test bottle positions (Goals), robot frame x and y ranges [m]
-_GOAL_TEST_X_M = (0.18, 0.29)
+_GOAL_TEST_X_M = (0.22, 0.31)
 _GOAL_TEST_Y_M = (-0.30, 0.04)
 
 

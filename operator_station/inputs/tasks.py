@@ -39,23 +39,29 @@ __all__ = [
 ]
 
 #: height of the table top in the robot scene [m]
-TABLE_TOP_Z_M = 0.47
+TABLE_TOP_Z_M = 0.50
 #: distance of the table's front edge in front of the robot [m]
-TABLE_FRONT_X_M = 0.18
-#: half the width of the box, i.e. the lateral distance of each hand from the box centre [m]
-BOX_HALF_WIDTH_M = 0.11
-#: grasp point of the bottle standing on the table (robot frame) [m]
-BOTTLE_TABLE_M = (0.24, -0.10, 0.55)
-#: grasp point of the bottle standing on a box on the table [m]
-BOTTLE_BOX_M = (0.21, -0.07, 0.69)
-#: box centre positions for picking / placing [m]
-BOX_LOW_M = (0.22, 0.0, 0.40)
-BOX_MID_M = (0.22, -0.06, 0.49)
-BOX_TABLE_M = (0.26, 0.0, 0.57)
-BOX_SIDE_M = (0.17, 0.16, 0.57)
-BOX_HIGH_M = (0.19, 0.0, 0.79)
+TABLE_FRONT_X_M = 0.20
+#: half the width of the box (0.20 m wide) plus the hand's half thickness: each hand's lateral distance from
+#: the box centre [m]
+BOX_HALF_WIDTH_M = 0.115
+#: hand grasp point at the bottle standing on the table (robot frame): the bottle (0.20 m tall, 0.03 m radius)
+#: stands at (0.30, -0.10) as in the robot station's scene; the hand closes on its near side at mid-height [m]
+BOTTLE_TABLE_M = (0.27, -0.11, 0.60)
+#: hand grasp point at the bottle standing on the box (0.12 m high) on the table [m]
+BOTTLE_BOX_M = (0.27, -0.11, 0.72)
+#: box centre positions (box 0.12 m high) for picking / placing [m]: on a low stand (top 0.36 m), on a mid
+#: stand (top 0.43 m), on the table, put down on a low stand in front, further on the table, on the table to
+#: the right, on a shelf (top 0.64 m)
+BOX_LOW_M = (0.27, 0.0, 0.42)
+BOX_MID_M = (0.27, 0.0, 0.49)
+BOX_TABLE_M = (0.27, 0.0, 0.56)
+BOX_DOWN_M = (0.24, 0.0, 0.42)
+BOX_FAR_TABLE_M = (0.34, 0.0, 0.56)
+BOX_SIDE_M = (0.22, -0.20, 0.56)
+BOX_HIGH_M = (0.32, 0.0, 0.70)
 #: where a held box is carried, in front of the chest [m]
-BOX_CARRY_M = (0.16, 0.0, 0.62)
+BOX_CARRY_M = (0.17, 0.0, 0.64)
 
 #: trial-to-trial scatter of where an object stands and where it is grasped, per axis (1 sd) [m]
 OBJECT_SCATTER_M = 0.010
@@ -232,12 +238,13 @@ def _low_strategy(rng: np.random.Generator) -> tuple[str, Posture]:
 def _posture_for(c: Sequence[float], rng: np.random.Generator) -> tuple[str, Posture]:
     if c[2] < 0.45:
         return _low_strategy(rng)
-    if c[2] < 0.53:
+    if c[2] < 0.52:
         return "default", Posture(torso_pitch=0.55, drop_m=0.04)
-    if c[2] > 0.75:
-        return "default", Posture(torso_pitch=-0.05)
-    yaw = -0.35 if c[1] > 0.1 else 0.0
-    return "default", Posture(torso_pitch=0.35, torso_yaw=yaw)
+    if c[2] > 0.65:
+        return "default", Posture(torso_pitch=0.35)
+    if c[1] < -0.1:  # to the right: lean right and turn a little toward it
+        return "default", Posture(torso_pitch=0.40, torso_yaw=0.2, torso_roll=-0.25)
+    return "default", Posture(torso_pitch=0.40)
 
 
 def _pick(task: str, base: Sequence[float], rng: np.random.Generator, opt: TaskOptions) -> TaskPlan:
@@ -291,8 +298,8 @@ TASKS: Mapping[str, Builder] = {
     "PickBoxLow": _bind(_pick, "PickBoxLow", BOX_LOW_M),
     "PickBoxMid": _bind(_pick, "PickBoxMid", BOX_MID_M),
     "PickBoxTable": _bind(_pick, "PickBoxTable", BOX_TABLE_M),
-    "PlaceBoxDown": _bind(_place, "PlaceBoxDown", BOX_LOW_M),
-    "PlaceBoxTable": _bind(_place, "PlaceBoxTable", BOX_TABLE_M),
+    "PlaceBoxDown": _bind(_place, "PlaceBoxDown", BOX_DOWN_M),
+    "PlaceBoxTable": _bind(_place, "PlaceBoxTable", BOX_FAR_TABLE_M),
     "PlaceBoxSide": _bind(_place, "PlaceBoxSide", BOX_SIDE_M),
     "PlaceBoxHigh": _bind(_place, "PlaceBoxHigh", BOX_HIGH_M),
 }
