@@ -96,6 +96,7 @@ class CaptureState:
         com: achieved centre of mass (3,) [m].
         l_hand_ref, r_hand_ref: hand references being executed (3,) each [m].
         reference_seq: sequence number of the command being executed (-1 when holding the initial posture).
+        mode: the station's mode at this state (``"idle"``, ``"running"``, ``"stopping"``, ...).
     """
 
     t_robot_ns: int
@@ -106,6 +107,7 @@ class CaptureState:
     l_hand_ref: np.ndarray
     r_hand_ref: np.ndarray
     reference_seq: int
+    mode: str = "running"
 
 
 @dataclass(frozen=True)

@@ -152,6 +152,7 @@ def _goal_variants() -> dict[str, SceneVariant]:
 SCENE_VARIANTS: Mapping[str, SceneVariant] = {
     v.name: v
     for v in (
+        SceneVariant("table_only", "the table alone: free reaching (benchmarks)"),
         SceneVariant("bottle_table", "BottleTable: reach the bottle standing on the table", bottle_xy_m=(0.30, -0.10)),
         SceneVariant(
             "bottle_box", "BottleBox: reach the bottle standing on a box on the table",
@@ -176,7 +177,7 @@ SCENE_VARIANTS: Mapping[str, SceneVariant] = {
                      box_xy_m=(0.27, 0.0), place_xy_m=(0.27, -0.26)),
         SceneVariant(
             "place_high", "PlaceBoxHigh: put the box on a shelf above the table",
-            box_xy_m=(0.27, 0.0), place_xy_m=(0.34, 0.0), place_height_m=0.64,
+            box_xy_m=(0.27, 0.0), place_xy_m=(0.43, 0.0), place_height_m=0.64,
         ),
         SceneVariant(
             "obstacles", "Obstacles: reach the bottle on the table around obstacles between the robot and it",
@@ -233,7 +234,7 @@ def _look_at(eye: Sequence[float], target: Sequence[float]) -> np.ndarray:
 #: head camera pose in the ``head`` frame (x = robot left, y = up, z = forward): eye height/forward offset [m]
 #: and downward tilt [rad] added to the neck's own pitch
 HEAD_CAMERA_POS_M = (0.0, 0.06, 0.07)
-HEAD_CAMERA_TILT_RAD = 0.35
+HEAD_CAMERA_TILT_RAD = 0.5
 HEAD_CAMERA_FOVY_DEG = 70.0
 
 
@@ -287,9 +288,11 @@ def build_scene_spec(variant: SceneVariant, *, mesh_reduction: float = 0.9, max_
                    (0.04, 0.04, h - 0.03), wood)  # fmt: skip
 
     def stand(name: str, xy, top_z: float):
-        if abs(top_z - h) < 1e-9 and _on_table(variant, xy):
+        """A support whose top is at top_z: on the table if it stands above the table, else on the floor."""
+        base = h if (_on_table(variant, xy) and top_z >= h) else 0.0
+        if top_z - base < 1e-6:
             return
-        static_box(name, (xy[0], xy[1], top_z / 2), (0.16, 0.26, top_z), [0.35, 0.4, 0.5, 1])
+        static_box(name, (xy[0], xy[1], (base + top_z) / 2), (0.16, 0.26, top_z - base), [0.35, 0.4, 0.5, 1])
 
     for i, o in enumerate(variant.obstacles):
         static_box(f"obstacle{i}", o.center, o.size, [0.8, 0.25, 0.2, 1])

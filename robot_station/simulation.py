@@ -152,6 +152,7 @@ class Simulation:
             "l": self._subtree_bodies(m.body(ROBOT_PREFIX + "l_wrist_1").id),
             "r": self._subtree_bodies(m.body(ROBOT_PREFIX + "r_wrist_1").id),
         }
+        self._robot_bodies = self._subtree_bodies(self.root_body)
         self._contact_ticks = 0
         self.grasped = False
         self.time_s = 0.0
@@ -262,6 +263,17 @@ class Simulation:
                 if other in self._hand_bodies[side]:
                     touch[side] = True
         return touch["l"], touch["r"]
+
+    def robot_object_contacts(self) -> int:
+        """Number of active contacts between a robot geom and a scene object (box, bottle)."""
+        m, d = self.model, self.data
+        n = 0
+        for i in range(d.ncon):
+            b1 = int(m.geom_bodyid[d.contact[i].geom1])
+            b2 = int(m.geom_bodyid[d.contact[i].geom2])
+            if (b1 in self._robot_bodies) != (b2 in self._robot_bodies):
+                n += 1
+        return n
 
     def _update_grasp(self) -> None:
         m, d = self.model, self.data

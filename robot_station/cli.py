@@ -1,0 +1,195 @@
+"""``teleop robot``: run the robot station on Zenoh, or write camera snapshots of the scene variants.
+
+The station receives commands on ``prescient/<robot_id>/teleop/command``, executes them at 100 Hz (delayed mode
+until the predictor exists), and publishes video (``.../video/head``, ``.../video/external``) and telemetry.
+:func:`run` is the plain function behind the command; the CLI only parses.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Sequence
+
+from robot_station.cameras import select_gl_backend
+
+__all__ = ["run", "write_snapshots", "main"]
+
+log = logging.getLogger("robot_station")
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must look like 320x240 (pixels), got {text!r}") from None
+    return w, h
+
+
+def write_snapshots(directory: str | Path, scenes: Sequence[str] | None = None,
+                    head_size: tuple[int, int] = (320, 240), external_size: tuple[int, int] = (320, 240)) -> list[Path]:  # fmt: skip
+    """Render both camera views of each scene variant (rest posture) to ``<dir>/<scene>_<camera>.png``.
+
+    Returns:
+        The written paths.
+    """
+    select_gl_backend()
+    import cv2
+    from tqdm import tqdm
+
+    from robot_station.cameras import CameraConfig, render_once
+    from robot_station.controller import WholeBodyController
+    from robot_station.scene import SCENE_VARIANTS, load_scene_variant
+    from robot_station.simulation import Simulation
+
+    out_dir = Path(directory)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    controller = WholeBodyController()
+    written = []
+    for name in tqdm(list(scenes or SCENE_VARIANTS), desc="snapshots", unit="scene"):
+        variant = load_scene_variant(name)
+        sim = Simulation(variant, q0=controller.joint_positions(), T_world_base0=controller.robot.get_T_world_fbase())
+        for cam, size in (("head", head_size), ("external", external_size)):
+            rgb = render_once(sim.model, sim.snapshot(), CameraConfig(cam, *size))
+            path = out_dir / f"{variant.name}_{cam}.png"
+            if not cv2.imwrite(str(path), rgb[:, :, ::-1]):
+                raise OSError(f"could not write {path}")
+            written.append(path)
+    return written
+
+
+def run(station_config, transport, *, robot_id: str = "icub", duration_s: float | None = None,
+        clock_offset_ns: int = 0, clock_drift_ppm: float = 0.0, stats_json: str | None = None,
+        stop_event: threading.Event | None = None) -> dict:  # fmt: skip
+    """Run the robot station on Zenoh until ``duration_s`` passes, ``stop_event`` is set, or Ctrl-C/SIGTERM.
+
+    Args:
+        station_config: :class:`robot_station.station.StationConfig`.
+        transport: :class:`shared.transport.TransportConfig`.
+        robot_id: namespace of the keys.
+        duration_s: run time [s] (None: until stopped).
+        clock_offset_ns, clock_drift_ppm: artificial robot clock offset [ns] and drift [ppm] (tests of clock sync).
+        stats_json: write the loop report here at the end.
+
+    Returns:
+        The loop report (:meth:`robot_station.station.LoopReport.as_dict`) with the link's statistics.
+    """
+    select_gl_backend()
+    from robot_station.command_link import RobotLink
+    from robot_station.station import RobotStation, run_station, telemetry_message, video_message
+    from shared.clock import MonotonicClock
+    from shared.keys import Keys
+    from shared.transport import open_session
+
+    station = RobotStation(station_config)
+    clock = MonotonicClock(offset_ns=clock_offset_ns, drift_ppm=clock_drift_ppm)
+    keys = Keys(robot_id)
+    stop_event = stop_event or threading.Event()
+    with open_session(transport) as session, RobotLink(session, keys, clock) as link:
+
+        def context(now_ns: int) -> dict:
+            c = link.clock_estimate()
+            return {"theta_ns": c.theta_ns, "theta_converged": c.converged, "playout_latency_ns": link.playout_latency_ns()}
+
+        def publish_telemetry(res, k: int) -> None:
+            if station_config.telemetry:
+                link.publish_telemetry(telemetry_message(res, k))
+
+        def publish_frame(frame) -> None:
+            link.publish_frame(video_message(frame))
+
+        link.publish_announcement(status="running", info={"scene": station.variant.name, "policy": station_config.policy})
+        log.info("robot station %r running: scene %s, %d cameras", robot_id, station.variant.name, len(station_config.cameras))
+        report = run_station(station, duration_s=duration_s, source=link, clock=clock.now_ns,
+                             publish_telemetry=publish_telemetry,
+                             publish_frame=publish_frame if station_config.cameras else None,
+                             context=context, stop_event=stop_event)  # fmt: skip
+        link.publish_announcement(status="stopped")
+        out = report.as_dict()
+        out["link"] = link.stats()
+    if stats_json:
+        Path(stats_json).write_text(json.dumps(out, indent=2, default=str) + "\n")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    from shared.transport import add_transport_arguments, transport_from_args
+
+    p = argparse.ArgumentParser(
+        prog="teleop robot",
+        description="Run the simulated iCub robot station: receive commands over Zenoh (robot frame: x forward, "
+        "y left, z up, origin on the floor between the feet; metres and radians), execute them at 100 Hz with the "
+        "PlaCo whole-body controller and MuJoCo physics, publish 30 Hz JPEG video of the head and external cameras "
+        "and 100 Hz telemetry. With --snapshot, write PNG views of every scene variant instead and exit.",
+    )
+    p.add_argument("--robot-id", default="icub", help="robot id, the namespace of every Zenoh key (default icub)")
+    p.add_argument("--scene", default="bottle_table", help="scene variant name or JSON file (default bottle_table)")
+    p.add_argument("--duration-s", type=float, default=None, help="stop after this many seconds [s] (default: run until Ctrl-C)")
+    p.add_argument("--rate-hz", type=float, default=100.0, help="control rate [Hz] (default 100)")
+    p.add_argument("--watchdog-ms", type=float, default=200.0,
+                   help="controlled stop when the next command is this late beyond its expected arrival [ms] (default 200)")
+    p.add_argument("--resume-s", type=float, default=0.5, help="blend time back to live commands after a stop [s] (default 0.5)")
+    p.add_argument("--head-size", type=_size, default=(320, 240), help="head camera WxH [px], up to 640x480 (default 320x240)")
+    p.add_argument("--external-size", type=_size, default=(320, 240), help="external camera WxH [px] (default 320x240)")
+    p.add_argument("--fps", type=float, default=30.0, help="frame rate of each camera [Hz] (default 30)")
+    p.add_argument("--jpeg-quality", type=int, default=80, help="JPEG quality 1-100 (default 80)")
+    p.add_argument("--policy", default="delayed", choices=("delayed", "prescient"),
+                   help="reference policy: delayed = execute each command as it arrives (default); prescient = "
+                   "predict and run ahead by the round trip (needs --library)")
+    p.add_argument("--library", metavar="PATH", help="trained task library for --policy prescient (teleop train)")
+    p.add_argument("--no-cameras", action="store_true", help="do not render or publish video")
+    p.add_argument("--no-telemetry", action="store_true", help="do not publish telemetry")
+    p.add_argument("--clock-offset-ms", type=float, default=0.0, help="artificial robot clock offset [ms] (clock-sync tests)")
+    p.add_argument("--clock-drift-ppm", type=float, default=0.0, help="artificial robot clock drift [ppm]")
+    p.add_argument("--stats-json", metavar="PATH", help="write the loop and link statistics here on exit")
+    p.add_argument("--snapshot", metavar="DIR", help="write <scene>_<camera>.png for each scene variant to DIR and exit")
+    p.add_argument("--snapshot-scenes", default=None, help="comma-separated variants for --snapshot (default: all)")
+    p.add_argument("-v", "--verbose", action="store_true", help="log more")
+    add_transport_arguments(p)
+    a = p.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if a.verbose else logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+
+    from shared.errors import PrescientError
+
+    try:
+        if a.snapshot:
+            scenes = a.snapshot_scenes.split(",") if a.snapshot_scenes else None
+            for path in write_snapshots(a.snapshot, scenes, a.head_size, a.external_size):
+                print(path)
+            return 0
+        from robot_station.cameras import CameraConfig
+        from robot_station.controller import ControllerConfig
+        from robot_station.simulation import SimulationConfig
+        from robot_station.station import StationConfig
+        from robot_station.watchdog import WatchdogConfig
+
+        dt = 1.0 / a.rate_hz
+        cams = () if a.no_cameras else (
+            CameraConfig("head", *a.head_size, rate_hz=a.fps, jpeg_quality=a.jpeg_quality),
+            CameraConfig("external", *a.external_size, rate_hz=a.fps, jpeg_quality=a.jpeg_quality),
+        )  # fmt: skip
+        cfg = StationConfig(
+            scene=a.scene, rate_hz=a.rate_hz, policy=a.policy,
+            policy_options={"library_path": a.library} if a.policy == "prescient" else {}, controller=ControllerConfig(dt_s=dt), simulation=SimulationConfig(tick_s=dt),
+            watchdog=WatchdogConfig(timeout_ms=a.watchdog_ms, resume_s=a.resume_s), cameras=cams,
+            telemetry=not a.no_telemetry,
+        )  # fmt: skip
+        stop = threading.Event()
+        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+        out = run(cfg, transport_from_args(a), robot_id=a.robot_id, duration_s=a.duration_s,
+                  clock_offset_ns=int(a.clock_offset_ms * 1e6), clock_drift_ppm=a.clock_drift_ppm,
+                  stats_json=a.stats_json, stop_event=stop)  # fmt: skip
+        log.info("stopped: %d ticks, %d late, counters %s", out["ticks"], out["late_ticks"], out["counters"])
+        return 0
+    except PrescientError as e:
+        print(f"teleop robot: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

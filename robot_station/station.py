@@ -1,0 +1,425 @@
+"""The robot station: received commands -> policy -> whole-body controller -> physics, at 100 Hz.
+
+:class:`RobotStation` is one tick of the station without I/O or sleeping (time comes in as ``now_ns``), so
+tests and the bench drive it directly. :func:`run_station` is the loop: absolute-deadline pacing on the
+monotonic clock (:class:`robot_station.pacing.Pacer`), commands from a :class:`CommandSource` (the Zenoh
+:class:`robot_station.command_link.RobotLink`, or a generator in the bench), cameras in their own thread,
+telemetry every tick.
+
+One tick:
+
+1. every newly received command is checked again (:func:`shared.channels.validate_command_vector`: NaN/inf,
+   wrong channel count, absurd values) and rejected with a counted reason; valid ones go to the watchdog and
+   to the :class:`robot_station.policy.ReferencePolicy` (the plug point of the predictor);
+2. the watchdog (:mod:`robot_station.watchdog`) decides whether commands are overdue; if so the robot makes a
+   category-2 stop (decelerates the reference to zero velocity, holds it, actuators powered) and resumes
+   smoothly once fresh commands arrive;
+3. the reference (policy output, or the held one) goes to the controller (PlaCo) and its joint solution to the
+   physics (MuJoCo);
+4. the state is published for the cameras (:class:`robot_station.cameras.CaptureState`) and as telemetry.
+
+Modes (reported as ``mode`` in telemetry and frames): ``idle`` (no command yet: holding the initial posture),
+``running``, ``stopping``, ``stopped``, ``resuming``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Protocol, Sequence
+
+import numpy as np
+
+from robot_station.cameras import DEFAULT_CAMERAS, CameraConfig, CaptureState, Frame
+from robot_station.controller import ControllerConfig, ControllerOutput, WholeBodyController
+from robot_station.model import JOINT_NAMES
+from robot_station.pacing import Pacer
+from robot_station.policy import IncomingCommand, make_policy, source_label
+from robot_station.scene import load_scene_variant
+from robot_station.simulation import Simulation, SimulationConfig
+from robot_station.watchdog import CommandWatchdog, ResumeBlend, StopRamp, WatchdogConfig
+from shared.channels import CHANNEL_INDEX, LEFT_HAND, RIGHT_HAND, validate_command_vector
+from shared.errors import ConfigError, ValidationError
+
+__all__ = ["StationConfig", "TickResult", "RobotStation", "CommandSource", "run_station", "LoopReport"]
+
+log = logging.getLogger(__name__)
+
+_LH = np.array([CHANNEL_INDEX[n] for n in LEFT_HAND])
+_RH = np.array([CHANNEL_INDEX[n] for n in RIGHT_HAND])
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    """Everything the robot station needs to run (validated when built).
+
+    Attributes:
+        scene: scene variant name or JSON file (see :mod:`robot_station.scene`).
+        rate_hz: control rate [Hz] (the controller and physics tick must match it).
+        policy: reference policy name (``"delayed"``; ``"prescient"`` with the predictor).
+        policy_options: keyword options of the policy factory (e.g. ``library_path``).
+        controller: whole-body controller settings.
+        simulation: physics settings.
+        watchdog: watchdog and stop settings.
+        cameras: camera streams (empty: no rendering).
+        telemetry: publish telemetry every tick.
+    """
+
+    scene: str = "bottle_table"
+    rate_hz: float = 100.0
+    policy: str = "delayed"
+    policy_options: Mapping[str, Any] = field(default_factory=dict)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
+    cameras: tuple[CameraConfig, ...] = DEFAULT_CAMERAS
+    telemetry: bool = True
+
+    def __post_init__(self) -> None:
+        if not 10.0 <= self.rate_hz <= 1000.0:
+            raise ConfigError(f"rate_hz must be in [10, 1000] Hz, got {self.rate_hz!r}")
+        dt = 1.0 / self.rate_hz
+        for what, v in (("controller.dt_s", self.controller.dt_s), ("simulation.tick_s", self.simulation.tick_s)):
+            if abs(v - dt) > 1e-9:
+                raise ConfigError(f"{what} = {v} s must equal 1 / rate_hz = {dt} s")
+
+    @property
+    def period_ns(self) -> int:
+        return int(round(1e9 / self.rate_hz))
+
+
+@dataclass(frozen=True, eq=False)
+class TickResult:
+    """What one tick did.
+
+    Attributes:
+        t_robot_ns: robot clock of the tick [ns].
+        mode: station mode after the tick.
+        reference: the reference executed (clamped by the controller), (20,).
+        source: where it came from (``"delayed"``, ``"hold"``, ``"stop"``, ``"resume"``, ...).
+        reference_seq: seq of the newest command it is based on (-1: none).
+        control: the controller's output.
+        q: measured joint positions after physics (32,) [rad], JOINT_NAMES order.
+        l_hand, r_hand, com: achieved under physics (3,) each [m].
+        rejected: commands rejected this tick.
+        info: scalar facts for telemetry.
+    """
+
+    t_robot_ns: int
+    mode: str
+    reference: np.ndarray
+    source: str
+    reference_seq: int
+    control: ControllerOutput
+    q: np.ndarray
+    l_hand: np.ndarray
+    r_hand: np.ndarray
+    com: np.ndarray
+    rejected: int
+    info: dict[str, float | int | str]
+
+
+class RobotStation:
+    """The station's tick logic (no I/O): see the module docstring.
+
+    Args:
+        config: station settings.
+    """
+
+    def __init__(self, config: StationConfig | None = None) -> None:
+        self.config = cfg = config or StationConfig()
+        self.variant = load_scene_variant(cfg.scene)
+        self.controller = WholeBodyController(cfg.controller)
+        self.sim = Simulation(self.variant, cfg.simulation, q0=self.controller.joint_positions(),
+                              T_world_base0=self.controller.robot.get_T_world_fbase().copy())  # fmt: skip
+        self.policy = make_policy(cfg.policy, **dict(cfg.policy_options))
+        self.watchdog = CommandWatchdog(cfg.watchdog)
+        self.mode = "idle"
+        self.rejected: Counter[str] = Counter()
+        self.accepted = 0
+        self._dt_s = 1.0 / cfg.rate_hz
+        self._hold = self.controller.current_reference()
+        self._last_ref = self._hold.copy()
+        self._last_ref_velocity = np.zeros_like(self._hold)
+        self._ramp: StopRamp | None = None
+        self._resume: ResumeBlend | None = None
+        self._latest_capture: CaptureState | None = None
+        self._capture_lock = threading.Lock()
+        self._newest_seq = -1
+        self.stops = 0
+        self.resumes = 0
+        self.policy_rejected = 0
+
+    # -- inputs ----------------------------------------------------------------------------------------------
+    def _accept(self, commands: Sequence[IncomingCommand]) -> tuple[list[IncomingCommand], int]:
+        valid, fresh = [], 0
+        for c in commands:
+            try:
+                values = validate_command_vector(c.values)
+            except ValidationError as e:
+                self.rejected[e.reason] += 1
+                continue
+            self.accepted += 1
+            self.watchdog.on_arrival(c.t_operator_ns, c.t_arrival_ns)
+            valid.append(IncomingCommand(c.seq, c.t_operator_ns, values, c.t_arrival_ns))
+            if c.seq > self._newest_seq:
+                self._newest_seq = c.seq
+                fresh += 1
+        return valid, fresh
+
+    # -- one tick --------------------------------------------------------------------------------------------
+    def tick(self, now_ns: int, commands: Sequence[IncomingCommand] = (), *, theta_ns: int | None = None,
+             theta_converged: bool = False, playout_latency_ns: int | None = None,
+             clock: Callable[[], int] | None = None) -> TickResult:  # fmt: skip
+        """Run one control tick at robot time ``now_ns``.
+
+        Args:
+            now_ns: robot clock at the start of the tick [ns].
+            commands: commands received since the previous tick (any order; validated here).
+            theta_ns: clock offset estimate, operator clock - robot clock [ns], or None.
+            theta_converged: whether theta may be used.
+            playout_latency_ns: the operator's fixed playout latency L [ns], or None until announced.
+            clock: robot clock read after physics to stamp the captured state (defaults to ``now_ns``).
+        """
+        n_rej0 = sum(self.rejected.values())
+        valid, fresh = self._accept(commands)
+        overdue = self.watchdog.check(now_ns)
+        info: dict[str, float | int | str] = {}
+
+        if self.mode in ("running", "resuming") and overdue:
+            self._ramp = StopRamp(self._last_ref, self._last_ref_velocity, self.config.watchdog)
+            self._resume = None
+            self.mode = "stopping"
+            self.stops += 1
+            log.warning("commands overdue by %.0f ms: controlled stop", self.watchdog.overdue_ms(now_ns))
+        elif self.mode in ("stopping", "stopped") and not overdue and fresh > 0:
+            assert self._ramp is not None
+            self._resume = ResumeBlend(self._ramp.reference, now_ns, self.config.watchdog.resume_s)
+            self._ramp = None
+            self.mode = "resuming"
+            self.resumes += 1
+            log.info("fresh commands: resuming")
+
+        out = self.policy.step(now_ns, valid, theta_ns=theta_ns, theta_converged=theta_converged,
+                               playout_latency_ns=playout_latency_ns)  # fmt: skip
+        live = None
+        if out.values is not None:
+            try:
+                live = validate_command_vector(out.values)
+            except ValidationError as e:
+                self.policy_rejected += 1
+                self.rejected[f"policy_{e.reason}"] += 1
+        for k, v in out.info.items():
+            if isinstance(v, (bool, np.bool_)):
+                info[k] = int(v)
+            elif isinstance(v, (int, float, str, np.integer, np.floating)):
+                info[k] = v.item() if isinstance(v, np.generic) else v
+        seq = self._newest_seq
+
+        if self.mode == "idle" and live is not None:
+            self.mode = "resuming"  # blend from the initial posture to the first command
+            self._resume = ResumeBlend(self._hold, now_ns, self.config.watchdog.resume_s)
+        if self.mode in ("stopping", "stopped"):
+            assert self._ramp is not None
+            ref = self._ramp.step(self._dt_s)
+            if self._ramp.stopped:
+                self.mode = "stopped"
+            source = "stop"
+        elif self.mode == "resuming" and live is not None:
+            assert self._resume is not None
+            ref = self._resume.apply(live, now_ns)
+            info["resume_weight"] = self._resume.weight(now_ns)
+            if self._resume.done(now_ns):
+                self.mode, self._resume = "running", None
+            source = "resume"
+        elif self.mode == "running" and live is not None:
+            ref, source = live, source_label(self.policy.name, out.info)
+        else:
+            ref, source = self._last_ref, "hold"
+
+        control = self.controller.step(ref)
+        executed = control.reference
+        self._last_ref_velocity = (executed - self._last_ref) / self._dt_s
+        self._last_ref = executed
+        self.sim.step(control.q, control.qd, control.T_world_base)
+        l_hand, r_hand = self.sim.hand_positions()
+        com = self.sim.com()
+        t_state_ns = clock() if clock is not None else now_ns
+        with self._capture_lock:
+            self._latest_capture = CaptureState(t_state_ns, self.sim.snapshot(), l_hand, r_hand, com,
+                                                executed[_LH].copy(), executed[_RH].copy(), seq, self.mode)  # fmt: skip
+        info.update(
+            mode=self.mode,
+            solve_ms=control.solve_ms,
+            overdue_ms=self.watchdog.overdue_ms(now_ns),
+            com_margin_mm=1e3 * control.com_margin_m,
+            l_hand_ik_error_mm=control.error("l_hand").value,
+            r_hand_ik_error_mm=control.error("r_hand").value,
+            grasped=int(self.sim.grasped),
+        )
+        return TickResult(now_ns, self.mode, executed, source, seq, control, self.sim.joint_positions(), l_hand,
+                          r_hand, com, sum(self.rejected.values()) - n_rej0, info)  # fmt: skip
+
+    def latest_capture(self) -> CaptureState | None:
+        """The newest state for the cameras (thread-safe)."""
+        with self._capture_lock:
+            return self._latest_capture
+
+    def counters(self) -> dict[str, int | dict[str, int]]:
+        return {
+            "commands_accepted": self.accepted,
+            "commands_rejected": dict(self.rejected),
+            "watchdog_trips": self.watchdog.trips,
+            "stops": self.stops,
+            "resumes": self.resumes,
+        }
+
+
+class CommandSource(Protocol):
+    """Where commands come from (the Zenoh link, or a generator)."""
+
+    def poll(self) -> list: ...
+
+
+@dataclass
+class LoopReport:
+    """Summary of a :func:`run_station` run (JSON-serialisable via :meth:`as_dict`)."""
+
+    pacing: dict
+    counters: dict
+    solve_ms: list[float]
+    cameras: dict
+    link: dict
+
+    def as_dict(self) -> dict:
+        return {
+            **self.pacing,
+            "controller_solve_ms_p50": float(np.median(self.solve_ms)) if self.solve_ms else 0.0,
+            "controller_solve_ms_p99": float(np.percentile(self.solve_ms, 99)) if self.solve_ms else 0.0,
+            "counters": self.counters,
+            "cameras": self.cameras,
+            "link": self.link,
+        }
+
+
+def run_station(
+    station: RobotStation,
+    *,
+    duration_s: float | None,
+    source: CommandSource | None,
+    clock: Callable[[], int],
+    publish_telemetry: Callable[[TickResult, int], None] | None = None,
+    publish_frame: Callable[[Frame], None] | None = None,
+    context: Callable[[int], Mapping[str, Any]] | None = None,
+    on_tick: Callable[[TickResult], None] | None = None,
+    stop_event: threading.Event | None = None,
+    progress: bool = False,
+) -> LoopReport:
+    """The 100 Hz loop (see the module docstring); returns its report. Ctrl-C stops it cleanly.
+
+    Args:
+        station: the tick logic.
+        duration_s: run time [s], or None to run until ``stop_event`` is set or Ctrl-C.
+        source: command source polled at every tick (None: no commands, the robot holds its posture).
+        clock: the robot clock (``now_ns``) stamping ticks and states.
+        publish_telemetry: called after every tick with (result, tick index).
+        publish_frame: called from the camera thread with every frame (None: cameras off).
+        context: timing keywords of :meth:`RobotStation.tick` (theta_ns, theta_converged, playout_latency_ns)
+            for a tick at robot time t (default: none known).
+        on_tick: called after every tick (bench measurements).
+        stop_event: set it to stop the loop.
+        progress: show a progress bar (tqdm) over ``duration_s``.
+    """
+    from robot_station.cameras import CameraThread
+
+    cfg = station.config
+    cams = None
+    if publish_frame is not None and cfg.cameras:
+        cams = CameraThread(station.sim.model, cfg.cameras, station.latest_capture, publish_frame)
+    pacer = Pacer(cfg.period_ns)
+    n_ticks = None if duration_s is None else int(round(duration_s * cfg.rate_hz))
+    solve_ms: list[float] = []
+    stop_event = stop_event or threading.Event()
+    bar = None
+    if progress and n_ticks:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_ticks, unit="tick", desc="robot station", mininterval=1.0)
+    try:
+        # one tick before the cameras start, so they always have a state to render
+        station.tick(clock(), (), clock=clock)
+        if cams is not None:
+            cams.start()
+        k = 0
+        while not stop_event.is_set() and (n_ticks is None or k < n_ticks):
+            pacer.wait()
+            now = clock()
+            commands = source.poll() if source is not None else []
+            incoming = [IncomingCommand(c.seq, c.t_operator_ns, c.values, c.t_arrival_ns) for c in commands]
+            res = station.tick(now, incoming, clock=clock, **(context(now) if context is not None else {}))
+            solve_ms.append(res.control.solve_ms)
+            if publish_telemetry is not None:
+                publish_telemetry(res, k)
+            if on_tick is not None:
+                on_tick(res)
+            pacer.done()
+            k += 1
+            if bar is not None:
+                bar.update(1)
+            if cams is not None and cams.error is not None:
+                raise cams.error
+    except KeyboardInterrupt:
+        log.info("interrupted: stopping the robot station")
+    finally:
+        if cams is not None:
+            cams.stop()
+        if bar is not None:
+            bar.close()
+    cam_report = {}
+    if cams is not None:
+        for c in cfg.cameras:
+            r = cams.render_ms[c.name]
+            cam_report[c.name] = {
+                "frames": cams.frames[c.name],
+                "frames_per_s": cams.frames_per_s(c.name),
+                "render_ms_p50": float(np.median(r)) if r else 0.0,
+                "encode_ms_p50": float(np.median(cams.encode_ms[c.name])) if r else 0.0,
+                "jpeg_bytes_mean": float(np.mean(cams.jpeg_bytes[c.name])) if r else 0.0,
+                "skipped_periods": cams.skipped[c.name],
+                "width": c.width,
+                "height": c.height,
+            }
+    return LoopReport(pacer.stats.summary(), station.counters(), solve_ms, cam_report, {})
+
+
+def telemetry_message(res: TickResult, seq: int):
+    """The :class:`shared.messages.Telemetry` of one tick."""
+    from shared.messages import Telemetry
+
+    info = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in res.info.items()}
+    return Telemetry(
+        seq=seq,
+        t_robot_ns=res.t_robot_ns,
+        joint_names=JOINT_NAMES,
+        joint_positions=res.q,
+        l_hand=res.l_hand,
+        r_hand=res.r_hand,
+        com=res.com,
+        reference=res.reference,
+        reference_source=res.source,
+        info=info,
+    )
+
+
+def video_message(frame: Frame):
+    """The :class:`shared.messages.VideoFrame` of one rendered frame."""
+    from shared.messages import RobotState, VideoFrame
+
+    s = frame.state
+    state = RobotState(t_robot_ns=s.t_robot_ns, l_hand=s.l_hand, r_hand=s.r_hand, com=s.com, l_hand_ref=s.l_hand_ref,
+                       r_hand_ref=s.r_hand_ref, reference_seq=s.reference_seq, mode=s.mode)  # fmt: skip
+    return VideoFrame(seq=frame.seq, camera=frame.camera, t_capture_ns=frame.t_capture_ns, width=frame.width,
+                      height=frame.height, jpeg=frame.jpeg, state=state)  # fmt: skip
