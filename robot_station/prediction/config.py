@@ -35,9 +35,9 @@ class PrompConfig:
         alpha_max: largest time modulation searched (alpha > 1: faster).
         n_alpha: number of log-spaced alpha values of the coarse grid.
         n_alpha_fine: number of values of the fine grid around the best coarse value (0: no refinement).
-        recognition_weighting: ``"scaled"`` divides each channel's L1 residual of eq. 8 by the channel's
-            spread in the training data (makes metres and radians commensurable); ``"plain"`` is the paper's
-            unweighted L1 distance.
+        recognition_weighting: ``"plain"`` is the paper's unweighted L1 distance of eq. 8; ``"scaled"``
+            divides each channel's L1 residual by the channel's spread in the training data; ``"likelihood"``
+            scores the prefix by its negative log-likelihood under the task's prior (see :mod:`.recognition`).
         max_recognition_samples: the observed prefix is subsampled to at most this many samples for eq. 8
             (bounds the cost of a recognition).
         n_mean_table: number of phase points of the precomputed mean trajectory used by recognition.
@@ -52,7 +52,7 @@ class PrompConfig:
     alpha_max: float = 2.0
     n_alpha: int = 41
     n_alpha_fine: int = 21
-    recognition_weighting: Literal["scaled", "plain"] = "scaled"
+    recognition_weighting: Literal["plain", "scaled", "likelihood"] = "plain"
     max_recognition_samples: int = 60
     n_mean_table: int = 501
 
@@ -65,8 +65,8 @@ class PrompConfig:
             raise ConfigError(f"alpha_max ({self.alpha_max!r}) must be > alpha_min ({self.alpha_min!r})")
         if self.n_alpha < 2 or self.n_alpha_fine < 0:
             raise ConfigError(f"n_alpha must be >= 2 and n_alpha_fine >= 0, got {self.n_alpha!r}, {self.n_alpha_fine!r}")
-        if self.recognition_weighting not in ("scaled", "plain"):
-            raise ConfigError(f"recognition_weighting must be 'scaled' or 'plain', got {self.recognition_weighting!r}")
+        if self.recognition_weighting not in ("plain", "scaled", "likelihood"):
+            raise ConfigError(f"recognition_weighting must be 'plain', 'scaled' or 'likelihood', got {self.recognition_weighting!r}")
         if self.max_recognition_samples < 2 or self.n_mean_table < 11:
             raise ConfigError("max_recognition_samples must be >= 2 and n_mean_table >= 11")
 

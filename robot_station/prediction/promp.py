@@ -34,6 +34,7 @@ class TaskPromp:
         sigma_w: weight covariance, shape (C m, C m), positive definite.
         mean_table: prior mean at ``n_table`` evenly spaced phases in [0, 1], shape (n_table, C)
             (precomputed so that recognition interpolates instead of evaluating the basis).
+        var_table: prior variance of each channel at the same phases, shape (n_table, C) [unit^2].
     """
 
     task: str
@@ -45,9 +46,10 @@ class TaskPromp:
     mu_w: np.ndarray
     sigma_w: np.ndarray
     mean_table: np.ndarray = field(repr=False)
+    var_table: np.ndarray = field(repr=False)
 
     def __post_init__(self) -> None:
-        for a in (self.mu_w, self.sigma_w, self.mean_table):
+        for a in (self.mu_w, self.sigma_w, self.mean_table, self.var_table):
             a.setflags(write=False)
 
     @property
@@ -135,8 +137,7 @@ def fit_task_promp(
     else:
         sigma = config.single_demo_var * np.eye(n_ch * m)
     sigma = 0.5 * (sigma + sigma.T) + config.cov_reg * np.eye(n_ch * m)
-    z_table = np.linspace(0.0, 1.0, config.n_mean_table)
-    table = rbf_basis(z_table, m) @ mu.reshape(n_ch, m).T
+    mean_table, var_table = prior_tables(mu, sigma, n_ch, config)
     return TaskPromp(
         task=task,
         n_channels=n_ch,
@@ -146,5 +147,16 @@ def fit_task_promp(
         n_demos=int(w.shape[0]),
         mu_w=mu,
         sigma_w=sigma,
-        mean_table=table,
+        mean_table=mean_table,
+        var_table=var_table,
     )
+
+
+def prior_tables(mu_w: np.ndarray, sigma_w: np.ndarray, n_channels: int, config: PrompConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Prior mean and variance of every channel at ``config.n_mean_table`` evenly spaced phases, both of shape
+    (n_table, C)."""
+    m = config.n_basis
+    phi = rbf_basis(np.linspace(0.0, 1.0, config.n_mean_table), m)
+    idx = np.arange(n_channels)
+    blocks = sigma_w.reshape(n_channels, m, n_channels, m)[idx, :, idx, :]
+    return phi @ mu_w.reshape(n_channels, m).T, np.einsum("qi,cij,qj->qc", phi, blocks, phi)

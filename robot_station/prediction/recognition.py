@@ -6,7 +6,10 @@ mean replayed at that speed:
     s_k(alpha) = 1/(n C) sum_t sum_c | y_c(t) - Phi(z_k,alpha(t)) mu_{c,w_k} | / scale_c,   z = t_rel alpha / D_k
 
 (eq. 8 sums the same L1 residuals; ``scale_c`` = 1 for the paper's ``"plain"`` weighting, the channel's spread in
-the training data for ``"scaled"``). k_hat, alpha_hat = argmin. The motion's expected duration is D_k / alpha.
+the training data for ``"scaled"``). The ``"likelihood"`` weighting replaces the L1 residual by the negative
+log-likelihood under the task's prior at that phase, 0.5 (r^2 / v + log v) with v = psi^T Sigma_c psi + sigma^2,
+so channels that vary little within a task weigh more. k_hat, alpha_hat = argmin. The motion's expected
+duration is D_k / alpha.
 
 Confidence: p(k | prefix) = softmax_k(-s_k / T), where the temperature T is fitted on held-out training demos
 (leave-one-out) so that these probabilities are calibrated (:mod:`.calibration`). Novelty: s_k_hat divided by
@@ -68,15 +71,21 @@ def _subsample(t_rel_s: np.ndarray, values: np.ndarray, n_max: int) -> tuple[np.
     return t_rel_s[idx], values[idx]
 
 
-def _residuals(tp: TaskPromp, alphas: np.ndarray, t_rel_s: np.ndarray, y_scaled: np.ndarray, inv_scale: np.ndarray) -> np.ndarray:
-    """s_k(alpha) for every alpha, shape (A,), by linear interpolation in the task's mean table."""
+def _residuals(
+    tp: TaskPromp, alphas: np.ndarray, t_rel_s: np.ndarray, y_scaled: np.ndarray, inv_scale: np.ndarray, config: PrompConfig
+) -> np.ndarray:
+    """s_k(alpha) for every alpha, shape (A,), by linear interpolation in the task's prior tables."""
     g = tp.mean_table.shape[0] - 1
     x = phase(t_rel_s[None, :], tp.duration_s, alphas[:, None]) * g  # (A, n)
     i0 = np.minimum(x.astype(int), g - 1)
     f = (x - i0)[..., None]
     table = tp.mean_table * inv_scale
     mean = table[i0] * (1.0 - f) + table[i0 + 1] * f  # (A, n, C)
-    return np.abs(mean - y_scaled[None]).mean(axis=(1, 2))
+    if config.recognition_weighting != "likelihood":
+        return np.abs(mean - y_scaled[None]).mean(axis=(1, 2))
+    var = tp.var_table[i0] * (1.0 - f) + tp.var_table[i0 + 1] * f + config.obs_var
+    r = mean - y_scaled[None]
+    return 0.5 * (r * r / var + np.log(var)).mean(axis=(1, 2))
 
 
 def score_tasks(
@@ -105,12 +114,12 @@ def score_tasks(
     scores = np.empty(len(tasks))
     alphas = np.empty(len(tasks))
     for k, tp in enumerate(tasks):
-        s = _residuals(tp, coarse, t, y_scaled, inv_scale)
+        s = _residuals(tp, coarse, t, y_scaled, inv_scale, config)
         j = int(np.argmin(s))
         best_s, best_a = float(s[j]), float(coarse[j])
         if config.n_alpha_fine > 0:
             fine = fine_alpha_grid(best_a, coarse, config.n_alpha_fine)
-            sf = _residuals(tp, fine, t, y_scaled, inv_scale)
+            sf = _residuals(tp, fine, t, y_scaled, inv_scale, config)
             jf = int(np.argmin(sf))
             if sf[jf] < best_s:
                 best_s, best_a = float(sf[jf]), float(fine[jf])

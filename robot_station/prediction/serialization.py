@@ -13,10 +13,9 @@ import os
 
 import numpy as np
 
-from robot_station.prediction.basis import rbf_basis
 from robot_station.prediction.calibration import Calibration
 from robot_station.prediction.config import PrompConfig
-from robot_station.prediction.promp import TaskPromp
+from robot_station.prediction.promp import TaskPromp, prior_tables
 from robot_station.prediction.task_library import TaskLibrary
 from shared.errors import ModelError
 
@@ -65,11 +64,11 @@ def load_library(path: str) -> TaskLibrary:
                 )
             config = PrompConfig(**header["config"])
             n_ch = len(header["channels"])
-            z_table = np.linspace(0.0, 1.0, config.n_mean_table)
-            phi = rbf_basis(z_table, config.n_basis)
             tasks = []
             for i, td in enumerate(header["tasks"]):
                 mu = np.array(z[f"mu_w_{i}"], dtype=np.float64)
+                sigma = np.array(z[f"sigma_w_{i}"], dtype=np.float64)
+                mean_table, var_table = prior_tables(mu, sigma, n_ch, config)
                 tasks.append(
                     TaskPromp(
                         task=td["task"],
@@ -79,14 +78,13 @@ def load_library(path: str) -> TaskLibrary:
                         n_samples=int(td["n_samples"]),
                         n_demos=int(td["n_demos"]),
                         mu_w=mu,
-                        sigma_w=np.array(z[f"sigma_w_{i}"], dtype=np.float64),
-                        mean_table=phi @ mu.reshape(n_ch, config.n_basis).T,
+                        sigma_w=sigma,
+                        mean_table=mean_table,
+                        var_table=var_table,
                     )
                 )
             scale = np.array(z["channel_scale"], dtype=np.float64)
     except (OSError, KeyError, ValueError) as e:
-        if isinstance(e, ModelError):
-            raise
         raise ModelError(f"cannot read ProMP library {path!r}: {e}") from e
     cal = header.get("calibration")
     return TaskLibrary(

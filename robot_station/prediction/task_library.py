@@ -108,7 +108,7 @@ class TaskLibrary:
             fit_task_promp(task, arrays[task], config)
             for task in tqdm(arrays, desc="fitting task ProMPs", disable=not progress, unit="task")
         )
-        if config.recognition_weighting == "scaled":
+        if config.recognition_weighting == "scaled":  # "likelihood" weighs by the prior variance instead
             pooled = np.concatenate([v for demos in arrays.values() for _, v in demos], axis=0)
             scale = np.maximum(pooled.std(axis=0), MIN_CHANNEL_SCALE)
         else:
