@@ -186,7 +186,8 @@ class _Builder:
         eye = np.array([0.0, 0.0, w]) + R @ np.array([0.03, 0.0, 0.25])
         d = gaze_robot - eye
         down = float(np.arctan2(-d[2], np.hypot(d[0], d[1])))
-        left = float(np.arctan2(d[1], max(d[0], 1e-3)))
+        # an object right below the eyes has no defined direction: turn the head only for what lies ahead
+        left = float(np.arctan2(d[1], max(d[0], 0.10)))
         share = self.cfg.gaze_head_share
         return np.array([post[0] - share * down, share * left + post[1]])
 

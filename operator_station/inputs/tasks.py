@@ -278,7 +278,7 @@ def _place(task: str, base: Sequence[float], rng: np.random.Generator, opt: Task
         Phase("settle", 0.6, hold_s=0.8, gaze=c),
         Phase("carry", 1.8, r_hand=r_above, l_hand=l_above, posture=post, hold_s=0.5, gaze=c),
         Phase("lower", 0.7, r_hand=r_p, l_hand=l_p, aimed=True, hold_s=1.1, gaze=c),
-        Phase("release", 0.5, r_hand=r_out, l_hand=l_out, prosup=(0.0, 0.0), hold_s=0.3),
+        Phase("release", 0.5, r_hand=r_out, l_hand=l_out, prosup=(0.0, 0.0), hold_s=0.3, gaze=c),
         Phase("return", 1.5, r_hand=REST, l_hand=REST, posture=UPRIGHT, gaze=(0.6, 0.0, 0.75)),
     )
     return TaskPlan(task, r_c, l_c, Posture(torso_pitch=0.08), (0.3, 0.3), phases, strategy=strategy, goal_m=c)
