@@ -27,7 +27,7 @@ import math
 import threading
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import cv2
 import numpy as np
@@ -177,8 +177,19 @@ def _command(t_op_s: float) -> np.ndarray:
     return v
 
 
-def run(cfg: VideoBenchConfig, *, progress: bool = False) -> VideoBenchResult:
-    """Run the source, the delay line and the pipeline for ``cfg.duration_s`` in real time."""
+def run(
+    cfg: VideoBenchConfig,
+    *,
+    progress: bool = False,
+    on_start: Callable[[OperatorVideoPipeline], None] | None = None,
+) -> VideoBenchResult:
+    """Run the source, the delay line and the pipeline for ``cfg.duration_s`` in real time.
+
+    Args:
+        cfg: the run's settings.
+        progress: show a progress bar.
+        on_start: called with the started pipeline (e.g. to open its web page) before the first frame.
+    """
     rng = np.random.default_rng(cfg.seed)
     theta_ns = int(round(cfg.theta_s * _S))
     op_clock = MonotonicClock(offset_ns=theta_ns)
@@ -226,6 +237,8 @@ def run(cfg: VideoBenchConfig, *, progress: bool = False) -> VideoBenchResult:
     cmd_thread = threading.Thread(target=commands, args=(stop_cmd,), name="bench-commands", daemon=True)
     net_thread = threading.Thread(target=deliver, name="bench-delay-line", daemon=True)
     pipeline.start()
+    if on_start is not None:
+        on_start(pipeline)
     cmd_thread.start()
     net_thread.start()
     seq = 0
@@ -322,6 +335,7 @@ def summary(result: VideoBenchResult) -> dict[str, Any]:
         "lost": b.lost,
         "duplicates": b.duplicates,
         "overflow_dropped": b.overflow_dropped,
+        "unscheduled_dropped": b.unscheduled_dropped,
         "freezes": b.freezes,
         "freeze_events": b.freeze_events,
         "longest_freeze_ms": b.longest_freeze_ms,

@@ -123,7 +123,7 @@ class VideoPipelineStats:
         sync_error_frame_cm, sync_error_freeze_cm: the same split by event kind [cm].
         tracking_cm: controller tracking error carried by the shown frames [cm].
         frames_decoded, decode_errors: JPEGs decoded into the view / that failed.
-        payload_errors: payloads given to :meth:`OperatorVideoPipeline.on_payload` that did not decode.
+        payload_errors: payloads that did not decode, or frames of a camera that is not configured.
         views_composed: composed view images; view_lag_ms: hand-off -> composed, recorded and published [ms].
         recording: what was recorded (after stop; None otherwise).
         web_url: the live page (None when off).
@@ -254,9 +254,14 @@ class OperatorVideoPipeline:
             return None
         return self.on_frame(frame)
 
-    def on_frame(self, frame: VideoFrame) -> PushOutcome:
-        """A frame arrived (any thread). Returns what the jitter buffer did with it."""
+    def on_frame(self, frame: VideoFrame) -> PushOutcome | None:
+        """A frame arrived (any thread). Returns what the jitter buffer did with it (None: a camera that is not
+        configured; counted in ``payload_errors`` and dropped)."""
         now = self._clock.now_ns()
+        if frame.camera not in self.cfg.cameras:
+            self._payload_errors += 1
+            log.warning("dropped a frame of camera %r; configured cameras: %s", frame.camera, self.cfg.cameras)
+            return None
         c = frame.clock
         meta = FrameMeta(frame.camera, frame.seq, frame.t_capture_ns, c.theta_ns, payload=frame)
         with self._cond:
