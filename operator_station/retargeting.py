@@ -35,6 +35,11 @@ from shared.trajectory import Trajectory
 
 __all__ = ["HUMAN_CHANNELS", "HUMAN_JOINTS", "RetargetingConfig", "Retargeting"]
 
+#: height of the iCub torso_roll axis above the torso_pitch axis (the waist) [m]
+ROBOT_TORSO_ROLL_ABOVE_PITCH_M = 0.032
+#: height of the torso_yaw joint above the torso_roll axis [m]
+ROBOT_TORSO_YAW_ABOVE_ROLL_M = 0.050
+
 #: joint channels shared by the human and the robot (same names, same sign conventions)
 HUMAN_JOINTS: tuple[str, ...] = tuple(c.name for c in COMMAND_CHANNELS if c.kind == "joint")
 
@@ -120,12 +125,30 @@ class Retargeting:
     def robot_shoulders(
         self, waist_z_m: np.ndarray, torso_pitch_rad: np.ndarray, torso_yaw_rad: np.ndarray, torso_roll_rad: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """iCub left and right shoulder positions, each (..., 3) [m], torso pivot at (0, 0, waist_z)."""
-        R = trunk_rotation(torso_pitch_rad, torso_yaw_rad, torso_roll_rad)
+        """iCub left and right shoulder positions, each (..., 3) [m].
+
+        The torso chain of the URDF: torso_pitch at the waist (root_link, at (0, 0, waist_z)), torso_roll
+        :data:`ROBOT_TORSO_ROLL_ABOVE_PITCH_M` above it, torso_yaw :data:`ROBOT_TORSO_YAW_ABOVE_ROLL_M` above
+        that, then the shoulders at ``robot_shoulder_offset_m`` from the waist when the torso is straight.
+        """
+        p = np.asarray(torso_pitch_rad, dtype=np.float64)
+        y = np.asarray(torso_yaw_rad, dtype=np.float64)
+        r = np.asarray(torso_roll_rad, dtype=np.float64)
+        zero = np.zeros(np.broadcast(p, y, r).shape)
+        R_pitch = trunk_rotation(p, zero, zero)
+        R_roll = trunk_rotation(zero, zero, r)
+        R_yaw = trunk_rotation(zero, y, zero)
         w = np.asarray(waist_z_m, dtype=np.float64)
-        pivot = np.stack([np.zeros_like(w), np.zeros_like(w), w], axis=-1)
+        pivot = np.stack(np.broadcast_arrays(np.zeros_like(w), np.zeros_like(w), w), axis=-1)
         ox, oy, oz = self.config.robot_shoulder_offset_m
-        return pivot + R @ np.array([ox, oy, oz]), pivot + R @ np.array([ox, -oy, oz])
+        h1, h2 = ROBOT_TORSO_ROLL_ABOVE_PITCH_M, ROBOT_TORSO_YAW_ABOVE_ROLL_M
+        out = []
+        for sy in (oy, -oy):
+            s_rel = np.array([ox, sy, oz - h1 - h2])
+            v = np.array([0.0, 0.0, h2]) + (R_yaw @ s_rel)
+            v = np.array([0.0, 0.0, h1]) + (R_roll @ v[..., None])[..., 0]
+            out.append(pivot + (R_pitch @ v[..., None])[..., 0])
+        return out[0], out[1]
 
     def robot_waist(self, pelvis_z_m: np.ndarray) -> np.ndarray:
         """Waist height reference [m] from the human pelvis height [m] (unclipped)."""

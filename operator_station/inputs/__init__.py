@@ -3,36 +3,51 @@
 One interface for every source (:class:`InputSource`); the synthetic operator generates human-space motions
 for the paper's tasks (:func:`generate_motion`), the presets build datasets like the paper's Table I
 (:func:`generate_dataset`), and :class:`ReplaySource` plays them back in real time.
+
+Names are imported lazily (PEP 562), so that :mod:`operator_station.retargeting` can use
+:mod:`operator_station.inputs.human_body` without importing the operator model, which itself retargets.
 """
 
-from operator_station.inputs.base import INPUT_SOURCES, InputSource, make_source, register_source
-from operator_station.inputs.human_body import HumanBody
-from operator_station.inputs.operator_model import OperatorConfig, generate_motion
-from operator_station.inputs.pacer import Pacer, PacerStats
-from operator_station.inputs.presets import GENERATOR_VERSION, PRESETS, TABLE_I, generate_dataset
-from operator_station.inputs.replay import ReplaySource, Segment, Session, build_session
-from operator_station.inputs.tasks import MULTIPLE_TASKS, TASKS, TaskOptions, build_task
+from __future__ import annotations
 
-__all__ = [
-    "InputSource",
-    "INPUT_SOURCES",
-    "make_source",
-    "register_source",
-    "HumanBody",
-    "OperatorConfig",
-    "generate_motion",
-    "Pacer",
-    "PacerStats",
-    "GENERATOR_VERSION",
-    "PRESETS",
-    "TABLE_I",
-    "generate_dataset",
-    "ReplaySource",
-    "Segment",
-    "Session",
-    "build_session",
-    "MULTIPLE_TASKS",
-    "TASKS",
-    "TaskOptions",
-    "build_task",
-]
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "InputSource": "base",
+    "INPUT_SOURCES": "base",
+    "make_source": "base",
+    "register_source": "base",
+    "HumanBody": "human_body",
+    "OperatorConfig": "operator_model",
+    "generate_motion": "operator_model",
+    "Pacer": "pacer",
+    "PacerStats": "pacer",
+    "GENERATOR_VERSION": "presets",
+    "PRESETS": "presets",
+    "TABLE_I": "presets",
+    "generate_dataset": "presets",
+    "ReplaySource": "replay",
+    "Segment": "replay",
+    "Session": "replay",
+    "build_session": "replay",
+    "MULTIPLE_TASKS": "tasks",
+    "TASKS": "tasks",
+    "TaskOptions": "tasks",
+    "build_task": "tasks",
+}
+
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'operator_station.inputs' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"operator_station.inputs.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -26,8 +26,9 @@ __all__ = ["HumanBody", "trunk_rotation"]
 def trunk_rotation(pitch_rad: np.ndarray, yaw_rad: np.ndarray, roll_rad: np.ndarray) -> np.ndarray:
     """Rotation of the trunk in the body frame, shape (..., 3, 3).
 
-    R = Rz(-yaw) @ Rx(roll) @ Ry(pitch): pitch > 0 tips the trunk forward (+x), roll > 0 leans it to the left
-    (+y), yaw > 0 turns it to the right (about -z), matching the iCub torso joints.
+    R = Ry(pitch) @ Rx(roll) @ Rz(-yaw), the order of the iCub torso chain (pitch, then roll, then yaw):
+    pitch > 0 tips the trunk forward (+x), roll > 0 leans it to the left (+y), yaw > 0 turns it to the right
+    (about -z), matching the iCub torso joints.
     """
     p = np.asarray(pitch_rad, dtype=np.float64)
     y = np.asarray(yaw_rad, dtype=np.float64)
@@ -44,7 +45,7 @@ def trunk_rotation(pitch_rad: np.ndarray, yaw_rad: np.ndarray, roll_rad: np.ndar
     Rx = np.swapaxes(Rx, -1, -2)
     # pitch about y, positive tilts the top toward +x
     Ry = np.stack([np.stack([cp, zero, sp], -1), np.stack([zero, one, zero], -1), np.stack([-sp, zero, cp], -1)], -2)
-    return Rz @ Rx @ Ry
+    return Ry @ Rx @ Rz
 
 
 @dataclass(frozen=True)
