@@ -14,6 +14,7 @@ camera and encodes it.
 from __future__ import annotations
 
 import ctypes.util
+import logging
 import os
 import threading
 import time
@@ -41,14 +42,15 @@ def select_gl_backend() -> str:
     """Choose the offscreen GL backend before mujoco is imported: keep ``MUJOCO_GL`` if set, else ``egl`` when
     libEGL is installed, else ``osmesa``. Returns the backend.
 
-    Raises:
-        RenderError: mujoco was already imported with a different backend.
+    ``import robot_station`` already does this; a warning is logged if mujoco was imported before.
     """
     import sys
 
     if "MUJOCO_GL" not in os.environ:
         if "mujoco" in sys.modules:
-            raise RenderError("mujoco was imported before MUJOCO_GL was chosen; call select_gl_backend() first")
+            logging.getLogger(__name__).warning(
+                "mujoco was imported before MUJOCO_GL was chosen: offscreen rendering may fail; import "
+                "robot_station (or set MUJOCO_GL=egl) before mujoco")
         os.environ["MUJOCO_GL"] = "egl" if ctypes.util.find_library("EGL") else "osmesa"
     return os.environ["MUJOCO_GL"]
 

@@ -138,6 +138,10 @@ class ControllerConfig:
         com_margin_m: margin kept between the CoM and the support polygon's edge [m].
         waist_z_range_m: the waist height reference is clamped into this range [m].
         velocity_scale: fraction of the URDF joint velocity limits the solver may use.
+        max_hand_step_m: the hand targets given to the solver are at most this far from the current hands [m]
+            (the error is still reported against the full reference). A far, unreachable target would
+            otherwise make one linearised step huge and drive the arm into a poor configuration; with the
+            step bounded, the hand approaches the closest reachable point like a gradient descent.
         stance: initial joint positions by name [rad] (unnamed joints start at 0, clamped to their limits).
     """
 
@@ -152,6 +156,7 @@ class ControllerConfig:
     com_margin_m: float = 0.02
     waist_z_range_m: tuple[float, float] = (0.45, 0.65)
     velocity_scale: float = 1.0
+    max_hand_step_m: float = 0.03
     stance: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_STANCE))
 
     def __post_init__(self) -> None:
@@ -167,6 +172,8 @@ class ControllerConfig:
         lo, hi = self.waist_z_range_m
         if not 0.2 <= lo < hi <= 0.9:
             raise ConfigError(f"waist_z_range_m must satisfy 0.2 <= lo < hi <= 0.9 m, got {self.waist_z_range_m!r}")
+        if not 0.001 <= self.max_hand_step_m <= 0.5:
+            raise ConfigError(f"max_hand_step_m must be in [0.001, 0.5] m, got {self.max_hand_step_m!r}")
         if not 0.0 < self.velocity_scale <= 1.0:
             raise ConfigError(f"velocity_scale must be in (0, 1], got {self.velocity_scale!r}")
         unknown = [n for n in self.stance if n not in JOINT_NAMES]
@@ -347,8 +354,14 @@ class WholeBodyController:
         """Set all task targets from a reference (20,) in CHANNEL_NAMES order; returns the clamped reference."""
         ref = self.clamp_reference(reference)
         ci = CHANNEL_INDEX
-        self._l_hand.target_world = np.array([ref[ci["l_hand_x"]], ref[ci["l_hand_y"]], ref[ci["l_hand_z"]]])
-        self._r_hand.target_world = np.array([ref[ci["r_hand_x"]], ref[ci["r_hand_y"]], ref[ci["r_hand_z"]]])
+        for side, task in (("l", self._l_hand), ("r", self._r_hand)):
+            target = np.array([ref[ci[f"{side}_hand_x"]], ref[ci[f"{side}_hand_y"]], ref[ci[f"{side}_hand_z"]]])
+            here = self.robot.get_T_world_frame(f"{side}_hand")[:3, 3]
+            step = target - here
+            n = float(np.linalg.norm(step))
+            if n > self.config.max_hand_step_m:
+                target = here + step * (self.config.max_hand_step_m / n)
+            task.target_world = target
         self._com.target_world = np.array([ref[ci["com_x"]], ref[ci["com_y"]], 0.0])
         self._waist.target_world = np.array([0.0, 0.0, ref[ci["waist_z"]]])
         self._posture.set_joints({c.joint: float(ref[ci[c.name]]) for c in _JOINT_CHANNELS})

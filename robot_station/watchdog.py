@@ -161,7 +161,8 @@ class StopRamp:
         v = self.velocity
         for g in self._groups:
             s = float(np.linalg.norm(v[g]))
-            if s == 0.0:
+            if s < 1e-12:  # (also clears denormal leftovers whose norm underflows)
+                v[g] = 0.0
                 continue
             dv = self._decel[g[0]] * dt_s
             s_new = max(0.0, s - dv)
