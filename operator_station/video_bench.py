@@ -26,7 +26,7 @@ import json
 import math
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import cv2
@@ -67,7 +67,7 @@ class VideoBenchConfig:
         tracking_mm: one-sigma tracking noise of the achieved hands [mm].
         latency: choice of L.
         record_path: MP4 of the view (None: none).
-        web_port: live page port (None: none; 0: any).
+        web_port: live page port on 127.0.0.1 (None: no live view; 0: any free port).
         compose: run the view thread (decode, compose, record, web).
         seed: random seed.
     """
@@ -199,7 +199,8 @@ def run(
         op_clock,
         VideoPipelineConfig(
             cameras=cfg.cameras, reference_camera=cfg.cameras[0], latency=cfg.latency, compose=cfg.compose,
-            record_path=cfg.record_path, web_port=cfg.web_port, record_fps=cfg.fps,
+            record_path=cfg.record_path, record_fps=cfg.fps,
+            live_view="none" if cfg.web_port is None or not cfg.compose else "web", web_port=cfg.web_port or 0,
         ),
     )
     backgrounds = {c: _background(cfg.width_px, cfg.height_px, c) for c in cfg.cameras}
@@ -320,48 +321,16 @@ def run(
 
 
 def summary(result: VideoBenchResult) -> dict[str, Any]:
-    """The figures of a run as a flat dict (ms, cm, counts)."""
-    s = result.stats
-    b = s.buffer
-    distinct = b.received - b.duplicates
-    return {
+    """The figures of a run as a flat dict (ms, cm, counts): the pipeline's and the source's."""
+    out = {
         "frames_sent": result.frames_sent,
         "link_lost": result.frames_lost_by_link,
         "link_duplicated": result.frames_duplicated_by_link,
-        "received": b.received,
-        "shown": b.shown,
-        "late_dropped": b.late_dropped,
-        "late_drop_pct": 100.0 * b.late_drop_rate,
-        "lost": b.lost,
-        "duplicates": b.duplicates,
-        "overflow_dropped": b.overflow_dropped,
-        "unscheduled_dropped": b.unscheduled_dropped,
-        "freezes": b.freezes,
-        "freeze_events": b.freeze_events,
-        "longest_freeze_ms": b.longest_freeze_ms,
-        "playout_latency_ms": s.playout_latency_ms,
-        "latency_choice": None if s.latency_choice is None else asdict(s.latency_choice),
-        "capture_to_arrival_ms_p50": s.capture_to_arrival_ms.p50,
-        "capture_to_arrival_ms_p99": s.capture_to_arrival_ms.p99,
-        "display_error_ms_p50": b.display_error_ms.p50,
-        "display_error_ms_p99": b.display_error_ms.p99,
-        "display_error_ms_max": b.display_error_ms.max,
-        "display_events": b.display_error_ms.n,
-        "glass_to_glass_ms_p50": b.glass_to_glass_ms.p50,
-        "glass_to_glass_ms_p99": b.glass_to_glass_ms.p99,
-        "occupancy_max": b.occupancy_max,
-        "sync_error_cm_p50": s.sync_error_cm.p50,
-        "sync_error_cm_p95": s.sync_error_cm.p95,
-        "sync_error_freeze_cm_p50": s.sync_error_freeze_cm.p50,
-        "tracking_cm_p50": s.tracking_cm.p50,
-        "views_composed": s.views_composed,
-        "view_lag_ms_p50": s.view_lag_ms.p50,
-        "view_lag_ms_p99": s.view_lag_ms.p99,
-        "recorded_frames": None if s.recording is None else s.recording.frames_written,
-        "delay_line_release_error_ms_p50_p99_max": list(result.release_error_ms),
-        "capture_overrun": result.capture_overrun,
-        "distinct_received": distinct,
     }
+    out.update(result.stats.as_dict())
+    out["delay_line_release_error_ms_p50_p99_max"] = list(result.release_error_ms)
+    out["capture_overrun"] = result.capture_overrun
+    return out
 
 
 def _finite(x: Any) -> Any:

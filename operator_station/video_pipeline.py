@@ -24,7 +24,7 @@ import math
 import queue
 import threading
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
@@ -43,7 +43,8 @@ from operator_station.playout_latency import PlayoutLatencyChoice, PlayoutLatenc
 from operator_station.sync_error import CommandHistory, SyncError, SyncErrorTracker, sync_error
 from operator_station.video_recorder import RecordingSummary, VideoRecorder
 from operator_station.view_compositor import OverlayInfo, ViewCompositor, ViewCompositorConfig
-from operator_station.web_view import WebView
+from operator_station.web_view import WebView, gui_available
+from operator_station.window_view import WindowView
 from shared.clock import Clock
 from shared.errors import ConfigError, DecodeError, ValidationError
 from shared.messages import Command, Telemetry, VideoFrame
@@ -71,7 +72,9 @@ class VideoPipelineConfig:
         record_path: MP4 file of the view (None: no recording).
         record_fps: frame rate of the recording [Hz].
         record_backend: "auto", "ffmpeg" or "opencv".
-        web_port: port of the live web page on 127.0.0.1 (0: any free port; None: no web page).
+        live_view: "auto" (a window where OpenCV has a GUI backend and a display is set, else the web page),
+            "web", "window" or "none".
+        web_port: port of the live web page on 127.0.0.1 (0: any free port).
         web_jpeg_quality: JPEG quality of the live stream, 1..100.
         command_history: operator commands kept for the sync error (100 Hz: 512 = about 5 s).
     """
@@ -87,7 +90,8 @@ class VideoPipelineConfig:
     record_path: str | None = None
     record_fps: float = 30.0
     record_backend: str = "auto"
-    web_port: int | None = 0
+    live_view: str = "auto"
+    web_port: int = 0
     web_jpeg_quality: int = 80
     command_history: int = 512
 
@@ -96,12 +100,18 @@ class VideoPipelineConfig:
             raise ConfigError(f"reference_camera={self.reference_camera!r} is not one of cameras={self.cameras!r}")
         if self.view is not None and tuple(self.view.cameras) != tuple(self.cameras):
             raise ConfigError(f"view cameras {self.view.cameras!r} must equal cameras {self.cameras!r}")
+        if not 1.0 <= self.record_fps <= 240.0:
+            raise ConfigError(f"record_fps={self.record_fps!r} must be in [1, 240] Hz")
+        if not 1 <= self.web_jpeg_quality <= 100:
+            raise ConfigError(f"web_jpeg_quality={self.web_jpeg_quality!r} must be in [1, 100]")
         if self.change_lead_frames < 0:
             raise ConfigError(f"change_lead_frames={self.change_lead_frames!r} must be >= 0")
-        if self.web_port is not None and not 0 <= self.web_port <= 65535:
-            raise ConfigError(f"web_port={self.web_port!r} must be in [0, 65535] or None")
-        if (self.record_path is not None or self.web_port is not None) and not self.compose:
-            raise ConfigError("recording and the web page need compose=True")
+        if self.live_view not in ("auto", "web", "window", "none"):
+            raise ConfigError(f"live_view={self.live_view!r} must be one of 'auto', 'web', 'window', 'none'")
+        if not 0 <= self.web_port <= 65535:
+            raise ConfigError(f"web_port={self.web_port!r} must be in [0, 65535] (0 picks a free port)")
+        if (self.record_path is not None or self.live_view != "none") and not self.compose:
+            raise ConfigError("recording and the live view need compose=True (or live_view='none')")
         JitterBufferConfig(cameras=self.cameras, max_frames=self.max_frames, frame_period_ns=self.frame_period_ns)
 
     def view_config(self) -> ViewCompositorConfig:
@@ -126,7 +136,7 @@ class VideoPipelineStats:
         payload_errors: payloads that did not decode, or frames of a camera that is not configured.
         views_composed: composed view images; view_lag_ms: hand-off -> composed, recorded and published [ms].
         recording: what was recorded (after stop; None otherwise).
-        web_url: the live page (None when off).
+        web_url: the live page (None when there is none).
     """
 
     buffer: JitterBufferStats
@@ -145,6 +155,47 @@ class VideoPipelineStats:
     view_lag_ms: Percentiles
     recording: RecordingSummary | None
     web_url: str | None
+
+    def as_dict(self) -> dict[str, Any]:
+        """The headline figures as a flat dict (ms, cm, counts; NaN where there is no sample)."""
+        b = self.buffer
+        return {
+            "received": b.received,
+            "shown": b.shown,
+            "late_dropped": b.late_dropped,
+            "late_drop_pct": 100.0 * b.late_drop_rate,
+            "lost": b.lost,
+            "duplicates": b.duplicates,
+            "overflow_dropped": b.overflow_dropped,
+            "unscheduled_dropped": b.unscheduled_dropped,
+            "freezes": b.freezes,
+            "freeze_events": b.freeze_events,
+            "longest_freeze_ms": b.longest_freeze_ms,
+            "playout_latency_ms": self.playout_latency_ms,
+            "playout_effective_seq": self.playout_effective_seq,
+            "latency_choice": None if self.latency_choice is None else asdict(self.latency_choice),
+            "capture_to_arrival_ms_p50": self.capture_to_arrival_ms.p50,
+            "capture_to_arrival_ms_p99": self.capture_to_arrival_ms.p99,
+            "display_error_ms_p50": b.display_error_ms.p50,
+            "display_error_ms_p99": b.display_error_ms.p99,
+            "display_error_ms_max": b.display_error_ms.max,
+            "display_events": b.display_error_ms.n,
+            "glass_to_glass_ms_p50": b.glass_to_glass_ms.p50,
+            "glass_to_glass_ms_p99": b.glass_to_glass_ms.p99,
+            "occupancy_max": b.occupancy_max,
+            "sync_error_cm_p50": self.sync_error_cm.p50,
+            "sync_error_cm_p95": self.sync_error_cm.p95,
+            "sync_error_freeze_cm_p50": self.sync_error_freeze_cm.p50,
+            "tracking_cm_p50": self.tracking_cm.p50,
+            "frames_decoded": self.frames_decoded,
+            "decode_errors": self.decode_errors,
+            "payload_errors": self.payload_errors,
+            "views_composed": self.views_composed,
+            "view_lag_ms_p50": self.view_lag_ms.p50,
+            "view_lag_ms_p99": self.view_lag_ms.p99,
+            "recorded_frames": None if self.recording is None else self.recording.frames_written,
+            "web_url": self.web_url,
+        }
 
 
 @dataclass(frozen=True)
@@ -184,6 +235,7 @@ class OperatorVideoPipeline:
         self._recorder: VideoRecorder | None = None
         self._recording: RecordingSummary | None = None
         self._web: WebView | None = None
+        self._window: WindowView | None = None
         self._frames_decoded = 0
         self._views_composed = 0
         self._view_lag_ms: deque[float] = deque(maxlen=100_000)
@@ -202,7 +254,12 @@ class OperatorVideoPipeline:
                 if self.cfg.record_path is not None:
                     self._recorder = VideoRecorder(self.cfg.record_path, fps=self.cfg.record_fps,
                                                    backend=self.cfg.record_backend)  # type: ignore[arg-type]
-                if self.cfg.web_port is not None:
+                mode = self.cfg.live_view
+                if mode == "auto":
+                    mode = "window" if gui_available() else "web"
+                if mode == "window":
+                    self._window = WindowView()
+                elif mode == "web":
                     self._web = WebView(self.cfg.web_port, jpeg_quality=self.cfg.web_jpeg_quality,
                                         stats=self._stats_json, latency_text="the fixed playout latency L")
                 self._view_thread = threading.Thread(target=self._view_run, name="operator-view", daemon=True)
@@ -230,6 +287,8 @@ class OperatorVideoPipeline:
                 finally:
                     if self._web is not None:
                         self._web.close()
+                    if self._window is not None:
+                        self._window.close()
         return self.stats()
 
     def __enter__(self) -> "OperatorVideoPipeline":
@@ -396,6 +455,8 @@ class OperatorVideoPipeline:
                         self._recorder.write(img, t_last)
                     if self._web is not None:
                         self._web.publish(img)
+                    if self._window is not None:
+                        self._window.publish(img)
                     self._views_composed += 1
                     self._view_lag_ms.append((self._clock.now_ns() - t_last) / 1e6)
             except Exception:  # keep the view alive; the failure is in the log
@@ -439,13 +500,5 @@ class OperatorVideoPipeline:
         with self._info_lock:
             return self._sync.samples()
 
-    def _stats_json(self) -> Mapping[str, Any]:
-        s = self.stats()
-        b = s.buffer
-        return {
-            "playout_latency_ms": s.playout_latency_ms,
-            "received": b.received, "shown": b.shown, "late_dropped": b.late_dropped, "lost": b.lost,
-            "duplicates": b.duplicates, "freezes": b.freezes, "longest_freeze_ms": b.longest_freeze_ms,
-            "display_error_ms_p99": b.display_error_ms.p99, "glass_to_glass_ms_p50": b.glass_to_glass_ms.p50,
-            "sync_error_cm_p50": s.sync_error_cm.p50, "occupancy_max": b.occupancy_max,
-        }  # fmt: skip
+    def _stats_json(self) -> dict[str, Any]:
+        return self.stats().as_dict()

@@ -27,7 +27,7 @@ def _frame(camera: str, seq: int, converged: bool = True) -> VideoFrame:
 def test_latency_is_chosen_after_convergence_announced_and_changed_at_a_future_boundary():
     clock = ManualClock()
     cfg = VideoPipelineConfig(
-        cameras=("head", "external"), compose=False, web_port=None, change_lead_frames=30,
+        cameras=("head", "external"), compose=False, live_view="none", change_lead_frames=30,
         latency=PlayoutLatencyConfig(min_samples=20, min_duration_ns=0),
     )
     p = OperatorVideoPipeline(clock, cfg)
@@ -51,7 +51,7 @@ def test_latency_is_chosen_after_convergence_announced_and_changed_at_a_future_b
 
 
 def test_bad_payloads_and_unknown_cameras_are_counted_and_dropped():
-    p = OperatorVideoPipeline(ManualClock(), VideoPipelineConfig(compose=False, web_port=None))
+    p = OperatorVideoPipeline(ManualClock(), VideoPipelineConfig(compose=False, live_view="none"))
     assert p.on_payload(b"\x00garbage") is None
     assert p.on_frame(_frame("left_eye", 0)) is None
     assert p.on_payload(_frame("head", 0).encode()) == PushOutcome.QUEUED
@@ -62,6 +62,8 @@ def test_config_is_validated():
     with pytest.raises(ConfigError, match="reference_camera"):
         VideoPipelineConfig(cameras=("external",))
     with pytest.raises(ConfigError, match="compose"):
-        VideoPipelineConfig(compose=False, record_path="x.mp4", web_port=None)
+        VideoPipelineConfig(compose=False, record_path="x.mp4", live_view="none")
+    with pytest.raises(ConfigError, match="live_view"):
+        VideoPipelineConfig(live_view="tv")
     with pytest.raises(ConfigError, match="unknown overlay"):
-        OperatorVideoPipeline(ManualClock(), VideoPipelineConfig(compose=False, web_port=None)).set_overlay(rtt=1)
+        OperatorVideoPipeline(ManualClock(), VideoPipelineConfig(compose=False, live_view="none")).set_overlay(rtt=1)

@@ -68,3 +68,13 @@ def test_headless_opencv_has_no_window_backend(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert gui_available() is False
+
+
+def test_window_view_refuses_without_gui_and_says_how_to_fix(monkeypatch):
+    from operator_station.window_view import WindowView
+    from shared.errors import MissingDependencyError
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(MissingDependencyError, match="web view"):
+        WindowView()
