@@ -21,11 +21,15 @@ from netem.link import NetemLink
 from shared.delay_profiles import BUILTIN_PROFILES, LinkProfile, load_profile, profile_names, tc_netem_lines
 from shared.errors import ConfigError, PrescientError
 from shared.keys import Keys
+from shared.realtime import try_realtime
 from shared.transport import TransportConfig, open_session
 
 __all__ = ["NetemConfig", "run", "main"]
 
 log = logging.getLogger("netem")
+
+#: CPython GIL switch interval of the emulator process [s] (default 5e-3)
+SWITCH_INTERVAL_S = 2e-4
 
 _EP_HELP = "a Zenoh endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)"
 
@@ -43,6 +47,8 @@ class NetemConfig:
         annotate: attach the intended delay to forwarded samples (benchmarks).
         stats_period_s: statistics publication period [s].
         stats_json: write the final statistics to this file at exit.
+        realtime: run the process under SCHED_FIFO (if permitted) for a tighter release schedule.
+        realtime_priority: its SCHED_FIFO priority (1-99).
     """
 
     operator_side: TransportConfig
@@ -53,6 +59,8 @@ class NetemConfig:
     annotate: bool = False
     stats_period_s: float = 1.0
     stats_json: str | None = None
+    realtime: bool = False
+    realtime_priority: int = 10
 
     def __post_init__(self) -> None:
         if not (self.operator_side.listen or self.operator_side.connect):
@@ -71,6 +79,11 @@ def run(cfg: NetemConfig, *, duration_s: float | None = None, stop: threading.Ev
     """Run the emulator until ``duration_s`` elapses or ``stop`` is set; returns the final statistics."""
     stop = stop or threading.Event()
     keys = Keys(cfg.robot_id)
+    # The release thread must get the GIL as soon as a message is due: CPython's default switch interval
+    # (5 ms) lets a Zenoh callback thread holding the GIL delay a release by that much.
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    if cfg.realtime:
+        log.info("netem: real-time scheduling %s", "on" if try_realtime(cfg.realtime_priority) else "unavailable")
     with open_session(cfg.operator_side) as op_s, open_session(cfg.robot_side) as rb_s:
         with NetemLink(
             op_s, rb_s, keys, cfg.profile, seed=cfg.seed, annotate=cfg.annotate, stats_period_s=cfg.stats_period_s
@@ -126,6 +139,9 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--stats-period-s", type=float, default=1.0, help="statistics publication period [s] (0: never)")
     p.add_argument("--stats-json", default=None, metavar="PATH", help="write the final statistics here at exit")
     p.add_argument("--duration-s", type=float, default=None, help="stop after this many seconds (default: run until Ctrl-C)")
+    p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
+                   help="SCHED_FIFO scheduling when permitted (default on; release lateness p99 about 0.2 ms instead "
+                   "of 1 to 4 ms on a busy virtual machine); falls back to the default scheduler otherwise")
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p
 
@@ -143,6 +159,7 @@ def _main_run(argv: list[str]) -> int:
             annotate=args.annotate,
             stats_period_s=args.stats_period_s,
             stats_json=args.stats_json,
+            realtime=args.realtime,
         )
     except PrescientError as e:
         print(f"teleop netem: {e}", file=sys.stderr)

@@ -115,7 +115,7 @@ class NetemLink:
         self._closed = False
         self._switches = 0
         self._control_errors = 0
-        self._publishers: dict[tuple[str, str, Any, Any, bool], zenoh.Publisher] = {}
+        self._publishers: dict[tuple[str, str, int, int, bool], zenoh.Publisher] = {}
 
         self._subs = [
             operator_session.declare_subscriber(
@@ -192,12 +192,12 @@ class NetemLink:
 
     # ------------------------------------------------------------------ release
     def _publisher(self, side: str, key: str, qos: tuple[Any, Any, bool]) -> zenoh.Publisher:
-        k = (side, key, *qos)
-        pub = self._publishers.get(k)  # type: ignore[arg-type]
+        k = (side, key, int(qos[0]), int(qos[1]), qos[2])  # the QoS enums are not hashable
+        pub = self._publishers.get(k)
         if pub is None:
             priority, cc, express = qos
             pub = self._sessions[side].declare_publisher(key, priority=priority, congestion_control=cc, express=express)
-            self._publishers[k] = pub  # type: ignore[index]
+            self._publishers[k] = pub
         return pub
 
     def _release_loop(self) -> None:

@@ -127,8 +127,8 @@ class ClockSyncConfig:
         huber_k: Huber threshold in robust standard deviations (1.345 gives 95 % efficiency on Gaussian noise).
         irls_iterations: reweighting iterations of the robust fit.
         scale_floor_ns: smallest noise scale assumed [ns] (keeps weights sane when samples are nearly equal).
-        fit_drift_min_span_s: the drift term is fitted only once the window spans this long [s] (before
-            that, a constant offset: a slope from a second of noisy samples would be worse than none).
+        drift_prior_ppm: standard deviation of the zero-mean prior on the drift [ppm] (quartz oscillators are
+            within about 50 ppm; the prior only matters while the window holds little information).
         step_window: consecutive samples examined by the step detector.
         step_sigmas: a step is declared when the mean residual of ``step_window`` samples exceeds this many of
             its standard errors ...
@@ -136,15 +136,15 @@ class ClockSyncConfig:
         step_same_sign_fraction: ... and at least this fraction of them have the same sign.
     """
 
-    window_s: float = 30.0
-    max_samples: int = 1024
+    window_s: float = 120.0
+    max_samples: int = 2400
     min_samples: int = 3
     converged_std_ns: float = 5e6
     converged_min_samples: int = 8
     huber_k: float = 1.345
     irls_iterations: int = 4
     scale_floor_ns: float = 2e3
-    fit_drift_min_span_s: float = 5.0
+    drift_prior_ppm: float = 100.0
     step_window: int = 12
     step_sigmas: float = 6.0
     step_min_ns: float = 2e6
@@ -161,6 +161,8 @@ class ClockSyncConfig:
             raise ConfigError("converged_min_samples must be >= min_samples")
         if not self.converged_std_ns > 0 or not self.scale_floor_ns > 0:
             raise ConfigError("converged_std_ns and scale_floor_ns must be > 0 ns")
+        if not self.drift_prior_ppm > 0:
+            raise ConfigError(f"drift_prior_ppm = {self.drift_prior_ppm!r} must be > 0 ppm")
         if not self.huber_k > 0 or self.irls_iterations < 1:
             raise ConfigError("huber_k must be > 0 and irls_iterations >= 1")
         if not 2 <= self.step_window < self.max_samples:
@@ -250,43 +252,45 @@ class OffsetEstimator:
     # ------------------------------------------------------------------ fit
     def _arrays(self) -> tuple[np.ndarray, np.ndarray, int, float]:
         t_ref = self._samples[-1].t_robot_ns
-        t_s = np.array([(s.t_robot_ns - t_ref) * 1e-9 for s in self._samples])
+        n = len(self._samples)
+        t_s = np.fromiter((s.t_robot_ns - t_ref for s in self._samples), dtype=np.float64, count=n) * 1e-9
         y0 = self._samples[-1].offset_ns
-        y = np.array([s.offset_ns - y0 for s in self._samples])
+        y = np.fromiter((s.offset_ns for s in self._samples), dtype=np.float64, count=n) - y0
         return t_s, y, t_ref, y0
 
     def _refit(self) -> None:
+        """Robust weighted least squares of ``y = a + b t`` with a Gaussian prior on the drift ``b``.
+
+        The prior (zero mean, ``drift_prior_ppm`` standard deviation) keeps a slope fitted on a short or
+        noisy window from amplifying the noise when the estimate is extrapolated to the window's end; once the
+        window holds enough information the data dominate and the drift is tracked.
+        """
         cfg = self.config
         n = len(self._samples)
         if n < cfg.min_samples:
             self._fit = None
             return
         t_s, y, t_ref, y0 = self._arrays()
-        span_s = float(t_s[-1] - t_s[0])
-        with_drift = span_s >= cfg.fit_drift_min_span_s and n >= 4
-        X = np.column_stack([np.ones(n), t_s]) if with_drift else np.ones((n, 1))
+        X = np.column_stack([np.ones(n), t_s])
+        prior_b_ns_per_s = cfg.drift_prior_ppm * 1e3  # 1 ppm = 1e-6 s/s = 1e3 ns/s
         w = np.ones(n)
         scale = cfg.scale_floor_ns
-        beta = np.zeros(X.shape[1])
-        for _ in range(cfg.irls_iterations + 1):
-            sw = np.sqrt(w)
-            beta, *_ = np.linalg.lstsq(X * sw[:, None], y * sw, rcond=None)
-            r = y - X @ beta
-            scale = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), cfg.scale_floor_ns)
+        beta = np.zeros(2)
+        # start from the median so the first weights are sane even with large outliers
+        r = y - np.median(y)
+        scale = max(1.4826 * float(np.median(np.abs(r))), cfg.scale_floor_ns)
+        for _ in range(cfg.irls_iterations):
             u = np.abs(r) / (cfg.huber_k * scale)
             w = np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-12))
-        # covariance of the weighted fit: scale^2 (X^T W X)^-1 (the Huber weights make it a sandwich-free
-        # approximation; adequate as an uncertainty, and it shrinks as 1/sqrt(n) as it must)
-        XtWX = X.T @ (X * w[:, None])
-        try:
-            cov = scale**2 * np.linalg.inv(XtWX)
-        except np.linalg.LinAlgError:
-            cov = np.full((X.shape[1], X.shape[1]), np.inf)
-        a = float(beta[0]) + y0
-        b = float(beta[1]) if with_drift else 0.0  # [ns of theta per s]
-        if not with_drift:
-            cov = np.array([[cov[0, 0], 0.0], [0.0, 0.0]])
-        self._fit = (float(t_ref), a, b, scale, cov)
+            A = X.T @ (X * w[:, None])
+            A[1, 1] += (scale / prior_b_ns_per_s) ** 2
+            beta = np.linalg.solve(A, X.T @ (w * y))
+            r = y - X @ beta
+            scale = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), cfg.scale_floor_ns)
+        A = X.T @ (X * w[:, None])
+        A[1, 1] += (scale / prior_b_ns_per_s) ** 2
+        cov = scale**2 * np.linalg.inv(A)
+        self._fit = (float(t_ref), float(beta[0]) + y0, float(beta[1]), scale, cov)
 
     def _residuals_recent(self) -> np.ndarray:
         assert self._fit is not None
