@@ -21,6 +21,7 @@ Run: ``python3 -m operator_station.video_bench --duration-s 20 --delay-ms 750 --
 from __future__ import annotations
 
 import argparse
+import contextlib
 import heapq
 import json
 import math
@@ -69,6 +70,9 @@ class VideoBenchConfig:
         record_path: MP4 of the view (None: none).
         web_port: live page port on 127.0.0.1 (None: no live view; 0: any free port).
         compose: run the view thread (decode, compose, record, web).
+        transport: "inproc" (the delay line calls the pipeline directly) or "zenoh" (the delay line publishes
+            on a real Zenoh session, TCP on 127.0.0.1, and the operator link's subscriber callback feeds the
+            pipeline, as in the operator station).
         seed: random seed.
     """
 
@@ -93,6 +97,7 @@ class VideoBenchConfig:
     record_path: str | None = None
     web_port: int | None = None
     compose: bool = True
+    transport: str = "inproc"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -102,6 +107,8 @@ class VideoBenchConfig:
             raise ConfigError(f"fps={self.fps!r} must be in [1, 120] Hz")
         if self.delay_ms < 0 or self.jitter_ms < 0 or self.tau_f_ms < 0 or self.tracking_mm < 0:
             raise ConfigError("delay_ms, jitter_ms, tau_f_ms and tracking_mm must be >= 0")
+        if self.transport not in ("inproc", "zenoh"):
+            raise ConfigError(f"transport={self.transport!r} must be 'inproc' or 'zenoh'")
         if not (0 <= self.loss < 1 and 0 <= self.duplicate < 1):
             raise ConfigError(f"loss={self.loss!r} and duplicate={self.duplicate!r} must be in [0, 1)")
 
@@ -204,11 +211,16 @@ def run(
         ),
     )
     backgrounds = {c: _background(cfg.width_px, cfg.height_px, c) for c in cfg.cameras}
-    heap: list[tuple[int, int, bytes]] = []
+    heap: list[tuple[int, int, str, bytes]] = []
     cond = threading.Condition()
     done = threading.Event()
     release_err: list[float] = []
     counters = {"sent": 0, "lost": 0, "dup": 0, "overrun": 0}
+
+    stack = contextlib.ExitStack()
+    publish: Callable[[str, bytes], None] = lambda camera, payload: pipeline.on_payload(payload)  # noqa: E731
+    if cfg.transport == "zenoh":
+        publish = _zenoh_path(stack, cfg, op_clock, pipeline)
 
     def deliver() -> None:
         while True:
@@ -218,12 +230,12 @@ def run(
                         return
                     now = time.monotonic_ns()
                     if heap and heap[0][0] <= now:
-                        t_rel, _, payload = heapq.heappop(heap)
+                        t_rel, _, camera, payload = heapq.heappop(heap)
                         break
                     timeout = 0.2 if not heap else (heap[0][0] - now) / 1e9
                     cond.wait(timeout)
             release_err.append((time.monotonic_ns() - t_rel) / 1e6)
-            pipeline.on_payload(payload)
+            publish(camera, payload)
 
     def commands(stop: threading.Event) -> None:
         period = 0.01
@@ -289,7 +301,7 @@ def run(
                 with cond:
                     for i in range(copies):
                         d_ms = max(0.0, rng.normal(cfg.delay_ms, cfg.jitter_ms))
-                        heapq.heappush(heap, (now + int(d_ms * 1e6), counters["sent"] * 2 + i, payload))
+                        heapq.heappush(heap, (now + int(d_ms * 1e6), counters["sent"] * 2 + i, cam, payload))
                     cond.notify_all()
             seq += 1
             t_last_capture = t_cap
@@ -308,7 +320,10 @@ def run(
             cond.notify_all()
         stop_cmd.set()
         cmd_thread.join(timeout=2)
-        stats = pipeline.stop()
+        try:
+            stats = pipeline.stop()
+        finally:
+            stack.close()
     e = np.asarray(release_err) if release_err else np.zeros(1)
     return VideoBenchResult(
         stats=stats,
@@ -318,6 +333,40 @@ def run(
         release_error_ms=(float(np.median(e)), float(np.percentile(e, 99)), float(e.max())),
         capture_overrun=counters["overrun"],
     )
+
+
+def _zenoh_path(
+    stack: contextlib.ExitStack, cfg: VideoBenchConfig, op_clock: MonotonicClock, pipeline: OperatorVideoPipeline
+) -> Callable[[str, bytes], None]:
+    """Two Zenoh sessions on loopback (the operator listens, the robot side connects; scouting and shared
+    memory off); returns the robot side's publish function. Everything is closed by ``stack``."""
+    from operator_station.command_link import OperatorLink
+    from shared.keys import Keys
+    from shared.transport import TransportConfig, free_tcp_port, open_session
+
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    keys = Keys("videobench")
+    op_session = stack.enter_context(open_session(TransportConfig(listen=(endpoint,))))
+    robot_session = stack.enter_context(open_session(TransportConfig(connect=(endpoint,))))
+    link = stack.enter_context(
+        OperatorLink(op_session, keys, op_clock, on_frame=lambda rf: pipeline.on_frame(rf.frame, rf.t_arrival_ns))
+    )
+    del link
+    import zenoh
+
+    pubs = {
+        c: robot_session.declare_publisher(keys.video(c), priority=zenoh.Priority.DATA,
+                                           congestion_control=zenoh.CongestionControl.DROP)
+        for c in cfg.cameras
+    }
+    for p in pubs.values():
+        stack.callback(p.undeclare)
+    time.sleep(0.5)  # declarations need a moment to propagate (STACK.md)
+
+    def publish(camera: str, payload: bytes) -> None:
+        pubs[camera].put(payload)
+
+    return publish
 
 
 def summary(result: VideoBenchResult) -> dict[str, Any]:
@@ -362,13 +411,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--record", default=None, help="write the operator's view to this MP4 file")
     p.add_argument("--web-port", type=int, default=None, help="serve the live view on 127.0.0.1:PORT (0: any)")
     p.add_argument("--no-view", action="store_true", help="run only the jitter buffer and display loop")
+    p.add_argument("--transport", choices=("inproc", "zenoh"), default="inproc",
+                   help="deliver frames directly (inproc) or over real Zenoh sessions on 127.0.0.1 (zenoh)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     a = p.parse_args(argv)
     lat = PlayoutLatencyConfig() if a.latency_ms is None else PlayoutLatencyConfig(fixed_latency_ns=int(a.latency_ms * 1e6))
     cfg = VideoBenchConfig(
         duration_s=a.duration_s, fps=a.fps, delay_ms=a.delay_ms, jitter_ms=a.jitter_ms, loss=a.loss,
         duplicate=a.duplicate, latency=lat, compensation=not a.no_compensation, record_path=a.record,
-        web_port=a.web_port, compose=not a.no_view, seed=a.seed, tau_f_ms=a.delay_ms,
+        web_port=a.web_port, compose=not a.no_view, seed=a.seed, tau_f_ms=a.delay_ms, transport=a.transport,
     )
     result = run(cfg, progress=True)
     print(json.dumps(_finite(summary(result)), indent=1, default=str))

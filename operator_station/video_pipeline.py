@@ -2,7 +2,8 @@
 
 :class:`OperatorVideoPipeline` is what the operator station drives:
 
-* ``on_frame(VideoFrame)`` from the Zenoh callback thread: measures the capture-to-arrival delay (once the
+* ``on_frame(VideoFrame, t_arrival_ns)`` from the Zenoh callback thread (with the operator link:
+  ``OperatorLink(..., on_frame=lambda rf: pipeline.on_frame(rf.frame, rf.t_arrival_ns))``): measures the capture-to-arrival delay (once the
   robot's clock estimate has converged), chooses L once (:mod:`operator_station.playout_latency`), and pushes
   the frame into the fixed-latency :class:`~operator_station.jitter_buffer.JitterBuffer`;
 * ``record_command(t_operator_ns, values)`` for every command the operator sends, so the sync error can be
@@ -313,10 +314,16 @@ class OperatorVideoPipeline:
             return None
         return self.on_frame(frame)
 
-    def on_frame(self, frame: VideoFrame) -> PushOutcome | None:
+    def on_frame(self, frame: VideoFrame, t_arrival_ns: int | None = None) -> PushOutcome | None:
         """A frame arrived (any thread). Returns what the jitter buffer did with it (None: a camera that is not
-        configured; counted in ``payload_errors`` and dropped)."""
-        now = self._clock.now_ns()
+        configured; counted in ``payload_errors`` and dropped).
+
+        Args:
+            frame: the decoded frame.
+            t_arrival_ns: operator clock when it arrived [ns] (e.g. ``ReceivedFrame.t_arrival_ns`` of the
+                operator link); default: now.
+        """
+        now = self._clock.now_ns() if t_arrival_ns is None else int(t_arrival_ns)
         if frame.camera not in self.cfg.cameras:
             self._payload_errors += 1
             log.warning("dropped a frame of camera %r; configured cameras: %s", frame.camera, self.cfg.cameras)

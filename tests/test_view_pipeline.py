@@ -1,5 +1,6 @@
 """The operator's video path end to end, in real time: real JPEG frames (drawn and encoded with OpenCV),
-real msgpack messages, out of order and with jitter, through the pipeline's threads, recording and web page.
+real msgpack messages over real Zenoh sessions, out of order and with jitter, through the pipeline's threads,
+recording and web page.
 
 Each run lasts a few seconds of wall time; the figures are checked against the playout rule and, for the
 sync error of a delayed robot, against the closed form of the hands' circular motion.
@@ -32,8 +33,10 @@ def test_jittery_reordered_stream_is_played_out_at_fixed_latency(tmp_path):
 
         threading.Thread(target=fetch, daemon=True).start()
 
+    # frames leave the delay line on a real Zenoh session (TCP on 127.0.0.1) and reach the pipeline through the
+    # operator link's subscriber callback, as in the operator station
     cfg = VideoBenchConfig(duration_s=6.0, delay_ms=250.0, jitter_ms=30.0, loss=0.01, duplicate=0.02,
-                           record_path=str(path), web_port=0, seed=4)
+                           record_path=str(path), web_port=0, transport="zenoh", seed=4)
     res = run(cfg, on_start=open_page)
     s, b = res.stats, res.stats.buffer
     print(summary(res))
