@@ -35,6 +35,7 @@ class PrompConfig:
         alpha_max: largest time modulation searched (alpha > 1: faster).
         n_alpha: number of log-spaced alpha values of the coarse grid.
         n_alpha_fine: number of values of the fine grid around the best coarse value (0: no refinement).
+        n_fine_tasks: the fine grid is searched for this many best tasks of the coarse search.
         recognition_weighting: ``"plain"`` is the paper's unweighted L1 distance of eq. 8; ``"scaled"``
             divides each channel's L1 residual by the channel's spread in the training data; ``"likelihood"``
             scores the prefix by its negative log-likelihood under the task's prior (see :mod:`.recognition`).
@@ -50,8 +51,9 @@ class PrompConfig:
     obs_var: float = 1e-4
     alpha_min: float = 0.5
     alpha_max: float = 2.0
-    n_alpha: int = 41
-    n_alpha_fine: int = 21
+    n_alpha: int = 31
+    n_alpha_fine: int = 15
+    n_fine_tasks: int = 3
     recognition_weighting: Literal["plain", "scaled", "likelihood"] = "plain"
     max_recognition_samples: int = 60
     n_mean_table: int = 501
@@ -63,7 +65,7 @@ class PrompConfig:
             _positive(name, getattr(self, name))
         if not self.alpha_max > self.alpha_min:
             raise ConfigError(f"alpha_max ({self.alpha_max!r}) must be > alpha_min ({self.alpha_min!r})")
-        if self.n_alpha < 2 or self.n_alpha_fine < 0:
+        if self.n_alpha < 2 or self.n_alpha_fine < 0 or self.n_fine_tasks < 1:
             raise ConfigError(f"n_alpha must be >= 2 and n_alpha_fine >= 0, got {self.n_alpha!r}, {self.n_alpha_fine!r}")
         if self.recognition_weighting not in ("plain", "scaled", "likelihood"):
             raise ConfigError(f"recognition_weighting must be 'plain', 'scaled' or 'likelihood', got {self.recognition_weighting!r}")

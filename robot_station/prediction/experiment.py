@@ -17,9 +17,9 @@ paper's way (seeds as separate samples).
 
 from __future__ import annotations
 
+import os
 import argparse
 import json
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Sequence
@@ -28,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from robot_station.prediction.baselines.constant_velocity import ConstantVelocity
+from robot_station.prediction.blas_threads import rerun_single_threaded
 from robot_station.prediction.config import OnlineConfig, PrompConfig
 from robot_station.prediction.metrics import hand_rms_cm, posture_rms_deg
 from robot_station.prediction.motions import iter_datasets, motion_segment
@@ -400,6 +401,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-lstm", action="store_true", help="skip the LSTM baseline")
     ap.add_argument("--rerecognize-every-s", type=float, default=OnlineConfig().rerecognize_every_s, help="online re-recognition period [s] (0: paper's single recognition)")
     args = ap.parse_args(argv)
+    code = rerun_single_threaded("robot_station.prediction.experiment", argv)  # one BLAS thread, as the robot station runs
+    if code is not None:
+        return code
     cfg = ExperimentConfig(
         out_dir=args.out,
         dataset_dir=args.dataset,

@@ -116,14 +116,15 @@ def score_tasks(
     for k, tp in enumerate(tasks):
         s = _residuals(tp, coarse, t, y_scaled, inv_scale, config)
         j = int(np.argmin(s))
-        best_s, best_a = float(s[j]), float(coarse[j])
-        if config.n_alpha_fine > 0:
-            fine = fine_alpha_grid(best_a, coarse, config.n_alpha_fine)
-            sf = _residuals(tp, fine, t, y_scaled, inv_scale, config)
+        scores[k], alphas[k] = float(s[j]), float(coarse[j])
+    if config.n_alpha_fine > 0:
+        # refine the speed of the few best tasks only: the others cannot win
+        for k in np.argsort(scores)[: config.n_fine_tasks]:
+            fine = fine_alpha_grid(float(alphas[k]), coarse, config.n_alpha_fine)
+            sf = _residuals(tasks[k], fine, t, y_scaled, inv_scale, config)
             jf = int(np.argmin(sf))
-            if sf[jf] < best_s:
-                best_s, best_a = float(sf[jf]), float(fine[jf])
-        scores[k], alphas[k] = best_s, best_a
+            if sf[jf] < scores[k]:
+                scores[k], alphas[k] = float(sf[jf]), float(fine[jf])
     return scores, alphas
 
 
