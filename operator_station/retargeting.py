@@ -160,18 +160,34 @@ class Retargeting:
         return np.clip(np.asarray(q_human_rad) + self._joint_off, self._joint_lo, self._joint_hi)
 
     def clamp_hand(self, hand: np.ndarray, shoulder: np.ndarray) -> np.ndarray:
-        """Keep hand positions (..., 3) [m] reachable from ``shoulder`` (..., 3), in front and above the floor."""
+        """Keep hand positions (..., 3) [m] reachable from ``shoulder`` (..., 3), in front and above the floor.
+
+        Hands already in the feasible set {|p - shoulder| <= reach_max_m, x >= hand_min_x_m, z >= hand_min_z_m}
+        are unchanged. Others are first clipped to the two half-spaces, then, if still out of reach, moved
+        along the segment toward the anchor (the shoulder lifted into the half-spaces) to the sphere: both
+        ends satisfy the half-spaces, so the result satisfies all three constraints whenever the anchor is
+        within reach (always for the iCub, whose shoulders stay above and near x = 0).
+        """
         c = self.config
-        v = np.asarray(hand, dtype=np.float64) - shoulder
-        n = np.linalg.norm(v, axis=-1, keepdims=True)
-        v = v * np.minimum(1.0, c.reach_max_m / np.maximum(n, 1e-12))
-        p = shoulder + v
+        s = np.asarray(shoulder, dtype=np.float64)
+        p = np.array(hand, dtype=np.float64, copy=True)
         p[..., 0] = np.maximum(p[..., 0], c.hand_min_x_m)
         p[..., 2] = np.maximum(p[..., 2], c.hand_min_z_m)
-        # the two clips only move the hand toward the shoulder's side of the workspace; re-check the reach
-        v = p - shoulder
-        n = np.linalg.norm(v, axis=-1, keepdims=True)
-        return shoulder + v * np.minimum(1.0, c.reach_max_m / np.maximum(n, 1e-12))
+        q = np.array(np.broadcast_to(s, p.shape), dtype=np.float64, copy=True)
+        q[..., 0] = np.maximum(q[..., 0], c.hand_min_x_m)
+        q[..., 2] = np.maximum(q[..., 2], c.hand_min_z_m)
+        r = c.reach_max_m
+        d = p - q
+        e = q - s
+        dd = np.sum(d * d, axis=-1)
+        ed = np.sum(e * d, axis=-1)
+        ee = np.sum(e * e, axis=-1)
+        disc = np.maximum(ed * ed - dd * (ee - r * r), 0.0)
+        t = np.where(dd > 1e-18, (-ed + np.sqrt(disc)) / np.maximum(dd, 1e-18), 1.0)
+        t = np.clip(t, 0.0, 1.0)
+        out_of_reach = np.linalg.norm(p - s, axis=-1) > r
+        t = np.where(out_of_reach, t, 1.0)
+        return q + t[..., None] * d
 
     # ---- the map ------------------------------------------------------------------------------------------
     def retarget_values(self, human: np.ndarray) -> np.ndarray:
