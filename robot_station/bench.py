@@ -39,7 +39,8 @@ def _size(text: str) -> tuple[int, int]:
 
 def run_bench(*, duration_s: float = 30.0, scene: str = "table_only", seed: int = 0,
               head_size: tuple[int, int] = (320, 240), external_size: tuple[int, int] = (320, 240),
-              fps: float = 30.0, cameras: bool = True, progress: bool = True) -> dict:  # fmt: skip
+              fps: float = 30.0, cameras: bool = True, camera_mode: str = "process", render_nice: int = 10,
+              progress: bool = True) -> dict:  # fmt: skip
     """Run the bench and return its figures (see the module docstring)."""
     select_gl_backend()
     from robot_station.cameras import CameraConfig
@@ -53,7 +54,7 @@ def run_bench(*, duration_s: float = 30.0, scene: str = "table_only", seed: int 
         if cameras
         else ()
     )
-    cfg = StationConfig(scene=scene, cameras=cams)
+    cfg = StationConfig(scene=scene, cameras=cams, camera_mode=camera_mode, render_nice=render_nice)
     station = RobotStation(cfg)
     warmup_s = 1.0  # initial blend from the rest posture (watchdog.resume_s) plus margin
     refs = generate_reference(np.random.default_rng(seed), duration_s + warmup_s + 1.0, 1.0 / cfg.rate_hz)
@@ -93,6 +94,8 @@ def run_bench(*, duration_s: float = 30.0, scene: str = "table_only", seed: int 
     figures = {
         "duration_s": duration_s + warmup_s,
         "scene": scene,
+        "camera_mode": camera_mode if cameras else "off",
+        "render_nice": render_nice,
         "tick_ms_p50": out["tick_ms_p50"],
         "tick_ms_p99": out["tick_ms_p99"],
         "late_tick_fraction": out["late_tick_fraction"],
@@ -138,10 +141,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--external-size", type=_size, default=(320, 240), help="external camera WxH [px] (default 320x240)")
     p.add_argument("--fps", type=float, default=30.0, help="frame rate of each camera [Hz] (default 30)")
     p.add_argument("--no-cameras", action="store_true", help="run without rendering")
+    p.add_argument("--camera-mode", choices=("process", "thread"), default="process",
+                   help="render in a child process (default) or a thread of the station")
+    p.add_argument("--render-nice", type=int, default=10, help="niceness of the render process, 0-19 (default 10)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
     figures = run_bench(duration_s=a.duration_s, scene=a.scene, seed=a.seed, head_size=a.head_size,
                         external_size=a.external_size, fps=a.fps, cameras=not a.no_cameras,
+                        camera_mode=a.camera_mode, render_nice=a.render_nice,
                         progress=not a.no_progress)  # fmt: skip
     text = json.dumps(figures, indent=2)
     print(text)

@@ -188,7 +188,7 @@ class CameraThread:
 
     def start(self, timeout_s: float = 30.0) -> "CameraThread":
         """Start the thread and wait until its renderers exist (raises RenderError if they cannot be made)."""
-        self._thread = threading.Thread(target=self._run, name="cameras", daemon=True)
+        self._thread = threading.Thread(target=self.run_here, name="cameras", daemon=True)
         self._thread.start()
         self._ready.wait(timeout_s)
         if self.error is not None:
@@ -197,6 +197,10 @@ class CameraThread:
                 "libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 (egl) or libosmesa6 and set MUJOCO_GL=osmesa"
             ) from self.error
         return self
+
+    def request_stop(self) -> None:
+        """Ask the render loop to end (returns at once)."""
+        self._stop.set()
 
     def stop(self) -> None:
         self._stop.set()
@@ -209,7 +213,11 @@ class CameraThread:
     def __exit__(self, *exc) -> None:
         self.stop()
 
-    def _run(self) -> None:
+    def run_here(self) -> None:
+        """Create the renderers and run the render loop in the calling thread until :meth:`request_stop`.
+
+        (:meth:`start` runs it in a new thread; the render process runs it in its main thread.)
+        """
         import mujoco
 
         renderers = {}

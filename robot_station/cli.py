@@ -142,6 +142,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="reference policy: delayed = execute each command as it arrives (default); prescient = "
                    "predict and run ahead by the round trip (needs --library)")
     p.add_argument("--library", metavar="PATH", help="trained task library for --policy prescient (teleop train)")
+    p.add_argument("--camera-mode", choices=("process", "thread"), default="process",
+                   help="render in a child process (default) or a thread of the station")
+    p.add_argument("--render-nice", type=int, default=10,
+                   help="niceness of the render process, 0-19 (default 10: the control loop comes first)")
     p.add_argument("--no-cameras", action="store_true", help="do not render or publish video")
     p.add_argument("--no-telemetry", action="store_true", help="do not publish telemetry")
     p.add_argument("--clock-offset-ms", type=float, default=0.0, help="artificial robot clock offset [ms] (clock-sync tests)")
@@ -177,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
             scene=a.scene, rate_hz=a.rate_hz, policy=a.policy,
             policy_options={"library_path": a.library} if a.policy == "prescient" else {}, controller=ControllerConfig(dt_s=dt), simulation=SimulationConfig(tick_s=dt),
             watchdog=WatchdogConfig(timeout_ms=a.watchdog_ms, resume_s=a.resume_s), cameras=cams,
-            telemetry=not a.no_telemetry,
+            camera_mode=a.camera_mode, render_nice=a.render_nice, telemetry=not a.no_telemetry,
         )  # fmt: skip
         stop = threading.Event()
         signal.signal(signal.SIGTERM, lambda *_: stop.set())

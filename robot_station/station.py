@@ -65,6 +65,10 @@ class StationConfig:
         simulation: physics settings.
         watchdog: watchdog and stop settings.
         cameras: camera streams (empty: no rendering).
+        camera_mode: ``"process"`` renders in a child process at a lower CPU priority (the control loop never
+            waits for it); ``"thread"`` renders in a thread of the station process.
+        render_nice: niceness added to the render process (``camera_mode="process"``): the higher, the more the
+            kernel favours the control loop over rendering on a busy machine (0 to 19).
         telemetry: publish telemetry every tick.
     """
 
@@ -76,9 +80,15 @@ class StationConfig:
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     cameras: tuple[CameraConfig, ...] = DEFAULT_CAMERAS
+    camera_mode: str = "process"
+    render_nice: int = 10
     telemetry: bool = True
 
     def __post_init__(self) -> None:
+        if self.camera_mode not in ("process", "thread"):
+            raise ConfigError(f"camera_mode must be 'process' or 'thread', got {self.camera_mode!r}")
+        if not 0 <= self.render_nice <= 19:
+            raise ConfigError(f"render_nice must be in [0, 19], got {self.render_nice!r}")
         if not 10.0 <= self.rate_hz <= 1000.0:
             raise ConfigError(f"rate_hz must be in [10, 1000] Hz, got {self.rate_hz!r}")
         dt = 1.0 / self.rate_hz
@@ -333,12 +343,19 @@ def run_station(
         stop_event: set it to stop the loop.
         progress: show a progress bar (tqdm) over ``duration_s``.
     """
+    from robot_station.camera_process import CameraProcess
     from robot_station.cameras import CameraThread
 
     cfg = station.config
     cams = None
     if publish_frame is not None and cfg.cameras:
-        cams = CameraThread(station.sim.model, cfg.cameras, station.latest_capture, publish_frame)
+        if cfg.camera_mode == "process":
+            m = station.sim.model
+            cams = CameraProcess(station.variant, cfg.simulation.mesh_reduction, m.nq, m.nmocap, cfg.cameras,
+                                 publish_frame, nice=cfg.render_nice)  # fmt: skip
+        else:
+            cams = CameraThread(station.sim.model, cfg.cameras, station.latest_capture, publish_frame)
+    feed = cams.publish_state if isinstance(cams, CameraProcess) else None
     pacer = Pacer(cfg.period_ns)
     n_ticks = None if duration_s is None else int(round(duration_s * cfg.rate_hz))
     solve_ms: list[float] = []
@@ -352,6 +369,8 @@ def run_station(
         # one tick before the cameras start, so they always have a state to render
         station.tick(clock(), (), clock=clock)
         if cams is not None:
+            if feed is not None:
+                feed(station.latest_capture())
             cams.start()
         k = 0
         while not stop_event.is_set() and (n_ticks is None or k < n_ticks):
@@ -360,6 +379,8 @@ def run_station(
             commands = source.poll() if source is not None else []
             incoming = [IncomingCommand(c.seq, c.t_operator_ns, c.values, c.t_arrival_ns) for c in commands]
             res = station.tick(now, incoming, clock=clock, **(context(now) if context is not None else {}))
+            if feed is not None:
+                feed(station.latest_capture())
             solve_ms.append(res.control.solve_ms)
             if publish_telemetry is not None:
                 publish_telemetry(res, k)

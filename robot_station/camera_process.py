@@ -1,0 +1,273 @@
+"""The cameras in a process of their own, at a lower CPU priority, fed through shared memory.
+
+Rendering on the CPU (llvmpipe) takes 5 to 35 ms a frame and competes with the 100 Hz control loop for the
+interpreter lock and the cores. In a separate process it never holds the control loop's lock, and with a
+higher ``nice`` value the kernel gives the control loop the CPU first when the machine is busy (STACK.md:
+0 to 1 late ticks in 3000 with a render process).
+
+- The control loop writes each tick's :class:`robot_station.cameras.CaptureState` into a shared-memory
+  :class:`StateBuffer` (a seqlock: a counter made odd while writing, even when done; the reader retries when
+  the counter moved), a few microseconds.
+- The child process rebuilds the same MuJoCo scene (same variant, same mesh reduction: same ``qpos`` layout,
+  checked), runs the :class:`robot_station.cameras.CameraThread` loop on the newest state and sends every
+  encoded :class:`robot_station.cameras.Frame` back through a pipe; a receiver thread in the parent hands it to
+  the sink (e.g. the Zenoh link's non-blocking ``publish_frame``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+import os
+import threading
+import time
+from multiprocessing import shared_memory
+from typing import Callable, Sequence
+
+import numpy as np
+
+from robot_station.cameras import CameraConfig, CaptureState, Frame
+from robot_station.scene import SceneVariant
+from robot_station.simulation import SimState
+from shared.errors import RenderError
+
+__all__ = ["StateBuffer", "CameraProcess", "MODES"]
+
+#: station modes, coded as small integers in shared memory
+MODES: tuple[str, ...] = ("idle", "running", "stopping", "stopped", "resuming")
+
+
+class StateBuffer:
+    """A latest-only CaptureState slot in shared memory (one writer, any number of readers).
+
+    Layout: int64 [counter, t_robot_ns, reference_seq, mode], then float64 [qpos (nq), mocap_pos (nmocap*3),
+    mocap_quat (nmocap*4), l_hand, r_hand, com, l_hand_ref, r_hand_ref (3 each)].
+
+    Args:
+        nq: MuJoCo qpos size.
+        nmocap: number of mocap bodies.
+        name: attach to an existing block (child side); None creates one (parent side).
+    """
+
+    _N_INT = 4
+
+    def __init__(self, nq: int, nmocap: int, name: str | None = None) -> None:
+        self.nq, self.nmocap = int(nq), int(nmocap)
+        self._n_float = self.nq + 7 * self.nmocap + 15
+        size = 8 * (self._N_INT + self._n_float)
+        self._owner = name is None
+        self.shm = shared_memory.SharedMemory(name=name, create=self._owner, size=size if self._owner else 0)
+        self._ints = np.ndarray((self._N_INT,), dtype=np.int64, buffer=self.shm.buf, offset=0)
+        self._floats = np.ndarray((self._n_float,), dtype=np.float64, buffer=self.shm.buf, offset=8 * self._N_INT)
+        if self._owner:
+            self._ints[:] = 0
+
+    @property
+    def name(self) -> str:
+        return self.shm.name
+
+    def write(self, s: CaptureState) -> None:
+        """Publish a state (writer side)."""
+        f = self._floats
+        nq, nm = self.nq, self.nmocap
+        self._ints[0] += 1  # odd: writing
+        self._ints[1] = s.t_robot_ns
+        self._ints[2] = s.reference_seq
+        self._ints[3] = MODES.index(s.mode) if s.mode in MODES else 0
+        f[:nq] = s.sim.qpos
+        f[nq : nq + 3 * nm] = np.asarray(s.sim.mocap_pos).reshape(-1)
+        f[nq + 3 * nm : nq + 7 * nm] = np.asarray(s.sim.mocap_quat).reshape(-1)
+        o = nq + 7 * nm
+        for k, v in enumerate((s.l_hand, s.r_hand, s.com, s.l_hand_ref, s.r_hand_ref)):
+            f[o + 3 * k : o + 3 * k + 3] = v
+        self._ints[0] += 1  # even: done
+
+    def read(self) -> CaptureState | None:
+        """The newest complete state, or None before the first write (reader side)."""
+        nq, nm = self.nq, self.nmocap
+        for _ in range(100):
+            c1 = int(self._ints[0])
+            if c1 == 0:
+                return None
+            if c1 % 2:
+                time.sleep(0)
+                continue
+            ints = self._ints.copy()
+            f = self._floats.copy()
+            if int(self._ints[0]) == c1:
+                o = nq + 7 * nm
+                v = [f[o + 3 * k : o + 3 * k + 3] for k in range(5)]
+                sim = SimState(f[:nq], f[nq : nq + 3 * nm].reshape(nm, 3), f[nq + 3 * nm : o].reshape(nm, 4))
+                return CaptureState(int(ints[1]), sim, v[0], v[1], v[2], v[3], v[4], int(ints[2]), MODES[int(ints[3])])
+        return None
+
+    def close(self) -> None:
+        self.shm.close()
+        if self._owner:
+            try:
+                self.shm.unlink()
+            except FileNotFoundError:
+                pass
+
+
+def _child_main(variant: SceneVariant, mesh_reduction: float, cameras: Sequence[CameraConfig], shm_name: str,
+                nq: int, nmocap: int, conn, stop_evt, nice: int) -> None:  # fmt: skip
+    """The render process: rebuild the scene, render the newest state at each camera's rate, send frames."""
+    try:
+        if nice:
+            os.nice(nice)
+        from robot_station.cameras import CameraThread, select_gl_backend
+
+        select_gl_backend()
+        from robot_station.scene import build_scene_spec
+
+        model = build_scene_spec(variant, mesh_reduction=mesh_reduction).compile()
+        if (model.nq, model.nmocap) != (nq, nmocap):
+            raise RenderError(f"render scene has nq={model.nq}, nmocap={model.nmocap}; the simulation has {nq}, {nmocap}")
+        buf = StateBuffer(nq, nmocap, name=shm_name)
+        lock = threading.Lock()
+
+        def send(frame: Frame) -> None:
+            light = dataclasses.replace(frame, state=dataclasses.replace(frame.state, sim=None))
+            with lock:
+                conn.send(("frame", light))
+
+        cams = CameraThread(model, cameras, buf.read, send)
+        # the loop runs in this process's main thread; a watcher stops it when the parent asks
+        threading.Thread(target=lambda: (stop_evt.wait(), cams.request_stop()), daemon=True).start()
+
+        def announce_ready() -> None:  # once the renderers exist (or failed)
+            cams._ready.wait()
+            if cams.error is None:
+                with lock:
+                    conn.send(("ready", None))
+
+        threading.Thread(target=announce_ready, daemon=True).start()
+        cams.run_here()
+        with lock:
+            conn.send(("stats", {"skipped": cams.skipped, "error": repr(cams.error) if cams.error else ""}))
+        buf.shm.close()
+    except BaseException as e:  # noqa: BLE001 - reported to the parent
+        try:
+            conn.send(("error", repr(e)))
+        except Exception:
+            pass
+
+
+class CameraProcess:
+    """Same interface as :class:`robot_station.cameras.CameraThread`, rendering in a child process.
+
+    Args:
+        variant: the scene variant of the simulation (the child rebuilds it).
+        mesh_reduction: the simulation's mesh reduction (same meshes).
+        nq, nmocap: the simulation's qpos size and mocap count (checked in the child).
+        cameras: the streams.
+        sink: called in a receiver thread of this process with every frame (``frame.state.sim`` is None).
+        nice: niceness added to the render process (lower CPU priority than the control loop).
+    """
+
+    def __init__(self, variant: SceneVariant, mesh_reduction: float, nq: int, nmocap: int,
+                 cameras: Sequence[CameraConfig], sink: Callable[[Frame], None], *, nice: int = 10) -> None:  # fmt: skip
+        self.variant, self.mesh_reduction = variant, mesh_reduction
+        self.cameras = tuple(cameras)
+        self._sink = sink
+        self.nice = int(nice)
+        self.buffer = StateBuffer(nq, nmocap)
+        self._ctx = mp.get_context("spawn")  # never fork a process holding Zenoh and GL threads
+        self._parent_conn, self._child_conn = self._ctx.Pipe(duplex=False)
+        self._stop_evt = self._ctx.Event()
+        self._proc = None
+        self._rx: threading.Thread | None = None
+        self._ready = threading.Event()
+        self.error: BaseException | None = None
+        self.frames = {c.name: 0 for c in cameras}
+        self.render_ms: dict[str, list[float]] = {c.name: [] for c in cameras}
+        self.encode_ms: dict[str, list[float]] = {c.name: [] for c in cameras}
+        self.jpeg_bytes: dict[str, list[int]] = {c.name: [] for c in cameras}
+        self.skipped = {c.name: 0 for c in cameras}
+        self.t_first_ns: dict[str, int] = {}
+        self.t_last_ns: dict[str, int] = {}
+        self._done = threading.Event()
+
+    def publish_state(self, state: CaptureState | None) -> None:
+        """Hand the newest state to the renderer (call from the control loop after each tick)."""
+        if state is not None:
+            self.buffer.write(state)
+
+    def start(self, timeout_s: float = 60.0) -> "CameraProcess":
+        self._proc = self._ctx.Process(
+            target=_child_main, name="prescient-cameras", daemon=True,
+            args=(self.variant, self.mesh_reduction, self.cameras, self.buffer.name, self.buffer.nq,
+                  self.buffer.nmocap, self._child_conn, self._stop_evt, self.nice),
+        )  # fmt: skip
+        self._proc.start()
+        self._rx = threading.Thread(target=self._receive, name="camera-frames", daemon=True)
+        self._rx.start()
+        if not self._ready.wait(timeout_s) or self.error is not None:
+            self.stop()
+            raise RenderError(
+                f"the render process did not start ({self.error or 'timeout'}); with MUJOCO_GL="
+                f"{os.environ.get('MUJOCO_GL')!r} install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 (egl) or "
+                "libosmesa6 and set MUJOCO_GL=osmesa"
+            )
+        return self
+
+    def _receive(self) -> None:
+        conn = self._parent_conn
+        while True:
+            try:
+                if not conn.poll(0.2):
+                    if self._proc is not None and not self._proc.is_alive():
+                        break
+                    continue
+                kind, payload = conn.recv()
+            except (EOFError, OSError):
+                break
+            if kind == "ready":
+                self._ready.set()
+            elif kind == "frame":
+                f: Frame = payload
+                self.frames[f.camera] += 1
+                self.render_ms[f.camera].append(f.render_ms)
+                self.encode_ms[f.camera].append(f.encode_ms)
+                self.jpeg_bytes[f.camera].append(len(f.jpeg))
+                now = time.monotonic_ns()
+                self.t_first_ns.setdefault(f.camera, now)
+                self.t_last_ns[f.camera] = now
+                try:
+                    self._sink(f)
+                except Exception as e:  # noqa: BLE001
+                    self.error = e
+            elif kind == "stats":
+                self.skipped.update(payload["skipped"])
+                if payload["error"]:
+                    self.error = RenderError(payload["error"])
+                break
+            elif kind == "error":
+                self.error = RenderError(payload)
+                self._ready.set()
+                break
+        self._done.set()
+
+    def stop(self) -> None:
+        self._stop_evt.set()
+        if self._proc is not None:
+            self._done.wait(10.0)
+            self._proc.join(timeout=10.0)
+            if self._proc.is_alive():
+                self._proc.terminate()
+                self._proc.join(timeout=5.0)
+        self.buffer.close()
+
+    def __enter__(self) -> "CameraProcess":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def frames_per_s(self, name: str) -> float:
+        """Measured frame rate of camera ``name`` between its first and last frame [Hz]."""
+        n = self.frames[name]
+        if n < 2:
+            return 0.0
+        return (n - 1) / ((self.t_last_ns[name] - self.t_first_ns[name]) / 1e9)
