@@ -138,8 +138,9 @@ class SceneVariant:
 
 def _goal_variants() -> dict[str, SceneVariant]:
     """``goals_<k>``: the bottle at ten positions on the table (the paper's Goals dataset)."""
-    xs = (0.27, 0.33)
-    ys = (-0.24, -0.16, -0.08, 0.0, 0.08)
+    # clear of the hands' rest positions (|y| about 0.15 m), in view of the head camera
+    xs = (0.29, 0.35)
+    ys = (-0.08, -0.04, 0.0, 0.04, 0.08)
     out = {}
     for k, (x, y) in enumerate((x, y) for x in xs for y in ys):
         out[f"goals_{k}"] = SceneVariant(
@@ -156,7 +157,7 @@ SCENE_VARIANTS: Mapping[str, SceneVariant] = {
         SceneVariant("bottle_table", "BottleTable: reach the bottle standing on the table", bottle_xy_m=(0.30, -0.10)),
         SceneVariant(
             "bottle_box", "BottleBox: reach the bottle standing on a box on the table",
-            bottle_xy_m=(0.30, -0.10), box_xy_m=(0.30, -0.10), bottle_on_box=True,
+            bottle_xy_m=(0.34, -0.02), box_xy_m=(0.34, -0.02), bottle_on_box=True,
         ),
         SceneVariant(
             "box_low", "PickBoxLow: pick the box from a low stand in front of the table",
