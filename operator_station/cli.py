@@ -1,0 +1,144 @@
+"""``teleop operator`` (also ``python -m operator_station``): run the operator station.
+
+    teleop operator --connect tcp/127.0.0.1:7447 --input synthetic --task BottleTable --playout-latency-ms 900
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from operator_station.inputs.base import InputSource
+from operator_station.station import ClockStep, OperatorStationConfig, run
+from shared.errors import ConfigError, PrescientError
+from shared.realtime import try_realtime
+from shared.transport import add_transport_arguments, transport_from_args
+
+__all__ = ["build_source", "main"]
+
+log = logging.getLogger("operator")
+
+
+def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motions: int = 4,
+                 dataset: str | None = None, split: str = "test", rest_s: float = 2.0) -> InputSource:
+    """The input source named on the command line, always looping (the station stops by duration or Ctrl-C).
+
+    ``synthetic``: ``n_motions`` trials of ``task`` from the human operator model, retargeted to the robot and
+    played with rests in between; ``dataset``: the trajectories of a dataset split played one after another.
+    """
+    from operator_station.inputs.replay import ReplaySource, build_session
+
+    if kind == "synthetic":
+        from operator_station.inputs.operator_model import OperatorConfig, generate_motion
+        from operator_station.inputs.tasks import build_task
+        from operator_station.retargeting import Retargeting, RetargetingConfig
+
+        cfg = OperatorConfig()
+        rt = Retargeting(RetargetingConfig(human=cfg.body))
+        rng = np.random.default_rng(seed)
+        motions = []
+        for i in range(n_motions):
+            plan = build_task(task, rng)
+            human = generate_motion(plan, rng, speed_factor=1.0, config=cfg, retargeting=rt, name=f"{task}_{i}")
+            motions.append(rt.retarget(human))
+        return ReplaySource(build_session(motions, rest_s=rest_s), loop=True)
+    if kind == "dataset":
+        from shared.dataset import load_dataset
+
+        if not dataset:
+            raise ConfigError("--input dataset needs --dataset PATH")
+        ds = load_dataset(dataset, with_human=False)
+        trajs = ds.test if split == "test" else ds.train
+        if not trajs:
+            raise ConfigError(f"dataset {dataset!r} has no {split!r} trajectories")
+        return ReplaySource(build_session(list(trajs), rest_s=rest_s), loop=True)
+    raise ConfigError(f"unknown input {kind!r}; valid: synthetic, dataset")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="teleop operator",
+        description="The operator station: sends commands (20 channels, metres and radians, robot frame: x forward, "
+        "y left, z up, origin on the floor between the feet) at a fixed rate, answers the robot's clock pings, "
+        "receives video and telemetry and announces its video playout latency L (the robot's tau_b_hat).",
+    )
+    add_transport_arguments(p)
+    p.add_argument("--robot-id", default="icub", help="robot to drive (default icub)")
+    p.add_argument("--input", choices=("synthetic", "dataset"), default="synthetic", help="command source")
+    p.add_argument("--task", default="BottleTable", help="task of the synthetic operator (default BottleTable)")
+    p.add_argument("--motions", type=int, default=4, help="synthetic trials played in a loop (default 4)")
+    p.add_argument("--dataset", default=None, help="dataset directory (with --input dataset)")
+    p.add_argument("--split", choices=("train", "test"), default="test", help="dataset split (default test)")
+    p.add_argument("--rest-s", type=float, default=2.0, help="rest between motions [s] (default 2)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic operator (default 0)")
+    p.add_argument("--rate-hz", type=float, default=100.0, help="command rate [Hz] (default 100)")
+    p.add_argument("--playout-latency-ms", type=float, default=None,
+                   help="fixed video playout latency L announced to the robot [ms] (default: not chosen)")
+    p.add_argument("--clock-offset-s", type=float, default=0.0,
+                   help="artificial offset of this station's clock [s] (act like an unsynchronised host)")
+    p.add_argument("--clock-drift-ppm", type=float, default=0.0, help="artificial drift of this station's clock [ppm]")
+    p.add_argument("--clock-step", action="append", default=[], metavar="AT_S:DELTA_S",
+                   help="step this station's clock by DELTA_S seconds AT_S seconds after start (repeatable)")
+    p.add_argument("--duration-s", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
+    p.add_argument("--stats-json", default=None, metavar="PATH", help="write the final statistics here")
+    p.add_argument("--realtime", action="store_true",
+                   help="SCHED_FIFO scheduling when permitted (tighter command pacing and pong stamping)")
+    p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        steps = []
+        for s in args.clock_step:
+            try:
+                at, delta = (float(x) for x in s.split(":"))
+            except ValueError:
+                raise ConfigError(f"--clock-step {s!r} must be AT_S:DELTA_S, e.g. 20:0.5") from None
+            steps.append(ClockStep(at_s=at, delta_s=delta))
+        cfg = OperatorStationConfig(
+            transport=transport_from_args(args),
+            robot_id=args.robot_id,
+            command_rate_hz=args.rate_hz,
+            playout_latency_ms=args.playout_latency_ms,
+            clock_offset_s=args.clock_offset_s,
+            clock_drift_ppm=args.clock_drift_ppm,
+            clock_steps=tuple(steps),
+        )
+        source = build_source(args.input, task=args.task, seed=args.seed, n_motions=args.motions,
+                              dataset=args.dataset, split=args.split, rest_s=args.rest_s)
+    except PrescientError as e:
+        print(f"teleop operator: {e}", file=sys.stderr)
+        return 2
+    # pongs are stamped in a Zenoh callback thread: it must not wait 5 ms (CPython's default switch
+    # interval) for the GIL behind the command loop, or the wait shows up as delay asymmetry
+    sys.setswitchinterval(2e-4)
+    if args.realtime:
+        try_realtime(10)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        with source:
+            stats = run(cfg, source, duration_s=args.duration_s, stop=stop)
+    except PrescientError as e:
+        print(f"teleop operator: {e}", file=sys.stderr)
+        return 1
+    print(f"operator: sent {stats['commands_sent']} commands, answered {stats['pongs_sent']} pings, "
+          f"received {stats['frames_received']} frames and {stats['telemetry_received']} telemetry messages")
+    if args.stats_json:
+        Path(args.stats_json).write_text(json.dumps(stats, indent=2, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

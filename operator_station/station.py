@@ -1,0 +1,188 @@
+"""The operator station process: commands out at 100 Hz, clock pings answered, robot's streams in.
+
+:func:`run` is a plain function (the CLI only parses): it opens the Zenoh session, builds an
+:class:`operator_station.command_link.OperatorLink`, and on an absolute-deadline schedule of the operator's
+clock samples the input source and sends each command (seq and operator timestamp inside). The link answers
+the robot's clock pings in its own callback. About once a second the station announces itself with its fixed
+video playout latency L (the robot's tau_b_hat).
+
+Video frames go to ``frame_sink`` (the jitter buffer and viewer plug in there: they receive every
+:class:`~operator_station.command_link.ReceivedFrame` with its arrival time on the operator clock and the
+robot's clock estimate inside); without a sink they are only counted. Telemetry is drained and counted.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from operator_station.command_link import OperatorLink, OperatorLinkConfig, ReceivedFrame
+from operator_station.inputs.base import InputSource
+from shared.clock import MonotonicClock
+from shared.errors import ConfigError, PrescientError
+from shared.keys import Keys
+from shared.transport import TransportConfig, open_session
+
+__all__ = ["OperatorStationConfig", "ClockStep", "run"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ClockStep:
+    """Step the operator's clock by ``delta_s`` at ``at_s`` seconds after start (what an NTP step looks like)."""
+
+    at_s: float
+    delta_s: float
+
+
+@dataclass(frozen=True)
+class OperatorStationConfig:
+    """Settings of the operator station.
+
+    Attributes:
+        transport: how to join the Zenoh network (connect to the robot's or the emulator's endpoint).
+        robot_id: the robot to drive.
+        command_rate_hz: command rate [Hz] (the paper: 100 Hz).
+        playout_latency_ms: the fixed video playout latency L announced to the robot (its tau_b_hat) [ms];
+            None until chosen.
+        announce_period_s: announcement period [s].
+        clock_offset_s: artificial offset of this station's clock [s] (to act like an unsynchronised host).
+        clock_drift_ppm: artificial rate error of this station's clock [ppm].
+        clock_steps: artificial steps of this station's clock while running.
+        warmup_s: wait after opening the session before the first command (Zenoh declarations propagate) [s].
+        link: the link's settings.
+    """
+
+    transport: TransportConfig
+    robot_id: str = "icub"
+    command_rate_hz: float = 100.0
+    playout_latency_ms: float | None = None
+    announce_period_s: float = 1.0
+    clock_offset_s: float = 0.0
+    clock_drift_ppm: float = 0.0
+    clock_steps: tuple[ClockStep, ...] = ()
+    warmup_s: float = 0.5
+    link: OperatorLinkConfig = field(default_factory=OperatorLinkConfig)
+
+    def __post_init__(self) -> None:
+        if not 1.0 <= self.command_rate_hz <= 1000.0:
+            raise ConfigError(f"command_rate_hz = {self.command_rate_hz!r} must be in [1, 1000] Hz")
+        if self.playout_latency_ms is not None and not 0.0 <= self.playout_latency_ms <= 60_000.0:
+            raise ConfigError(f"playout_latency_ms = {self.playout_latency_ms!r} must be in [0, 60000] ms")
+        if not self.announce_period_s > 0:
+            raise ConfigError(f"announce_period_s = {self.announce_period_s!r} must be > 0 s")
+        if abs(self.clock_drift_ppm) > 1e4:
+            raise ConfigError(f"clock_drift_ppm = {self.clock_drift_ppm!r} must be within +-1e4 ppm")
+        if self.warmup_s < 0:
+            raise ConfigError(f"warmup_s = {self.warmup_s!r} must be >= 0 s")
+
+
+def run(
+    cfg: OperatorStationConfig,
+    source: InputSource,
+    *,
+    duration_s: float | None = None,
+    stop: threading.Event | None = None,
+    frame_sink: Callable[[ReceivedFrame], None] | None = None,
+    clock: MonotonicClock | None = None,
+) -> dict[str, Any]:
+    """Run the operator station until ``duration_s`` elapses, ``stop`` is set or the source finishes.
+
+    Returns the final statistics (the link's counters, the loop's lateness, the clock's parameters so a
+    benchmark can compute the true offset: ``operator_clock.mono_ref_ns`` / ``.op_ref_ns`` are one reading of the
+    machine's monotonic clock and of this station's clock at the same instant).
+    """
+    stop = stop or threading.Event()
+    clock = clock or MonotonicClock(
+        offset_ns=int(round(cfg.clock_offset_s * 1e9)), drift_ppm=cfg.clock_drift_ppm
+    )
+    mono_ref = time.monotonic_ns()
+    op_ref = clock.now_ns()
+    keys = Keys(cfg.robot_id)
+    period_ns = int(round(1e9 / cfg.command_rate_hz))
+    lateness_ms: list[float] = []
+    n_ticks = n_missed = n_no_sample = 0
+    steps_done: list[dict[str, float]] = []
+    playout_ns = None if cfg.playout_latency_ms is None else int(round(cfg.playout_latency_ms * 1e6))
+    with open_session(cfg.transport) as session, OperatorLink(
+        session, keys, clock, config=cfg.link, on_frame=frame_sink
+    ) as link:
+        link.announce(playout_ns, status="starting")
+        stop.wait(cfg.warmup_s)
+        t_start_mono = time.monotonic_ns()
+        t0 = clock.now_ns()
+        source.start(t0)
+        end_mono = None if duration_s is None else t_start_mono + int(duration_s * 1e9)
+        next_announce = t_start_mono
+        pending_steps = sorted(cfg.clock_steps, key=lambda s: s.at_s)
+        k = 0
+        print("operator: running", flush=True)
+        while not stop.is_set():
+            now_mono = time.monotonic_ns()
+            if end_mono is not None and now_mono >= end_mono:
+                break
+            while pending_steps and now_mono - t_start_mono >= pending_steps[0].at_s * 1e9:
+                st = pending_steps.pop(0)
+                clock.step(int(round(st.delta_s * 1e9)))
+                steps_done.append({"mono_ns": float(time.monotonic_ns()), "delta_ns": st.delta_s * 1e9})
+                log.info("operator clock stepped by %+.3f s", st.delta_s)
+            # absolute deadlines on the operator clock, slept on the monotonic clock
+            deadline = t0 + k * period_ns
+            wait_s = (clock.to_monotonic_ns(deadline) - time.monotonic_ns()) * 1e-9
+            if wait_s > 0:
+                if stop.wait(wait_s):
+                    break
+            now = clock.now_ns()
+            late_ns = now - deadline
+            if late_ns > period_ns:  # skip missed ticks instead of bursting stale commands
+                skip = late_ns // period_ns
+                n_missed += int(skip)
+                k += int(skip)
+                deadline = t0 + k * period_ns
+                late_ns = now - deadline
+            if late_ns < -period_ns:  # the clock stepped backwards: restart the schedule from now
+                t0, k, deadline, late_ns = now, 0, now, 0
+            values = source.sample(now)
+            if values is None:
+                n_no_sample += 1
+                if source.finished:
+                    break
+            else:
+                try:
+                    link.send_command(values, t_operator_ns=now)
+                except PrescientError as e:
+                    log.warning("command not sent: %s", e)
+            lateness_ms.append(late_ns * 1e-6)
+            n_ticks += 1
+            k += 1
+            if time.monotonic_ns() >= next_announce:
+                link.announce(playout_ns, status="running")
+                next_announce += int(cfg.announce_period_s * 1e9)
+            if frame_sink is None:
+                link.poll_frames()
+            link.poll_telemetry()
+            if len(lateness_ms) > 100_000:
+                del lateness_ms[:50_000]
+        link.announce(playout_ns, status="stopping")
+        stats = link.stats()
+    lat = np.asarray(lateness_ms) if lateness_ms else np.zeros(1)
+    stats.update(
+        ticks=n_ticks,
+        ticks_missed=n_missed,
+        ticks_without_sample=n_no_sample,
+        tick_lateness_ms={"p50": float(np.median(lat)), "p99": float(np.percentile(lat, 99)), "max": float(lat.max())},
+        operator_clock={
+            "offset_s": cfg.clock_offset_s,
+            "drift_ppm": cfg.clock_drift_ppm,
+            "mono_ref_ns": mono_ref,
+            "op_ref_ns": op_ref,
+            "steps": steps_done,
+        },
+    )
+    return stats
