@@ -2,8 +2,8 @@
 
 Tick k is due at ``t0 + k * period`` on the given clock (any object with ``now_ns() -> int``, e.g.
 ``shared.clock.Clock``); deadlines do not drift with the callback's run time. A tick more than one period late
-is skipped (counted in ``missed``) instead of being run in a burst, so a stall does not replay stale commands
-at full speed.
+is skipped (counted in ``missed``) and the pacer resumes at the first deadline still ahead, instead of running
+the overdue ticks in a burst, so a stall does not replay stale commands at full speed.
 """
 
 from __future__ import annotations
@@ -97,9 +97,11 @@ class Pacer:
                 now = self.clock.now_ns()
             late = now - deadline
             if late > self.period_ns:
-                skip = late // self.period_ns
-                stats.missed += int(skip)
-                k += int(skip)
+                # resume at the first deadline not yet past; the ticks in between are dropped
+                new_k = k + int(-(-late // self.period_ns))
+                n_due = new_k if end is None else min(new_k, -(-(end - t0) // self.period_ns))
+                stats.missed += max(n_due - k, 0)
+                k = new_k
                 continue
             stats.lateness_ns.append(int(late))
             stats.ticks += 1

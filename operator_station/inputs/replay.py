@@ -2,7 +2,7 @@
 
 * :class:`ReplaySource` plays a :class:`shared.trajectory.Trajectory` (robot space, the 20 command channels)
   against the operator's clock: at time t it returns the newest sample recorded at or before t - t0, as a
-  100 Hz motion-capture device would.
+  100 Hz motion-capture device would (the last one for one sample period, then ``None``).
 * :func:`build_session` concatenates several motions into one continuous operator stream: rest, motion, rest,
   another motion, ... and returns the ground-truth motion boundaries with it.
 * The real-time pacing lives in :mod:`operator_station.inputs.pacer`.
@@ -145,6 +145,8 @@ class ReplaySource(InputSource):
         self.session = motion if isinstance(motion, Session) else None
         self.loop = loop
         self._t_rel = np.asarray(traj.t_s) - float(traj.t_s[0])
+        #: sample times from the first one in integer nanoseconds, so that lookups are exact
+        self._t_rel_ns = np.round(self._t_rel * 1e9).astype(np.int64)
         self._t0_ns: int | None = None
         self._done = False
         self._rows = [np.asarray(r) for r in traj.values]  # read-only views of the trajectory's rows
@@ -162,16 +164,17 @@ class ReplaySource(InputSource):
         """Index of the sample played at ``t_ns`` (the newest one at or before it), or None."""
         if self._t0_ns is None:
             return None
-        t = (int(t_ns) - self._t0_ns) * 1e-9
-        if t < 0.0:
+        dt_ns = int(t_ns) - self._t0_ns
+        if dt_ns < 0:
             return None
-        span = float(self._t_rel[-1])
-        if self.loop and span > 0.0:
-            period = span + float(np.median(np.diff(self._t_rel))) if self._t_rel.size > 1 else span
-            t = t % period
-        elif t > span + 1e-9:
+        span_ns = int(self._t_rel_ns[-1])
+        # the last sample is held for one sample period, as a device would until its next sample
+        step_ns = int(np.median(np.diff(self._t_rel_ns))) if self._t_rel_ns.size > 1 else 10_000_000
+        if self.loop:
+            dt_ns %= span_ns + step_ns
+        elif dt_ns >= span_ns + step_ns:
             return None
-        return int(np.searchsorted(self._t_rel, t + 1e-9, side="right") - 1)
+        return int(np.searchsorted(self._t_rel_ns, dt_ns, side="right") - 1)
 
     def sample(self, t_ns: int) -> np.ndarray | None:
         """The command played at ``t_ns``; the first call starts the source if :meth:`start` was not called."""
