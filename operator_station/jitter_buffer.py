@@ -44,6 +44,7 @@ from typing import Any, Iterable, Literal, Mapping, Sequence
 
 import numpy as np
 
+from operator_station.sample_ring import SampleRing
 from shared.errors import ConfigError, ValidationError
 
 __all__ = [
@@ -53,6 +54,8 @@ __all__ = [
     "Percentiles",
     "StreamStats",
     "JitterBufferStats",
+    "StreamSnapshot",
+    "BufferSnapshot",
     "JitterBufferConfig",
     "JitterBuffer",
 ]
@@ -126,8 +129,9 @@ class Percentiles:
     max: float
 
     @staticmethod
-    def of(samples_ms: Iterable[float]) -> "Percentiles":
-        a = np.asarray(list(samples_ms), dtype=np.float64)
+    def of(samples_ms: Iterable[float] | np.ndarray) -> "Percentiles":
+        a = samples_ms if isinstance(samples_ms, np.ndarray) else np.fromiter(samples_ms, dtype=np.float64)
+        a = np.asarray(a, dtype=np.float64).reshape(-1)
         if a.size == 0:
             nan = math.nan
             return Percentiles(0, nan, nan, nan, nan, nan)
@@ -156,7 +160,7 @@ class StreamStats:
         display_error_ms: handed-to-viewer time - scheduled playout time, over display events [ms].
         glass_to_glass_ms: handed-to-viewer time - capture time (operator clock), new frames only [ms].
         arrival_margin_ms: scheduled playout - arrival, queued frames [ms] (slack the buffer had).
-        occupancy: frames queued, sampled after each push (mean, max in the fields).
+        occupancy_mean, occupancy_max: frames queued, sampled after each push (mean since start, max).
         occupancy_now: frames queued at the query.
         latency_ms: L in force for the newest frames (NaN before it is chosen) [ms].
     """
@@ -177,7 +181,8 @@ class StreamStats:
     display_error_ms: Percentiles
     glass_to_glass_ms: Percentiles
     arrival_margin_ms: Percentiles
-    occupancy: Percentiles
+    occupancy_mean: float
+    occupancy_max: int
     occupancy_now: int
     latency_ms: float
 
@@ -221,7 +226,8 @@ class JitterBufferConfig:
         default_frame_period_ns: period assumed before it can be estimated [ns] (30 Hz).
         seen_window: how many sequence numbers behind the last shown one are remembered for duplicate
             detection [frames].
-        stats_window: samples kept per statistic (the most recent) [samples].
+        stats_window: samples kept per percentile statistic, the most recent (at 30 Hz about 9 min); a
+            snapshot copies them under the owner's lock, so keep it moderate [samples].
     """
 
     cameras: tuple[str, ...] = ("head",)
@@ -229,7 +235,7 @@ class JitterBufferConfig:
     frame_period_ns: int | None = None
     default_frame_period_ns: int = 33_333_333
     seen_window: int = 4096
-    stats_window: int = 100_000
+    stats_window: int = 16_384
 
     def __post_init__(self) -> None:
         if not self.cameras or len(set(self.cameras)) != len(self.cameras):
@@ -280,17 +286,18 @@ class _Stream:
     freeze_events: int = 0
     total_freeze_ns: int = 0
     longest_freeze_ns: int = 0
-    display_error_ms: deque = field(default_factory=deque)
-    glass_to_glass_ms: deque = field(default_factory=deque)
-    arrival_margin_ms: deque = field(default_factory=deque)
-    occupancy: deque = field(default_factory=deque)
+    occupancy_max: int = 0
+    occupancy_sum: int = 0
+    occupancy_n: int = 0
+    display_error_ms: SampleRing = field(init=False)
+    glass_to_glass_ms: SampleRing = field(init=False)
+    arrival_margin_ms: SampleRing = field(init=False)
 
     def __post_init__(self) -> None:
         n = self.cfg.stats_window
-        self.display_error_ms = deque(maxlen=n)
-        self.glass_to_glass_ms = deque(maxlen=n)
-        self.arrival_margin_ms = deque(maxlen=n)
-        self.occupancy = deque(maxlen=n)
+        self.display_error_ms = SampleRing(n)
+        self.glass_to_glass_ms = SampleRing(n)
+        self.arrival_margin_ms = SampleRing(n)
 
     def latency_for(self, seq: int) -> int | None:
         i = bisect.bisect_right(self.eff_seqs, seq) - 1
@@ -429,7 +436,9 @@ class JitterBuffer:
         s.queued[seq] = _Queued(frame, int(due), latency)
         if latency is not None:
             s.arrival_margin_ms.append((due - now_ns) / _MS)
-        s.occupancy.append(len(s.queued))
+        s.occupancy_sum += len(s.queued)
+        s.occupancy_n += 1
+        s.occupancy_max = max(s.occupancy_max, len(s.queued))
         return PushOutcome.QUEUED
 
     # ------------------------------------------------------------------ output
@@ -511,62 +520,131 @@ class JitterBuffer:
         """Frames queued for ``camera`` now."""
         return len(self._stream(camera).queued)
 
-    def stream_stats(self, camera: str, now_ns: int | None = None) -> StreamStats:
+    def counters(self, camera: str) -> dict[str, int]:
+        """The event counters of one stream (cheap: for an overlay drawn many times a second)."""
         s = self._stream(camera)
-        longest = s.longest_freeze_ns
-        total = s.total_freeze_ns
-        if s.freeze_start_ns is not None and now_ns is not None and now_ns > s.freeze_start_ns:
-            longest = max(longest, now_ns - s.freeze_start_ns)
-            total += now_ns - s.freeze_start_ns
-        lat = s.eff_latency[-1]
-        return StreamStats(
-            camera=camera,
-            received=s.received,
-            shown=s.shown,
-            late_dropped=s.late_dropped,
-            lost=len(s.skipped),
-            duplicates=s.duplicates,
-            overflow_dropped=s.overflow_dropped,
-            unscheduled_dropped=s.unscheduled_dropped,
-            freezes=s.freezes,
-            freeze_events=s.freeze_events,
-            total_freeze_ms=total / _MS,
-            longest_freeze_ms=longest / _MS,
-            late_drop_rate=s.late_dropped / s.scheduled_received if s.scheduled_received else 0.0,
-            display_error_ms=Percentiles.of(s.display_error_ms),
-            glass_to_glass_ms=Percentiles.of(s.glass_to_glass_ms),
-            arrival_margin_ms=Percentiles.of(s.arrival_margin_ms),
-            occupancy=Percentiles.of(s.occupancy),
-            occupancy_now=len(s.queued),
-            latency_ms=math.nan if lat is None else lat / _MS,
-        )
+        return {
+            "received": s.received, "shown": s.shown, "late_dropped": s.late_dropped, "lost": len(s.skipped),
+            "duplicates": s.duplicates, "overflow_dropped": s.overflow_dropped,
+            "unscheduled_dropped": s.unscheduled_dropped, "scheduled_received": s.scheduled_received,
+            "freezes": s.freezes, "freeze_events": s.freeze_events,
+        }  # fmt: skip
+
+    def snapshot(self, now_ns: int | None = None) -> "BufferSnapshot":
+        """Counters and copies of the samples (a few memcpy: cheap enough under a lock shared with the display
+        thread); :meth:`BufferSnapshot.stats` then computes the percentiles outside it."""
+        out = []
+        for c in self.cfg.cameras:
+            s = self._streams[c]
+            longest, total = s.longest_freeze_ns, s.total_freeze_ns
+            if s.freeze_start_ns is not None and now_ns is not None and now_ns > s.freeze_start_ns:
+                longest = max(longest, now_ns - s.freeze_start_ns)
+                total += now_ns - s.freeze_start_ns
+            lat = s.eff_latency[-1]
+            out.append(
+                StreamSnapshot(
+                    camera=c,
+                    counters=self.counters(c),
+                    total_freeze_ms=total / _MS,
+                    longest_freeze_ms=longest / _MS,
+                    display_error_ms=s.display_error_ms.values(),
+                    glass_to_glass_ms=s.glass_to_glass_ms.values(),
+                    arrival_margin_ms=s.arrival_margin_ms.values(),
+                    occupancy_mean=s.occupancy_sum / s.occupancy_n if s.occupancy_n else math.nan,
+                    occupancy_max=s.occupancy_max,
+                    occupancy_now=len(s.queued),
+                    latency_ms=math.nan if lat is None else lat / _MS,
+                )
+            )
+        return BufferSnapshot(tuple(out))
+
+    def stream_stats(self, camera: str, now_ns: int | None = None) -> StreamStats:
+        """Statistics of one stream (an ongoing freeze counts up to ``now_ns``)."""
+        self._stream(camera)
+        return self.snapshot(now_ns).stream(camera).stats()
 
     def stats(self, now_ns: int | None = None) -> JitterBufferStats:
         """Statistics of every stream and pooled totals (an ongoing freeze counts up to ``now_ns``)."""
-        streams = tuple(self.stream_stats(c, now_ns) for c in self.cfg.cameras)
-        received = sum(x.received for x in streams)
-        duplicates = sum(x.duplicates for x in streams)
+        return self.snapshot(now_ns).stats()
+
+    @property
+    def cameras(self) -> Sequence[str]:
+        return self.cfg.cameras
+
+
+@dataclass(frozen=True, eq=False)
+class StreamSnapshot:
+    """Raw statistics of one stream at one instant (see :class:`StreamStats` for the meanings)."""
+
+    camera: str
+    counters: Mapping[str, int]
+    total_freeze_ms: float
+    longest_freeze_ms: float
+    display_error_ms: np.ndarray
+    glass_to_glass_ms: np.ndarray
+    arrival_margin_ms: np.ndarray
+    occupancy_mean: float
+    occupancy_max: int
+    occupancy_now: int
+    latency_ms: float
+
+    def stats(self) -> StreamStats:
+        k = self.counters
+        sched = k["scheduled_received"]
+        return StreamStats(
+            camera=self.camera,
+            received=k["received"],
+            shown=k["shown"],
+            late_dropped=k["late_dropped"],
+            lost=k["lost"],
+            duplicates=k["duplicates"],
+            overflow_dropped=k["overflow_dropped"],
+            unscheduled_dropped=k["unscheduled_dropped"],
+            freezes=k["freezes"],
+            freeze_events=k["freeze_events"],
+            total_freeze_ms=self.total_freeze_ms,
+            longest_freeze_ms=self.longest_freeze_ms,
+            late_drop_rate=k["late_dropped"] / sched if sched else 0.0,
+            display_error_ms=Percentiles.of(self.display_error_ms),
+            glass_to_glass_ms=Percentiles.of(self.glass_to_glass_ms),
+            arrival_margin_ms=Percentiles.of(self.arrival_margin_ms),
+            occupancy_mean=self.occupancy_mean,
+            occupancy_max=self.occupancy_max,
+            occupancy_now=self.occupancy_now,
+            latency_ms=self.latency_ms,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class BufferSnapshot:
+    """Raw statistics of every stream at one instant."""
+
+    streams: tuple[StreamSnapshot, ...]
+
+    def stream(self, camera: str) -> StreamSnapshot:
+        for s in self.streams:
+            if s.camera == camera:
+                return s
+        raise ValidationError(f"no stream {camera!r}; streams: {[s.camera for s in self.streams]}")
+
+    def stats(self) -> JitterBufferStats:
+        streams = tuple(s.stats() for s in self.streams)
         late = sum(x.late_dropped for x in streams)
-        all_s = self._streams.values()
-        scheduled = sum(x.scheduled_received for x in all_s)
+        scheduled = sum(s.counters["scheduled_received"] for s in self.streams)
         return JitterBufferStats(
             streams=streams,
-            received=received,
+            received=sum(x.received for x in streams),
             shown=sum(x.shown for x in streams),
             late_dropped=late,
             lost=sum(x.lost for x in streams),
-            duplicates=duplicates,
+            duplicates=sum(x.duplicates for x in streams),
             overflow_dropped=sum(x.overflow_dropped for x in streams),
             unscheduled_dropped=sum(x.unscheduled_dropped for x in streams),
             freezes=sum(x.freezes for x in streams),
             freeze_events=sum(x.freeze_events for x in streams),
             longest_freeze_ms=max(x.longest_freeze_ms for x in streams),
             late_drop_rate=late / scheduled if scheduled else 0.0,
-            display_error_ms=Percentiles.of(v for s in all_s for v in s.display_error_ms),
-            glass_to_glass_ms=Percentiles.of(v for s in all_s for v in s.glass_to_glass_ms),
-            occupancy_max=int(max((max(s.occupancy, default=0) for s in all_s), default=0)),
+            display_error_ms=Percentiles.of(np.concatenate([s.display_error_ms for s in self.streams])),
+            glass_to_glass_ms=Percentiles.of(np.concatenate([s.glass_to_glass_ms for s in self.streams])),
+            occupancy_max=max(s.occupancy_max for s in self.streams),
         )
-
-    @property
-    def cameras(self) -> Sequence[str]:
-        return self.cfg.cameras

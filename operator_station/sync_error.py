@@ -22,6 +22,7 @@ from typing import Literal
 
 import numpy as np
 
+from operator_station.sample_ring import SampleRing
 from shared.channels import LEFT_HAND, RIGHT_HAND, channel_indices
 from shared.errors import ConfigError, ValidationError
 from shared.messages import RobotState
@@ -123,27 +124,53 @@ class CommandHistory:
 
 
 class SyncErrorTracker:
-    """Collects :class:`SyncError` samples (the most recent ``maxlen``) and summarises them."""
+    """Collects :class:`SyncError` samples (the most recent ``maxlen``, per camera as numpy rings so a snapshot
+    is a few memcpy) and keeps the newest per camera (not thread-safe; the owner locks)."""
 
-    def __init__(self, maxlen: int = 100_000) -> None:
+    FIELDS: tuple[str, ...] = ("sync_error_cm", "left_cm", "right_cm", "tracking_cm", "reference_cm")
+
+    def __init__(self, maxlen: int = 16_384) -> None:
+        if maxlen < 1:
+            raise ConfigError(f"maxlen={maxlen!r} must be >= 1")
+        self._maxlen = int(maxlen)
         self._samples: deque[SyncError] = deque(maxlen=maxlen)
         self._latest: dict[str, SyncError] = {}
+        self._rings: dict[str, dict[str, SampleRing]] = {}
 
     def add(self, e: SyncError) -> None:
         self._samples.append(e)
         self._latest[e.camera] = e
-
-    def latest_for(self, camera: str) -> SyncError | None:
-        """The newest sample of ``camera`` (None if none)."""
-        return self._latest.get(camera)
+        rings = self._rings.get(e.camera)
+        if rings is None:
+            rings = {f: SampleRing(self._maxlen) for f in self.FIELDS + ("freeze", "scheduled")}
+            self._rings[e.camera] = rings
+        for f in self.FIELDS:
+            rings[f].append(getattr(e, f))
+        rings["freeze"].append(1.0 if e.kind == "freeze" else 0.0)
+        rings["scheduled"].append(1.0 if e.scheduled else 0.0)
 
     @property
     def latest(self) -> SyncError | None:
         return self._samples[-1] if self._samples else None
 
+    def latest_for(self, camera: str) -> SyncError | None:
+        """The newest sample of ``camera`` (None if none)."""
+        return self._latest.get(camera)
+
     def samples(self, camera: str | None = None) -> list[SyncError]:
+        """The kept samples as objects, oldest first (O(n): for reports, not for a real-time loop)."""
         return [s for s in self._samples if camera is None or s.camera == camera]
 
-    def values_cm(self, camera: str | None = None, field: str = "sync_error_cm") -> np.ndarray:
-        """shape (n,) of one field over the samples [cm]."""
-        return np.asarray([getattr(s, field) for s in self.samples(camera)], dtype=np.float64)
+    def arrays(self, camera: str) -> dict[str, np.ndarray]:
+        """Copies of one camera's samples: each field of :attr:`FIELDS` [cm] plus "freeze" and "scheduled"
+        (1.0 / 0.0), all of shape (n,)."""
+        rings = self._rings.get(camera)
+        if rings is None:
+            return {f: np.zeros(0) for f in self.FIELDS + ("freeze", "scheduled")}
+        return {f: r.values() for f, r in rings.items()}
+
+    def values_cm(self, camera: str, field: str = "sync_error_cm") -> np.ndarray:
+        """shape (n,) of one field over ``camera``'s samples [cm]."""
+        if field not in self.FIELDS:
+            raise ValidationError(f"unknown field {field!r}; valid: {self.FIELDS}", reason="field")
+        return self.arrays(camera)[field]

@@ -239,7 +239,7 @@ class OperatorVideoPipeline:
         self._window: WindowView | None = None
         self._frames_decoded = 0
         self._views_composed = 0
-        self._view_lag_ms: deque[float] = deque(maxlen=100_000)
+        self._view_lag_ms: deque[float] = deque(maxlen=16_384)
         self._frozen = {c: False for c in self.cfg.cameras}
         self._last_mode: str | None = None
         self._started = False
@@ -414,7 +414,7 @@ class OperatorVideoPipeline:
             latest = self._sync.latest_for(self.cfg.reference_camera)
         with self._cond:
             lat = self._buffer.latency_ns(self.cfg.reference_camera)
-            s = self._buffer.stream_stats(self.cfg.reference_camera)
+            counts = self._buffer.counters(self.cfg.reference_camera)
         rtt = info.get("round_trip_s")
         if rtt is None and "tau_f_s" in info:
             tau_b = info.get("tau_b_hat_s", None if lat is None else lat / 1e9)
@@ -425,8 +425,8 @@ class OperatorVideoPipeline:
             blend_weight=None if "blend_weight" not in info else float(info["blend_weight"]),
             sync_error_cm=None if latest is None else latest.sync_error_cm,
             playout_latency_ms=None if lat is None else lat / 1e6,
-            late_dropped=s.late_dropped,
-            freezes=s.freezes,
+            late_dropped=counts["late_dropped"],
+            freezes=counts["freezes"],
             mode=self._last_mode,
         )
         base.update(over)
@@ -465,7 +465,8 @@ class OperatorVideoPipeline:
                     if self._window is not None:
                         self._window.publish(img)
                     self._views_composed += 1
-                    self._view_lag_ms.append((self._clock.now_ns() - t_last) / 1e6)
+                    with self._info_lock:
+                        self._view_lag_ms.append((self._clock.now_ns() - t_last) / 1e6)
             except Exception:  # keep the view alive; the failure is in the log
                 log.exception("operator view failed to compose/record a frame")
             if stop:
@@ -474,30 +475,34 @@ class OperatorVideoPipeline:
     # ------------------------------------------------------------------ statistics
     def stats(self) -> VideoPipelineStats:
         now = self._clock.now_ns()
-        with self._cond:
-            buf = self._buffer.stats(now)
+        ref = self.cfg.reference_camera
+        with self._cond:  # copies only: the display thread needs this lock
+            snap = self._buffer.snapshot(now)
             choice = self._selector.choice
-            lat = self._buffer.latency_ns(self.cfg.reference_camera)
+            lat = self._buffer.latency_ns(ref)
             eff = self._effective_seq
             delays = self._selector.delays_ns()
-        ref = self.cfg.reference_camera
         with self._info_lock:
-            samples = [s for s in self._sync.samples(ref) if s.scheduled]
+            a = self._sync.arrays(ref)
+            view_lag = np.asarray(self._view_lag_ms, dtype=np.float64)
+        sched = a["scheduled"] > 0.5
+        freeze = a["freeze"] > 0.5
+        sync = a["sync_error_cm"]
         return VideoPipelineStats(
-            buffer=buf,
+            buffer=snap.stats(),
             latency_choice=choice,
             playout_latency_ms=math.nan if lat is None else lat / 1e6,
             playout_effective_seq=eff,
             capture_to_arrival_ms=Percentiles.of(delays / 1e6),
-            sync_error_cm=Percentiles.of(s.sync_error_cm for s in samples),
-            sync_error_frame_cm=Percentiles.of(s.sync_error_cm for s in samples if s.kind == "frame"),
-            sync_error_freeze_cm=Percentiles.of(s.sync_error_cm for s in samples if s.kind == "freeze"),
-            tracking_cm=Percentiles.of(s.tracking_cm for s in samples),
+            sync_error_cm=Percentiles.of(sync[sched]),
+            sync_error_frame_cm=Percentiles.of(sync[sched & ~freeze]),
+            sync_error_freeze_cm=Percentiles.of(sync[sched & freeze]),
+            tracking_cm=Percentiles.of(a["tracking_cm"][sched]),
             frames_decoded=self._frames_decoded,
             decode_errors=0 if self._compositor is None else self._compositor.decode_errors,
             payload_errors=self._payload_errors,
             views_composed=self._views_composed,
-            view_lag_ms=Percentiles.of(list(self._view_lag_ms)),
+            view_lag_ms=Percentiles.of(view_lag),
             recording=self._recording,
             web_url=self.web_url,
         )

@@ -224,7 +224,7 @@ def test_glass_to_glass_is_latency_plus_display_error():
     assert s.display_error_ms.max == pytest.approx(late_by / MS)
     assert s.arrival_margin_ms.p50 == pytest.approx(80.0)
     assert s.latency_ms == pytest.approx(90.0)
-    assert not math.isnan(s.occupancy.max)
+    assert s.occupancy_max == 10 and s.occupancy_mean == pytest.approx(5.5)  # 1, 2, ..., 10 queued
 
 
 def test_config_is_validated():

@@ -63,5 +63,9 @@ def test_tracker_keeps_latest_per_camera_and_rejects_bad_commands():
     assert t.latest_for("head").left_cm == pytest.approx(10.0)
     assert t.latest.camera == "external"
     np.testing.assert_allclose(t.values_cm("head", "left_cm"), [10.0])
+    np.testing.assert_allclose(t.arrays("external")["scheduled"], [1.0])
+    assert t.arrays("nobody")["sync_error_cm"].shape == (0,)
+    with pytest.raises(ValidationError):
+        t.values_cm("head", "speed")
     with pytest.raises(ValidationError):
         sync_error(s, np.array([np.nan] * N_CHANNELS), t_display_ns=0)
