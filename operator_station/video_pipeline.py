@@ -16,6 +16,11 @@
 Threads: the caller's (pushes), the display loop (wakes at each playout time, hands events over and measures
 the display-time error), and a view thread (decodes, composes both cameras with the overlay, writes the MP4,
 feeds the web page). Before L is chosen frames pass straight through to the view (they are not scheduled).
+
+The first L applies from the first frame not received yet when it is chosen (the robot, which had no tau_b_hat
+before, starts compensating once the announcement reaches it); a later change, by
+:meth:`OperatorVideoPipeline.request_playout_latency`, applies ``change_lead_frames`` after the newest frame
+received, so that the announcement can reach the robot before the frames it concerns are captured.
 """
 
 from __future__ import annotations
@@ -223,6 +228,7 @@ class OperatorVideoPipeline:
         )
         self._selector = PlayoutLatencySelector(self.cfg.latency)
         self._effective_seq: int | None = None
+        self._latency_requested = False  # an explicit request overrides the automatic first choice
         self._display = DisplayLoop(self._buffer, clock, [self._on_display], self._cond)
         self._info_lock = threading.Lock()
         self._commands = CommandHistory(self.cfg.command_history)
@@ -335,7 +341,7 @@ class OperatorVideoPipeline:
                 t_arrival_ns=now, t_capture_ns=frame.t_capture_ns, theta_ns=c.theta_ns,
                 theta_std_ns=c.theta_std_ns, converged=c.converged,
             )
-            if choice is not None:
+            if choice is not None and not self._latency_requested:
                 eff = self._buffer.set_latency(choice.latency_ns)
                 self._effective_seq = eff[self.cfg.reference_camera]
                 log.info("playout latency L = %.0f ms from frame %d on (%s)", choice.latency_ns / 1e6,
@@ -373,6 +379,7 @@ class OperatorVideoPipeline:
         if latency_ns < 0:
             raise ValidationError(f"playout latency {latency_ns!r} ns must be >= 0", reason="range")
         with self._cond:
+            self._latency_requested = True
             lead = self.cfg.change_lead_frames
             eff = self._buffer.set_latency(
                 int(latency_ns), {c: self._buffer.next_effective_seq(c, lead) for c in self.cfg.cameras}
@@ -380,6 +387,13 @@ class OperatorVideoPipeline:
             self._effective_seq = eff[self.cfg.reference_camera]
             self._cond.notify_all()
         return self._effective_seq
+
+    def recommended_playout_latency_ns(self) -> int | None:
+        """What the recent capture-to-arrival delays call for now [ns] (None if too few measured); L itself
+        changes only through :meth:`request_playout_latency`."""
+        with self._cond:
+            rec = self._selector.recommend()
+        return None if rec is None else rec.latency_ns
 
     # ------------------------------------------------------------------ announcement
     def playout_latency_ns(self) -> int | None:

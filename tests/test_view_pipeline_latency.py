@@ -67,3 +67,19 @@ def test_config_is_validated():
         VideoPipelineConfig(live_view="tv")
     with pytest.raises(ConfigError, match="unknown overlay"):
         OperatorVideoPipeline(ManualClock(), VideoPipelineConfig(compose=False, live_view="none")).set_overlay(rtt=1)
+
+
+def test_an_explicit_latency_before_the_automatic_choice_wins():
+    clock = ManualClock()
+    cfg = VideoPipelineConfig(cameras=("head",), compose=False, live_view="none", change_lead_frames=5,
+                              latency=PlayoutLatencyConfig(min_samples=5, min_duration_ns=0))
+    p = OperatorVideoPipeline(clock, cfg)
+    clock.t_ns = THETA + 300 * MS
+    p.on_frame(_frame("head", 0))
+    assert p.request_playout_latency(900 * MS) == 1 + 5
+    assert p.recommended_playout_latency_ns() is None
+    for seq in range(1, 12):
+        clock.t_ns = seq * 33 * MS + THETA + 300 * MS
+        p.on_frame(_frame("head", seq))
+    assert p.playout_latency_ns() == 900 * MS and p.playout_effective_seq() == 6
+    assert p.recommended_playout_latency_ns() == 320 * MS  # 300 + 3 * 2 (offset) + 5 (scheduling) -> 320
