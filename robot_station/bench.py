@@ -40,7 +40,7 @@ def _size(text: str) -> tuple[int, int]:
 def run_bench(*, duration_s: float = 30.0, scene: str = "table_only", seed: int = 0,
               head_size: tuple[int, int] = (320, 240), external_size: tuple[int, int] = (320, 240),
               fps: float = 30.0, cameras: bool = True, camera_mode: str = "process", render_nice: int = 10,
-              progress: bool = True) -> dict:  # fmt: skip
+              realtime_priority: int | None = None, progress: bool = True) -> dict:  # fmt: skip
     """Run the bench and return its figures (see the module docstring)."""
     select_gl_backend()
     from robot_station.cameras import CameraConfig
@@ -88,7 +88,8 @@ def run_bench(*, duration_s: float = 30.0, scene: str = "table_only", seed: int 
 
     frames_sink = (lambda frame: None) if cameras else None
     report = run_station(station, duration_s=duration_s + warmup_s, source=Generated(), clock=clock,
-                         publish_frame=frames_sink, on_tick=on_tick, progress=progress)  # fmt: skip
+                         publish_frame=frames_sink, on_tick=on_tick, progress=progress,
+                         realtime_priority=realtime_priority)  # fmt: skip
     out = report.as_dict()
     e = np.asarray(errors_mm) if errors_mm else np.full(1, np.nan)
     figures = {
@@ -96,6 +97,7 @@ def run_bench(*, duration_s: float = 30.0, scene: str = "table_only", seed: int 
         "scene": scene,
         "camera_mode": camera_mode if cameras else "off",
         "render_nice": render_nice,
+        "realtime_priority": realtime_priority,
         "tick_ms_p50": out["tick_ms_p50"],
         "tick_ms_p99": out["tick_ms_p99"],
         "late_tick_fraction": out["late_tick_fraction"],
@@ -144,11 +146,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--camera-mode", choices=("process", "thread"), default="process",
                    help="render in a child process (default) or a thread of the station")
     p.add_argument("--render-nice", type=int, default=10, help="niceness of the render process, 0-19 (default 10)")
+    p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
+                   help="run the control loop with SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE; default off)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
     figures = run_bench(duration_s=a.duration_s, scene=a.scene, seed=a.seed, head_size=a.head_size,
                         external_size=a.external_size, fps=a.fps, cameras=not a.no_cameras,
                         camera_mode=a.camera_mode, render_nice=a.render_nice,
+                        realtime_priority=a.realtime_priority,
                         progress=not a.no_progress)  # fmt: skip
     text = json.dumps(figures, indent=2)
     print(text)

@@ -65,7 +65,7 @@ def write_snapshots(directory: str | Path, scenes: Sequence[str] | None = None,
 
 def run(station_config, transport, *, robot_id: str = "icub", duration_s: float | None = None,
         clock_offset_ns: int = 0, clock_drift_ppm: float = 0.0, stats_json: str | None = None,
-        stop_event: threading.Event | None = None) -> dict:  # fmt: skip
+        stop_event: threading.Event | None = None, realtime_priority: int | None = None) -> dict:  # fmt: skip
     """Run the robot station on Zenoh until ``duration_s`` passes, ``stop_event`` is set, or Ctrl-C/SIGTERM.
 
     Args:
@@ -75,6 +75,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         duration_s: run time [s] (None: until stopped).
         clock_offset_ns, clock_drift_ppm: artificial robot clock offset [ns] and drift [ppm] (tests of clock sync).
         stats_json: write the loop report here at the end.
+        realtime_priority: SCHED_FIFO priority of the control loop (None: normal scheduling).
 
     Returns:
         The loop report (:meth:`robot_station.station.LoopReport.as_dict`) with the link's statistics.
@@ -108,7 +109,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         report = run_station(station, duration_s=duration_s, source=link, clock=clock.now_ns,
                              publish_telemetry=publish_telemetry,
                              publish_frame=publish_frame if station_config.cameras else None,
-                             context=context, stop_event=stop_event)  # fmt: skip
+                             context=context, stop_event=stop_event, realtime_priority=realtime_priority)  # fmt: skip
         link.publish_announcement(status="stopped")
         out = report.as_dict()
         out["link"] = link.stats()
@@ -146,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="render in a child process (default) or a thread of the station")
     p.add_argument("--render-nice", type=int, default=10,
                    help="niceness of the render process, 0-19 (default 10: the control loop comes first)")
+    p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
+                   help="run the control loop with SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE; default off)")
     p.add_argument("--no-cameras", action="store_true", help="do not render or publish video")
     p.add_argument("--no-telemetry", action="store_true", help="do not publish telemetry")
     p.add_argument("--clock-offset-ms", type=float, default=0.0, help="artificial robot clock offset [ms] (clock-sync tests)")
@@ -187,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, lambda *_: stop.set())
         out = run(cfg, transport_from_args(a), robot_id=a.robot_id, duration_s=a.duration_s,
                   clock_offset_ns=int(a.clock_offset_ms * 1e6), clock_drift_ppm=a.clock_drift_ppm,
-                  stats_json=a.stats_json, stop_event=stop)  # fmt: skip
+                  stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority)  # fmt: skip
         log.info("stopped: %d ticks, %d late, counters %s", out["ticks"], out["late_ticks"], out["counters"])
         return 0
     except PrescientError as e:

@@ -327,6 +327,7 @@ def run_station(
     on_tick: Callable[[TickResult], None] | None = None,
     stop_event: threading.Event | None = None,
     progress: bool = False,
+    realtime_priority: int | None = None,
 ) -> LoopReport:
     """The 100 Hz loop (see the module docstring); returns its report. Ctrl-C stops it cleanly.
 
@@ -342,6 +343,8 @@ def run_station(
         on_tick: called after every tick (bench measurements).
         stop_event: set it to stop the loop.
         progress: show a progress bar (tqdm) over ``duration_s``.
+        realtime_priority: if given (1 to 99), run the loop's thread with SCHED_FIFO at this priority (Linux,
+            needs root or CAP_SYS_NICE; not inherited by threads or processes started before it). Off by default.
     """
     from robot_station.camera_process import CameraProcess
     from robot_station.cameras import CameraThread
@@ -372,6 +375,8 @@ def run_station(
             if feed is not None:
                 feed(station.latest_capture())
             cams.start()
+        if realtime_priority is not None:
+            _set_realtime(realtime_priority)
         k = 0
         while not stop_event.is_set() and (n_ticks is None or k < n_ticks):
             pacer.wait()
@@ -414,6 +419,22 @@ def run_station(
                 "height": c.height,
             }
     return LoopReport(pacer.stats.summary(), station.counters(), solve_ms, cam_report, {})
+
+
+def _set_realtime(priority: int) -> None:
+    """SCHED_FIFO for the calling thread (children reset to normal scheduling)."""
+    import os
+
+    if not 1 <= priority <= 99:
+        raise ConfigError(f"realtime priority must be in [1, 99], got {priority!r}")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0), os.sched_param(priority))
+    except (AttributeError, PermissionError, OSError) as e:
+        raise ConfigError(
+            f"cannot switch the control loop to SCHED_FIFO priority {priority}: {e}; run as root or grant "
+            "CAP_SYS_NICE (setcap cap_sys_nice+ep on the python binary), or leave the real-time priority off"
+        ) from e
+    log.info("control loop runs with SCHED_FIFO priority %d", priority)
 
 
 def telemetry_message(res: TickResult, seq: int):
