@@ -225,6 +225,7 @@ class _Builder:
         t = float(rng.uniform(*cfg.rest_start_s))
         motion_start = t
         end = t
+        motion_end = t
         for ph in plan.phases:
             D = self._dur(ph.duration_s, cfg.duration_sd_log)
             hold = self._dur(ph.hold_s, cfg.hold_sd_log)
@@ -299,7 +300,7 @@ class _Builder:
             overlap = float(rng.uniform(0.0, cfg.overlap_max)) * D if ph.hold_s == 0.0 else 0.0
             t = t0 + D + pause + hold - overlap
             end = max(end, phase_end, t)
-        motion_end = end
+            motion_end = max(motion_end, phase_end)
         t_total = end + float(rng.uniform(*cfg.rest_end_s))
         return {"start": start, "moves": moves, "t_total": t_total, "events": events,
                 "motion_start_s": motion_start, "motion_end_s": motion_end}
@@ -348,7 +349,8 @@ def generate_motion(
     Returns:
         A Trajectory with channels :data:`operator_station.retargeting.HUMAN_CHANNELS` (human frame, SI units),
         t_s = k / rate_hz from 0, task = ``plan.task``; meta holds ``space="human"``, ``speed_factor``,
-        ``strategy``, ``goal_m`` and the phase ``events`` (start/end times [s]).
+        ``strategy``, ``goal_m``, the phase ``events`` (movement start/end times [s]) and ``motion_start_s`` /
+        ``motion_end_s``: when the first movement starts and the last one ends (holds and rests excluded) [s].
     """
     cfg = config or OperatorConfig()
     rt = retargeting or Retargeting()
