@@ -69,18 +69,26 @@ def test_online_out_of_order_equals_offline_batch(setup, correlated):
 
 
 def test_observing_more_of_the_motion_reduces_the_error(setup):
+    """On the same segment (the second half of each motion), conditioning on the first half beats both the
+    prior mean and the prediction made from the first 10 %."""
     st, lib = setup
     rng = np.random.default_rng(3)
-    errs = {f: [] for f in (0.1, 0.25, 0.5)}
+    err = {"prior": [], 0.1: [], 0.5: []}
     for k in range(3):
-        d = st.demo(k, rng, speed=float(rng.uniform(0.85, 1.2)), goal_offset=rng.normal(0, 0.03, 4))
-        rec = lib.recognize(d.t_s[: int(0.1 * d.n_samples)], d.values[: int(0.1 * d.n_samples)])
-        for f in errs:
-            n = int(f * d.n_samples)
-            out = PrompPredictor(lib).predict(d.t_s[:n], d.values[:n], d.t_s[n:], recognition=rec)
-            errs[f].append(np.sqrt(np.mean((out.mean - d.values[n:]) ** 2)))
-    m = {f: np.mean(e) for f, e in errs.items()}
-    assert m[0.5] < m[0.25] < m[0.1]
+        for _ in range(3):
+            d = st.demo(k, rng, speed=float(rng.uniform(0.85, 1.2)))
+            half = int(0.5 * d.n_samples)
+            target = d.values[half:]
+            pred = PrompPredictor(lib)
+            rec = lib.recognize(d.t_s[:half], d.values[:half])
+            prior = pred.predict(d.t_s[:half], d.values[:half], d.t_s[half:], recognition=rec, condition=False)
+            err["prior"].append(np.sqrt(np.mean((prior.mean - target) ** 2)))
+            for f in (0.1, 0.5):
+                n = int(f * d.n_samples)
+                out = pred.predict(d.t_s[:n], d.values[:n], d.t_s[half:])  # recognised on its own prefix
+                err[f].append(np.sqrt(np.mean((out.mean - target) ** 2)))
+    m = {f: np.mean(e) for f, e in err.items()}
+    assert m[0.5] < 0.8 * m[0.1] and m[0.5] < 0.8 * m["prior"]
 
 
 def test_before_recognition_the_newest_sample_is_held_and_not_usable(setup):

@@ -39,10 +39,11 @@ def _library_and_motions(model: str | None, dataset: str | None, preset: str, se
     return lib, tests
 
 
-def bench(lib: TaskLibrary, motions, *, lookahead_s: float = 1.5, n_motions: int = 6) -> dict:
+def bench(lib: TaskLibrary, motions, *, lookahead_s: float = 1.5, n_motions: int = 6, with_correlated: bool = True) -> dict:
     """Time the per-tick update+query and the recognition on ``motions`` (Trajectory list)."""
     out: dict = {}
-    for label, correlated in (("", False), ("correlated_", True)):
+    variants = (("", False), ("correlated_", True)) if with_correlated else (("", False),)
+    for label, correlated in variants:
         tick, rec_ms = [], []
         for tr in motions[:n_motions]:
             op = OnlinePredictor(lib, OnlineConfig(correlated=correlated), auto_recognize=False)

@@ -46,7 +46,7 @@ class PrompConfig:
 
     n_basis: int = 20
     ridge_lambda: float = 1e-10
-    cov_reg: float = 1e-6
+    cov_reg: float = 1e-4
     single_demo_var: float = 1e-4
     obs_var: float = 1e-4
     alpha_min: float = 0.5

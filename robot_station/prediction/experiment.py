@@ -399,6 +399,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default="0,1,2", help="comma-separated dataset seeds (when generating)")
     ap.add_argument("--fast", action="store_true", help="3 LSTM seeds and 10 epochs instead of 10 seeds and 20 epochs")
     ap.add_argument("--no-lstm", action="store_true", help="skip the LSTM baseline")
+    ap.add_argument("--cov-reg", type=float, default=PrompConfig().cov_reg, help="weight covariance regularisation [unit^2]")
+    ap.add_argument("--n-basis", type=int, default=PrompConfig().n_basis, help="RBFs per channel")
     ap.add_argument("--rerecognize-every-s", type=float, default=OnlineConfig().rerecognize_every_s, help="online re-recognition period [s] (0: paper's single recognition)")
     args = ap.parse_args(argv)
     code = rerun_single_threaded("robot_station.prediction.experiment", argv)  # one BLAS thread, as the robot station runs
@@ -413,6 +415,7 @@ def main(argv: list[str] | None = None) -> int:
         lstm_epochs=10 if args.fast else 20,
         with_lstm=not args.no_lstm,
         online=OnlineConfig(rerecognize_every_s=args.rerecognize_every_s),
+        promp=PrompConfig(cov_reg=args.cov_reg, n_basis=args.n_basis),
     )
     res = run(cfg)
     print(json.dumps({k: res[k] for k in ("recognition_accuracy", "horizon_error_cm")}, indent=1))
