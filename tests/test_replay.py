@@ -13,6 +13,7 @@ from operator_station.inputs import (
     build_session,
     generate_dataset,
     make_source,
+    play_source,
 )
 from shared.channels import CHANNEL_NAMES
 from shared.clock import ManualClock, MonotonicClock
@@ -121,3 +122,15 @@ def test_replay_paced_at_100_hz_in_real_time(motions):
     assert stats.lateness_percentiles_ms()["median"] < 3.0
     for k, _, v in got:  # each tick plays exactly the sample of its deadline
         np.testing.assert_array_equal(v, tr.values[k])
+
+
+def test_play_source_stamps_every_sample_on_the_100_hz_grid_and_stops_at_the_end(motions):
+    tr = motions[0]
+    clock = ManualClock(2_000_000_000)
+    pacer = Pacer(clock, 100.0, sleep=lambda s: clock.advance(int(round(s * 1e9))))
+    sent: list[tuple[int, np.ndarray]] = []
+    stats = play_source(ReplaySource(tr), clock, lambda t, v: sent.append((t, v)), pacer=pacer, t0_ns=2_000_000_000)
+    assert len(sent) == tr.n_samples and stats.missed == 0
+    stamps = np.array([t for t, _ in sent])
+    np.testing.assert_array_equal(stamps - stamps[0], np.arange(tr.n_samples) * 10_000_000)
+    np.testing.assert_array_equal(np.stack([v for _, v in sent]), tr.values)

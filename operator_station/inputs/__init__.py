@@ -23,6 +23,7 @@ _EXPORTS = {
     "generate_motion": "operator_model",
     "Pacer": "pacer",
     "PacerStats": "pacer",
+    "play_source": "playback",
     "GENERATOR_VERSION": "presets",
     "PRESETS": "presets",
     "TABLE_I": "presets",
