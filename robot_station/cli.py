@@ -160,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     add_transport_arguments(p)
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if a.verbose else logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)
 
     from shared.errors import PrescientError
 
