@@ -19,6 +19,7 @@ import numpy as np
 from operator_station.inputs.operator_model import OperatorConfig, generate_motion
 from operator_station.inputs.tasks import (
     BOTTLE_TABLE_M,
+    GRASP_TO_BOTTLE_M,
     MULTIPLE_TASKS,
     OBSTACLE_STYLES_TEST,
     OBSTACLE_STYLES_TRAIN,
@@ -214,5 +215,10 @@ def generate_dataset(
     }
     if preset == "goals":
         manifest["goal_positions_m"] = {"train": goals_train, "test": goals_test}
+        # where to stand the bottle in the robot's scene so that these grasp points are on it
+        manifest["bottle_xy_m"] = {
+            k: [[g[0] + GRASP_TO_BOTTLE_M[0], g[1] + GRASP_TO_BOTTLE_M[1]] for g in v]
+            for k, v in (("train", goals_train), ("test", goals_test))
+        }
         manifest["goal_min_separation_m"] = GOAL_MIN_SEPARATION_M
     return Dataset(tuple(out["train"]), tuple(out["test"]), manifest, human)

@@ -48,6 +48,8 @@ BOX_HALF_WIDTH_M = 0.115
 #: hand grasp point at the bottle standing on the table (robot frame): the bottle (0.20 m tall, 0.03 m radius)
 #: stands at (0.30, -0.10) as in the robot station's scene; the hand closes on its near side at mid-height [m]
 BOTTLE_TABLE_M = (0.27, -0.11, 0.60)
+#: from a bottle grasp point to the bottle's axis (the hand closes on the near side) [m]
+GRASP_TO_BOTTLE_M = (0.03, 0.01)
 #: hand grasp point at the bottle standing on the box (0.12 m high) on the table [m]
 BOTTLE_BOX_M = (0.27, -0.11, 0.72)
 #: box centre positions (box 0.12 m high) for picking / placing [m]: on a low stand (top 0.36 m), on a mid
