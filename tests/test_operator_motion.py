@@ -219,3 +219,20 @@ def test_unknown_names_are_refused_with_the_valid_ones():
     with pytest.raises(ConfigError):
         OperatorConfig(hesitation_prob=1.5)
     assert set(MULTIPLE_TASKS) == set(TABLE_I["multiple-tasks"])
+
+
+def test_generator_output_is_frozen_at_its_version():
+    """Any change of the generated values must come with a new GENERATOR_VERSION (the predictor is tuned on
+    1.0.0): this fingerprint of two Goals trajectories (length; mean waist_z, l_hand_z, r_hand_z, torso_pitch)
+    was recorded with 1.0.0. If it fails after an intended change, bump the version and record the new one."""
+    frozen = {
+        "1.0.0": [
+            [912.0, 0.604007797, 0.539432307, 0.599288185, 0.218202614],
+            [1106.0, 0.603511, 0.558997105, 0.604845863, 0.192355956],
+        ]
+    }
+    ds = generate_dataset("goals", 0)
+    cols = [CHANNEL_NAMES.index(c) for c in ("waist_z", "l_hand_z", "r_hand_z", "torso_pitch")]
+    got = [[t.n_samples, *t.values.mean(axis=0)[cols]] for t in (ds.train[0], ds.test[-1])]
+    assert GENERATOR_VERSION in frozen, "record the fingerprint of the new generator version here"
+    np.testing.assert_allclose(got, frozen[GENERATOR_VERSION], rtol=0, atol=2e-9)
