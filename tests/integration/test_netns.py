@@ -1,0 +1,105 @@
+"""Three network namespaces (operator, emulator, robot) built by deploy/netns.sh: messages cross them both
+ways through the emulator process, and there is no other path between operator and robot.
+
+Needs root and ``ip netns``; skipped otherwise (CI runs as root). Uses only 10.199.0.0/16 on interfaces it
+creates, and deletes the namespaces afterwards.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "deploy" / "netns.sh"
+
+
+def _netns_available() -> str | None:
+    if os.geteuid() != 0:
+        return "needs root to create network namespaces"
+    if shutil.which("ip") is None:
+        return "the ip command (iproute2) is not installed"
+    probe = f"ptprobe{os.getpid() % 10000}"
+    r = subprocess.run(["ip", "netns", "add", probe], capture_output=True, text=True)
+    if r.returncode != 0:
+        return f"ip netns add failed: {r.stderr.strip()}"
+    subprocess.run(["ip", "netns", "del", probe], capture_output=True)
+    return None
+
+
+_REASON = _netns_available()
+
+
+@pytest.mark.netns
+@pytest.mark.slow
+@pytest.mark.skipif(_REASON is not None, reason=f"network namespaces unavailable: {_REASON}")
+def test_messages_cross_three_namespaces_only_through_the_emulator(tmp_path: Path) -> None:
+    prefix = f"pt{os.getpid() % 10000}"
+    n = 100 + 2 * (os.getpid() % 70)  # 10.199.n.0/24 and 10.199.(n+1).0/24
+    em_op, em_rb, rb_addr = f"10.199.{n}.2", f"10.199.{n + 1}.2", f"10.199.{n + 1}.1"
+    procs: list[subprocess.Popen] = []
+    logs = []
+
+    def start(ns: str, name: str, args: list[str]) -> subprocess.Popen:
+        log = open(tmp_path / f"{name}.log", "wb")
+        logs.append(log)
+        p = subprocess.Popen(["ip", "netns", "exec", f"{prefix}-{ns}", sys.executable, *args], cwd=ROOT,
+                             stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        procs.append(p)
+        return p
+
+    up = subprocess.run(["bash", str(SCRIPT), "up", prefix, str(n)], capture_output=True, text=True)
+    assert up.returncode == 0, up.stderr
+    try:
+        # no path from the operator's namespace to the robot's address except through the emulator process
+        direct = subprocess.run(
+            ["ip", "netns", "exec", f"{prefix}-op", sys.executable, "-c",
+             f"import socket; s = socket.socket(); s.settimeout(1); s.connect(('{rb_addr}', 7448))"],
+            capture_output=True, text=True,
+        )
+        assert direct.returncode != 0 and ("unreachable" in direct.stderr or "timed out" in direct.stderr), direct.stderr
+
+        start("em", "netem", ["-m", "netem", "--operator-listen", f"tcp/{em_op}:7447", "--robot-listen",
+                              f"tcp/{em_rb}:7448", "--profile", "fig7_rtt_500ms", "--annotate", "--duration-s", "20"])
+        deadline = time.monotonic() + 20
+        while b"netem: ready" not in (tmp_path / "netem.log").read_bytes():
+            assert time.monotonic() < deadline and procs[0].poll() is None, (tmp_path / "netem.log").read_text()
+            time.sleep(0.05)
+        common = ["--duration-s", "3", "--drain-s", "1.5", "--warmup-s", "1.5"]
+        op = start("op", "operator", ["-m", "netem.bench_peer", "--role", "operator", "--connect", f"tcp/{em_op}:7447",
+                                      "--rate-hz", "100", "--out", str(tmp_path / "op.json"), *common])
+        rb = start("rb", "robot", ["-m", "netem.bench_peer", "--role", "robot", "--connect", f"tcp/{em_rb}:7448",
+                                   "--rate-hz", "30", "--out", str(tmp_path / "rb.json"), *common])
+        assert op.wait(timeout=30) == 0, (tmp_path / "operator.log").read_text()
+        assert rb.wait(timeout=30) == 0, (tmp_path / "robot.log").read_text()
+        op_out = json.loads((tmp_path / "op.json").read_text())
+        rb_out = json.loads((tmp_path / "rb.json").read_text())
+        # commands reached the robot namespace, frames the operator namespace, with the profile's delays
+        assert len(rb_out["arrivals"]) >= 0.95 * op_out["sent"] > 0
+        assert len(op_out["arrivals"]) >= 0.95 * rb_out["sent"] > 0
+        fwd_ms = [(a[2] - a[1]) * 1e-6 for a in rb_out["arrivals"]]
+        back_ms = [(a[2] - a[1]) * 1e-6 for a in op_out["arrivals"]]
+        assert 230 < sum(fwd_ms) / len(fwd_ms) < 270  # Normal(250 ms, 33 ms)
+        back_ms.sort()
+        assert 249 < back_ms[0] and back_ms[len(back_ms) // 2] < 255, back_ms  # 250 ms constant
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+        for log in logs:
+            log.close()
+        subprocess.run(["bash", str(SCRIPT), "down", prefix], capture_output=True)
+    r = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True)
+    assert prefix not in r.stdout
