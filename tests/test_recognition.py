@@ -51,5 +51,5 @@ def test_calibration_is_recorded(setup):
     _, lib = setup
     cal = lib.calibration
     assert cal is not None and cal.n_heldout == 24
-    assert all(t > 0 for t in cal.temperatures) and all(th > 0 for th in cal.thresholds)
+    assert all(t > 0 for t in cal.temperatures) and all(np.isfinite(th) for th in cal.thresholds)
     assert list(cal.phases) == sorted(cal.phases)

@@ -6,8 +6,9 @@ task (eq. 8). From these held-out scores, per observed fraction:
 
 - temperature T: the value that minimises the negative log-likelihood of the true labels under
   p(k) = softmax(-s_k / T) (temperature scaling), so the confidence is a calibrated probability;
-- novelty threshold: ``margin`` x the ``quantile`` of the held-out demos' scores against their own task. A new
-  motion whose best score exceeds it fits its best task worse than (nearly) every held-out demo fitted its own.
+- novelty threshold: the ``quantile`` of the held-out demos' novelty statistic (the prefix's mean negative
+  log-likelihood under its recognised task, :func:`.recognition.novelty_nll`) plus ``margin`` nats. A new motion
+  above it fits its best task worse than (nearly) every held-out demo fitted its own.
 
 Both are interpolated in the observed phase at run time (the prefix's fraction under the recognised speed).
 """
@@ -22,7 +23,7 @@ from tqdm import tqdm
 
 from robot_station.prediction.config import PrompConfig
 from robot_station.prediction.promp import TaskPromp, fit_task_promp
-from robot_station.prediction.recognition import score_tasks
+from robot_station.prediction.recognition import novelty_nll, score_tasks
 
 __all__ = ["Calibration", "calibrate"]
 
@@ -34,7 +35,7 @@ class Calibration:
     Attributes:
         phases: observed fractions of the motion the calibration was made at, increasing, in (0, 1].
         temperatures: softmax temperature per phase [score units].
-        thresholds: novelty threshold per phase [score units].
+        thresholds: novelty threshold per phase [nats per sample and channel].
         loo_accuracy: leave-one-out recognition accuracy per phase (for the record).
         n_heldout: number of held-out demos.
         quantile, margin: how the thresholds were set.
@@ -93,7 +94,7 @@ def calibrate(
     *,
     phases: Sequence[float] = (0.1, 0.25, 0.5, 0.75, 1.0),
     quantile: float = 0.95,
-    margin: float = 1.5,
+    margin: float = 0.25,
     progress: bool = False,
 ) -> Calibration | None:
     """Leave-one-out calibration (see the module docstring); ``None`` if no task has two demos.
@@ -104,13 +105,14 @@ def calibrate(
         channel_scale: the library's per-channel residual divisor (C,).
         config: the library's configuration.
         phases: observed fractions to calibrate at.
-        quantile, margin: novelty threshold = margin x quantile of the held-out own-task scores.
+        quantile, margin: novelty threshold = quantile of the held-out novelty statistic + margin [nats].
     """
     names = [t.task for t in tasks]
     jobs = [(k, i) for k, name in enumerate(names) for i in range(len(demos_by_task[name])) if len(demos_by_task[name]) >= 2]
     if not jobs:
         return None
     scores = {f: [] for f in phases}
+    nlls = {f: [] for f in phases}
     labels: list[int] = []
     for k, i in tqdm(jobs, desc="calibrating (leave-one-out)", disable=not progress, unit="demo"):
         demos = list(demos_by_task[names[k]])
@@ -120,16 +122,17 @@ def calibrate(
         t_rel = t - t[0]
         for f in phases:
             n = max(2, int(np.searchsorted(t_rel, f * t_rel[-1], side="right")))
-            s, _ = score_tasks(loo, channel_scale, config, t_rel[:n], v[:n])
+            s, a = score_tasks(loo, channel_scale, config, t_rel[:n], v[:n])
             scores[f].append(s)
+            kb = int(np.argmin(s))
+            nlls[f].append(novelty_nll(loo[kb], float(a[kb]), t_rel[:n], v[:n], config))
         labels.append(k)
     lab = np.array(labels)
     temps, thresholds, accs = [], [], []
     for f in phases:
         s = np.array(scores[f])  # (n_heldout, K)
         temps.append(_fit_temperature(s, lab))
-        own = s[np.arange(len(lab)), lab]
-        thresholds.append(float(margin * np.quantile(own, quantile)))
+        thresholds.append(float(np.quantile(nlls[f], quantile) + margin))
         accs.append(float(np.mean(np.argmin(s, axis=1) == lab)))
     return Calibration(
         phases=tuple(float(f) for f in phases),

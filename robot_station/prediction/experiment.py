@@ -59,6 +59,7 @@ class ExperimentConfig:
     with_lstm: train and evaluate the LSTM (needs torch).
     promp: library parameters; online: the robot station's per-tick configuration (Fig. 5).
     main_variant: the Fig. 4 variant reported as ``hand_rms_cm``.
+    novelty_check: leave-one-task-out test of the novelty signal (datasets with at least 3 tasks).
     """
 
     out_dir: str
@@ -74,6 +75,7 @@ class ExperimentConfig:
     promp: PrompConfig = field(default_factory=PrompConfig)
     online: OnlineConfig = field(default_factory=OnlineConfig)
     main_variant: str = "rerecognize"
+    novelty_check: bool = True
 
     def __post_init__(self) -> None:
         if not 0 < self.recognition_fraction < 1:
@@ -189,6 +191,24 @@ def fig5_lstm(model, tests: Sequence[Trajectory], cfg: ExperimentConfig, horizon
     return np.stack(out, axis=1)
 
 
+# ------------------------------------------------------------------------------------------------ novelty
+def novelty_check(train: Sequence[Trajectory], tests: Sequence[Trajectory], cfg: ExperimentConfig) -> dict[str, dict[str, list[bool]]]:
+    """Leave-one-task-out: for each task, a library trained without it; its test motions should be flagged
+    novel (detections), the other tasks' test motions not (false alarms). At 10 % and 50 % of each motion."""
+    by_task = group_by_task(train)
+    out = {f"{f:g}": {"detected": [], "false_alarm": []} for f in (cfg.recognition_fraction, 0.5)}
+    if len(by_task) < 3:
+        return out
+    for held in by_task:
+        lib = TaskLibrary.fit({k: v for k, v in by_task.items() if k != held}, config=cfg.promp)
+        for tr in tests:
+            for f in (cfg.recognition_fraction, 0.5):
+                n = _prefix(tr, f)
+                rec = lib.recognize(tr.t_s[:n], tr.values[:n])
+                out[f"{f:g}"]["detected" if tr.task == held else "false_alarm"].append(rec.is_novel)
+    return out
+
+
 # ------------------------------------------------------------------------------------------------ driver
 def _summary(values: Sequence[float]) -> dict[str, float]:
     v = np.asarray(values, dtype=float)
@@ -207,6 +227,7 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
         for p in cfg.presets
     }
     seeds_seen: dict[str, list[int]] = {p: [] for p in cfg.presets}
+    novelty: dict[str, dict[str, dict[str, list[bool]]]] = {}
     timing: dict[str, float] = {"fit_s": 0.0, "fig4_s": 0.0, "fig5_promp_s": 0.0, "lstm_train_s": 0.0}
     paper_online = OnlineConfig(correlated=False, rerecognize_every_s=0.0)
     for preset, seed, ds in iter_datasets(cfg.dataset_dir, cfg.presets, cfg.seeds):
@@ -222,6 +243,12 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
             m["seed"] = seed
             per_motion[preset].append(m)
         timing["fig4_s"] += time.perf_counter() - t0
+        if cfg.novelty_check:
+            nc = novelty_check(train, tests, cfg)
+            acc = novelty.setdefault(preset, {f: {"detected": [], "false_alarm": []} for f in nc})
+            for f, d in nc.items():
+                for k2, v in d.items():
+                    acc[f][k2].extend(v)
         t0 = time.perf_counter()
         for tr in tqdm(tests, desc=f"{preset} seed {seed}: Fig. 5 ProMP", disable=not progress, unit="motion"):
             e = fig5_promp(lib, tr, cfg, cfg.online)
@@ -246,6 +273,18 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
                 timing["lstm_train_s"] += time.perf_counter() - t0
                 f5[preset][str(h)]["lstm"].append(fig5_lstm(model, tests, cfg, h).tolist())  # (S, n_test, 6)
     results = _assemble(cfg, per_motion, f5, seeds_seen, mannwhitneyu)
+    results["novelty_unseen_task"] = {
+        p: {
+            f: {
+                "detection_rate": float(np.mean(d["detected"])) if d["detected"] else None,
+                "false_alarm_rate": float(np.mean(d["false_alarm"])) if d["false_alarm"] else None,
+                "n_unseen": len(d["detected"]),
+                "n_known": len(d["false_alarm"]),
+            }
+            for f, d in nd.items()
+        }
+        for p, nd in novelty.items()
+    }
     timing["total_s"] = time.perf_counter() - t_start
     results["timing_s"] = timing
     with open(os.path.join(cfg.out_dir, "results.json"), "w", encoding="utf-8") as fh:
@@ -287,6 +326,7 @@ def _assemble(cfg, per_motion, f5, seeds_seen, mannwhitneyu) -> dict[str, Any]:
             "accuracy_when_confident": float(np.mean([m["correct"] for m in motions if m["confidence"] >= cfg.online.min_confidence]))
             if any(m["confidence"] >= cfg.online.min_confidence for m in motions) else None,
             "fraction_confident": float(np.mean([m["confidence"] >= cfg.online.min_confidence for m in motions])),
+            "brier": float(np.mean([(m["confidence"] - float(m["correct"])) ** 2 for m in motions])),
         }
         res["novelty_rate"][preset] = float(np.mean([m["is_novel"] for m in motions]))
         res["duration_error_rel"][preset] = float(np.median([abs(m["duration_estimated_s"] / m["duration_s"] - 1) for m in motions]))

@@ -52,7 +52,7 @@ class Prediction:
         duration_s: expected motion duration D_k / alpha [s] (``nan`` before).
         phase: phase of the query under (task, alpha), in [0, 1] (``nan`` before).
         confidence: calibrated probability the task is right (0 before recognition).
-        novelty: best-task residual / calibrated threshold (>= 1: the motion fits no task; ``nan`` before).
+        novelty: exp(prefix NLL under the task - calibrated threshold) (>= 1: the motion fits no task; ``nan`` before).
         usable: recognised, confidence >= ``min_confidence`` and not novel: the station may execute it;
             otherwise it should fall back to the delayed command.
     """

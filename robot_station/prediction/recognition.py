@@ -12,9 +12,15 @@ so channels that vary little within a task weigh more. k_hat, alpha_hat = argmin
 duration is D_k / alpha.
 
 Confidence: p(k | prefix) = softmax_k(-s_k / T), where the temperature T is fitted on held-out training demos
-(leave-one-out) so that these probabilities are calibrated (:mod:`.calibration`). Novelty: s_k_hat divided by
-the calibrated threshold (a high quantile of the scores of held-out demos of their own task, times a margin):
->= 1 means the motion fits no known task as well as the held-out demos fit theirs.
+(leave-one-out) so that these probabilities are calibrated (:mod:`.calibration`).
+
+Novelty: the mean negative log-likelihood of the prefix under the recognised task's prior at the recognised
+speed, l = 1/(n C) sum_t sum_c 0.5 (r^2 / v + log v) with v = psi^T Sigma_c psi + sigma^2 [nats], compared with
+the calibrated threshold l_th (a high quantile of the same quantity on held-out demos of their own task, plus a
+margin): novelty = exp(l - l_th), >= 1 means the motion fits its best task worse than (nearly) every held-out
+demo fitted its own. The likelihood, unlike the L1 distance of eq. 8, knows how much each channel varies within
+the task at each phase; on held-out tasks it separates unseen from known motions far better (see
+docs/predictor.md).
 """
 
 from __future__ import annotations
@@ -43,7 +49,8 @@ class Recognition:
         alpha: estimated speed (1 = the task's mean demo speed; 2 = twice as fast).
         duration_s: expected duration of the whole motion, D_k / alpha [s].
         confidence: calibrated probability that ``task`` is right, in [0, 1].
-        novelty: residual of the best task over the calibrated threshold; >= 1 means novel.
+        novelty: exp(NLL of the prefix under the best task - calibrated threshold); >= 1 means novel
+            (0 without calibration).
         is_novel: ``novelty >= 1``.
         observed_phase: fraction of the motion the prefix covers under (task, alpha), in [0, 1].
         scores: per task, the residual s_k at its best speed [dimensionless if scaled, else channel units].
@@ -86,6 +93,28 @@ def _residuals(
     var = tp.var_table[i0] * (1.0 - f) + tp.var_table[i0 + 1] * f + config.obs_var
     r = mean - y_scaled[None]
     return 0.5 * (r * r / var + np.log(var)).mean(axis=(1, 2))
+
+
+def novelty_nll(tp: TaskPromp, alpha: float, t_rel_s: np.ndarray, values: np.ndarray, config: PrompConfig) -> float:
+    """Mean negative log-likelihood per sample and channel of the prefix under ``tp`` at speed ``alpha`` [nats]
+    (the novelty statistic; the prefix is subsampled as for recognition)."""
+    t, y = _subsample(t_rel_s, values, config.max_recognition_samples)
+    lik = config if config.recognition_weighting == "likelihood" else _LIKELIHOOD.get(config)
+    return float(_residuals(tp, np.array([alpha]), t, y, np.ones(y.shape[1]), lik)[0])
+
+
+class _LikelihoodConfigs(dict):
+    """Cache of ``config`` copies with the likelihood weighting (configs are frozen, hence hashable)."""
+
+    def get(self, config: PrompConfig) -> PrompConfig:  # type: ignore[override]
+        if config not in self:
+            import dataclasses
+
+            self[config] = dataclasses.replace(config, recognition_weighting="likelihood")
+        return self[config]
+
+
+_LIKELIHOOD = _LikelihoodConfigs()
 
 
 def score_tasks(
@@ -141,7 +170,7 @@ def recognize(
     Args:
         tasks, channel_scale, config: as in :func:`score_tasks`.
         calibration: temperature and novelty thresholds; ``None`` gives an uncalibrated softmax (T = 0.1) and
-            no novelty detection.
+            no novelty detection (novelty 0).
         t_rel_s: (n,) times since onset [s], strictly increasing; values: (n, C).
     """
     scores, alphas = score_tasks(tasks, channel_scale, config, t_rel_s, values)
@@ -150,13 +179,13 @@ def recognize(
     observed_phase = float(phase(t_rel_s[-1], tp.duration_s, alphas[k]))
     if calibration is not None:
         temperature = calibration.temperature_at(observed_phase)
-        threshold = calibration.threshold_at(observed_phase)
+        nll = novelty_nll(tp, float(alphas[k]), t_rel_s, values, config)
+        novelty = float(np.exp(min(nll - calibration.threshold_at(observed_phase), 50.0)))
     else:
-        temperature, threshold = 0.1, np.inf
+        temperature, novelty = 0.1, 0.0
     logits = -(scores - scores[k]) / temperature
     p = np.exp(logits)
     p /= p.sum()
-    novelty = float(scores[k] / threshold)
     names = [t.task for t in tasks]
     return Recognition(
         task=tp.task,
