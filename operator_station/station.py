@@ -26,6 +26,7 @@ from operator_station.inputs.base import InputSource
 from shared.clock import MonotonicClock
 from shared.errors import ConfigError, PrescientError
 from shared.keys import Keys
+from shared.messages import Command, Telemetry
 from shared.transport import TransportConfig, open_session
 
 __all__ = ["OperatorStationConfig", "ClockStep", "run"]
@@ -91,8 +92,16 @@ def run(
     stop: threading.Event | None = None,
     frame_sink: Callable[[ReceivedFrame], None] | None = None,
     clock: MonotonicClock | None = None,
+    on_command: Callable[[Command], None] | None = None,
+    on_telemetry: Callable[[Telemetry, int], None] | None = None,
+    playout_latency: Callable[[], tuple[int | None, int | None]] | None = None,
 ) -> dict[str, Any]:
     """Run the operator station until ``duration_s`` elapses, ``stop`` is set or the source finishes.
+
+    Optional hooks (the video pipeline and the session recorder plug in there): ``on_command`` receives every
+    command sent (seq and operator timestamp inside); ``on_telemetry`` every telemetry message drained, with its
+    arrival time on the operator clock [ns]; ``playout_latency`` returns the (L [ns], effective seq) to announce
+    (e.g. the L chosen by the video pipeline), replacing the fixed ``cfg.playout_latency_ms``.
 
     Returns the final statistics (the link's counters, the loop's lateness, the clock's parameters so a
     benchmark can compute the true offset: ``operator_clock.mono_ref_ns`` / ``.op_ref_ns`` are one reading of the
@@ -110,10 +119,17 @@ def run(
     n_ticks = n_missed = n_no_sample = 0
     steps_done: list[dict[str, float]] = []
     playout_ns = None if cfg.playout_latency_ms is None else int(round(cfg.playout_latency_ms * 1e6))
+    def announce(status: str) -> None:
+        if playout_latency is None:
+            link.announce(playout_ns, status=status)
+        else:
+            lat_ns, eff_seq = playout_latency()
+            link.announce(lat_ns, playout_effective_seq=eff_seq, status=status)
+
     with open_session(cfg.transport) as session, OperatorLink(
         session, keys, clock, config=cfg.link, on_frame=frame_sink
     ) as link:
-        link.announce(playout_ns, status="starting")
+        announce("starting")
         stop.wait(cfg.warmup_s)
         t_start_mono = time.monotonic_ns()
         t0 = clock.now_ns()
@@ -155,21 +171,25 @@ def run(
                     break
             else:
                 try:
-                    link.send_command(values, t_operator_ns=now)
+                    sent = link.send_command(values, t_operator_ns=now)
+                    if on_command is not None:
+                        on_command(sent)
                 except PrescientError as e:
                     log.warning("command not sent: %s", e)
             lateness_ms.append(late_ns * 1e-6)
             n_ticks += 1
             k += 1
             if time.monotonic_ns() >= next_announce:
-                link.announce(playout_ns, status="running")
+                announce("running")
                 next_announce += int(cfg.announce_period_s * 1e9)
             if frame_sink is None:
                 link.poll_frames()
-            link.poll_telemetry()
+            for tel, t_arrival_ns in link.poll_telemetry():
+                if on_telemetry is not None:
+                    on_telemetry(tel, t_arrival_ns)
             if len(lateness_ms) > 100_000:
                 del lateness_ms[:50_000]
-        link.announce(playout_ns, status="stopping")
+        announce("stopping")
         stats = link.stats()
     lat = np.asarray(lateness_ms) if lateness_ms else np.zeros(1)
     stats.update(
