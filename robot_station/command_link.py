@@ -94,7 +94,7 @@ class RobotLinkConfig:
         clock_sync: the offset estimator's settings.
     """
 
-    ping_rate_hz: float = 10.0
+    ping_rate_hz: float = 20.0
     ping_timeout_s: float = 10.0
     announce_period_s: float = 1.0
     queue_len: int = 4096

@@ -139,7 +139,7 @@ class ClockSyncConfig:
     window_s: float = 120.0
     max_samples: int = 2400
     min_samples: int = 3
-    converged_std_ns: float = 5e6
+    converged_std_ns: float = 10e6
     converged_min_samples: int = 8
     huber_k: float = 1.345
     irls_iterations: int = 4
