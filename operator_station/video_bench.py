@@ -2,12 +2,14 @@
 return path into :class:`~operator_station.video_pipeline.OperatorVideoPipeline`.
 
 What runs for real: JPEG frames drawn and encoded with OpenCV at the camera rate, msgpack VideoFrame messages
-(encoded and decoded), the pipeline's threads (jitter buffer, display loop waking at each playout time, view
-composition, MP4 recording, web page). What is synthetic: the images (a drawn scene with the two hands, not
-MuJoCo), the robot's motion and the network: each message is released by an in-process delay line after a
-delay drawn per message from Normal(delay_ms, jitter_ms) (independent draws, so jitter reorders frames), with
-optional loss and duplication. The two stations' clocks differ by an offset the robot "knows" up to a
-configurable error, as after clock synchronisation.
+(encoded and decoded), with ``--transport zenoh`` two processes and two Zenoh sessions (the robot side
+publishes, the operator side receives through :class:`~operator_station.command_link.OperatorLink` and
+announces L, which the robot side reads back as tau_b_hat), and the pipeline's threads (jitter buffer, display
+loop waking at each playout time, view composition, MP4 recording, web page). What is synthetic: the images (a
+drawn scene with the two hands, not MuJoCo), the robot's motion and the network: each message is released by
+a delay line on the robot side after a delay drawn per message from Normal(delay_ms, jitter_ms) (independent
+draws, so jitter reorders frames), with optional loss and duplication. The two stations' clocks differ by an
+offset the robot "knows" up to a configurable error, as after clock synchronisation.
 
 The robot's hands: the operator moves both hands on circles; a *prescient* robot executes at capture what the
 operator will be doing when the frame is shown (capture + L ahead, eq. 4 with a perfect predictor) plus a
@@ -15,7 +17,7 @@ tracking noise, so the sync error measures the bookkeeping (display-time error, 
 ``--no-compensation`` it executes the command issued tau_f ago (the delayed robot), and the sync error grows
 with the round trip.
 
-Run: ``python3 -m operator_station.video_bench --duration-s 20 --delay-ms 750 --jitter-ms 30``.
+Run: ``python3 -m operator_station.video_bench --duration-s 30 --delay-ms 750 --jitter-ms 30 --transport zenoh``.
 """
 
 from __future__ import annotations
@@ -70,6 +72,7 @@ class VideoBenchConfig:
         record_path: MP4 of the view (None: none).
         web_port: live page port on 127.0.0.1 (None: no live view; 0: any free port).
         compose: run the view thread (decode, compose, record, web).
+        gil_switch_interval_s: the pipeline's thread switch interval [s] (None: the interpreter's default).
         transport: "inproc" (the delay line calls the pipeline directly) or "zenoh" (the delay line publishes
             on a real Zenoh session, TCP on 127.0.0.1, and the operator link's subscriber callback feeds the
             pipeline, as in the operator station).
@@ -98,6 +101,7 @@ class VideoBenchConfig:
     web_port: int | None = None
     compose: bool = True
     transport: str = "inproc"
+    gil_switch_interval_s: float | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -184,43 +188,37 @@ def _command(t_op_s: float) -> np.ndarray:
     return v
 
 
-def run(
+@dataclass
+class _SourceReport:
+    sent: int = 0
+    lost: int = 0
+    duplicated: int = 0
+    overrun: int = 0
+    t_last_capture_ns: int = 0
+    release_error_ms: list[float] = field(default_factory=list)
+
+
+def _robot_source(
     cfg: VideoBenchConfig,
+    theta_ns: int,
+    theta_est_ns: int,
+    latency_ns: Callable[[], int | None],
+    publish: Callable[[str, bytes], None],
     *,
     progress: bool = False,
-    on_start: Callable[[OperatorVideoPipeline], None] | None = None,
-) -> VideoBenchResult:
-    """Run the source, the delay line and the pipeline for ``cfg.duration_s`` in real time.
+) -> _SourceReport:
+    """The robot side: capture, draw and encode frames at ``cfg.fps``, and release them through a delay line
+    (a heap and a condition-variable wait, as the emulator does) to ``publish(camera, payload)``.
 
-    Args:
-        cfg: the run's settings.
-        progress: show a progress bar.
-        on_start: called with the started pipeline (e.g. to open its web page) before the first frame.
+    ``latency_ns()`` is the robot's tau_b_hat (the operator's announced L; None before it is known).
     """
     rng = np.random.default_rng(cfg.seed)
-    theta_ns = int(round(cfg.theta_s * _S))
-    op_clock = MonotonicClock(offset_ns=theta_ns)
     robot_clock = MonotonicClock(offset_ns=0)
-    theta_est_ns = theta_ns + int(round(rng.normal(0.0, 1.0) * cfg.theta_error_ms * 1e6))
-    pipeline = OperatorVideoPipeline(
-        op_clock,
-        VideoPipelineConfig(
-            cameras=cfg.cameras, reference_camera=cfg.cameras[0], latency=cfg.latency, compose=cfg.compose,
-            record_path=cfg.record_path, record_fps=cfg.fps,
-            live_view="none" if cfg.web_port is None or not cfg.compose else "web", web_port=cfg.web_port or 0,
-        ),
-    )
     backgrounds = {c: _background(cfg.width_px, cfg.height_px, c) for c in cfg.cameras}
     heap: list[tuple[int, int, str, bytes]] = []
     cond = threading.Condition()
     done = threading.Event()
-    release_err: list[float] = []
-    counters = {"sent": 0, "lost": 0, "dup": 0, "overrun": 0}
-
-    stack = contextlib.ExitStack()
-    publish: Callable[[str, bytes], None] = lambda camera, payload: pipeline.on_payload(payload)  # noqa: E731
-    if cfg.transport == "zenoh":
-        publish = _zenoh_path(stack, cfg, op_clock, pipeline)
+    rep = _SourceReport(t_last_capture_ns=robot_clock.now_ns())
 
     def deliver() -> None:
         while True:
@@ -232,48 +230,29 @@ def run(
                     if heap and heap[0][0] <= now:
                         t_rel, _, camera, payload = heapq.heappop(heap)
                         break
-                    timeout = 0.2 if not heap else (heap[0][0] - now) / 1e9
-                    cond.wait(timeout)
-            release_err.append((time.monotonic_ns() - t_rel) / 1e6)
+                    cond.wait(0.2 if not heap else (heap[0][0] - now) / 1e9)
+            rep.release_error_ms.append((time.monotonic_ns() - t_rel) / 1e6)
             publish(camera, payload)
 
-    def commands(stop: threading.Event) -> None:
-        period = 0.01
-        nxt = time.monotonic()
-        while not stop.is_set():
-            t_op = op_clock.now_ns()
-            pipeline.record_command(t_op, _command(t_op / _S))
-            nxt += period
-            time.sleep(max(0.0, nxt - time.monotonic()))
-
-    stop_cmd = threading.Event()
-    cmd_thread = threading.Thread(target=commands, args=(stop_cmd,), name="bench-commands", daemon=True)
     net_thread = threading.Thread(target=deliver, name="bench-delay-line", daemon=True)
-    pipeline.start()
-    if on_start is not None:
-        on_start(pipeline)
-    cmd_thread.start()
     net_thread.start()
-    seq = 0
-    t_last_capture = robot_clock.now_ns()
     t_start = time.monotonic()
-    n_ticks = int(round(cfg.duration_s * cfg.fps))
     try:
-        for k in tqdm(range(n_ticks), desc="video bench", unit="frame", disable=not progress):
-            t_tick = t_start + k / cfg.fps
-            lag = t_tick - time.monotonic()
+        for seq in tqdm(range(int(round(cfg.duration_s * cfg.fps))), desc="video bench", unit="frame",
+                        disable=not progress):
+            lag = t_start + seq / cfg.fps - time.monotonic()
             if lag > 0:
                 time.sleep(lag)
             elif -lag > 1.0 / cfg.fps:
-                counters["overrun"] += 1
+                rep.overrun += 1
             converged = (time.monotonic() - t_start) >= cfg.converge_after_s
-            L = pipeline.playout_latency_ns()
+            L = latency_ns()
             for cam in cfg.cameras:
                 t_cap = robot_clock.now_ns()
                 t_op_at_capture_s = (t_cap + theta_ns) / _S
-                if cfg.compensation:
+                if cfg.compensation:  # a perfect predictor: what the operator does when this frame is shown
                     t_ref_s = t_op_at_capture_s + (0 if L is None else L / _S)
-                else:
+                else:  # the delayed robot: the command issued tau_f ago
                     t_ref_s = t_op_at_capture_s - cfg.tau_f_ms / 1e3
                 l_ref, r_ref = operator_hands(t_ref_s)
                 noise = rng.normal(0.0, cfg.tracking_mm / 1e3, size=(2, 3))
@@ -291,82 +270,185 @@ def run(
                                      converged=converged, t_robot_ns=t_cap),
                 )
                 payload = msg.encode()
-                counters["sent"] += 1
+                rep.sent += 1
+                rep.t_last_capture_ns = t_cap
                 if rng.random() < cfg.loss:
-                    counters["lost"] += 1
+                    rep.lost += 1
                     continue
                 copies = 2 if rng.random() < cfg.duplicate else 1
-                counters["dup"] += copies - 1
+                rep.duplicated += copies - 1
                 now = time.monotonic_ns()
                 with cond:
                     for i in range(copies):
                         d_ms = max(0.0, rng.normal(cfg.delay_ms, cfg.jitter_ms))
-                        heapq.heappush(heap, (now + int(d_ms * 1e6), counters["sent"] * 2 + i, cam, payload))
+                        heapq.heappush(heap, (now + int(d_ms * 1e6), rep.sent * 2 + i, cam, payload))
                     cond.notify_all()
-            seq += 1
-            t_last_capture = t_cap
+    finally:
         with cond:
             done.set()
             cond.notify_all()
         net_thread.join(timeout=cfg.delay_ms / 1e3 + 10 * cfg.jitter_ms / 1e3 + 5)
+    return rep
+
+
+def _robot_process(cfg: VideoBenchConfig, endpoint: str, theta_ns: int, theta_est_ns: int, out: Any) -> None:
+    """Child process: the robot side on its own Zenoh session, learning L from the operator's announcements."""
+    import zenoh
+
+    from shared.keys import Keys
+    from shared.messages import Announcement
+    from shared.transport import TransportConfig, open_session
+
+    keys = Keys("videobench")
+    latest: dict[str, int | None] = {"L": None}
+
+    def on_announcement(sample: zenoh.Sample) -> None:
+        try:
+            a = Announcement.decode(sample.payload.to_bytes())
+        except Exception:
+            return
+        latest["L"] = a.playout_latency_ns
+
+    try:
+        with open_session(TransportConfig(connect=(endpoint,))) as session:
+            sub = session.declare_subscriber(keys.announce_operator, on_announcement)
+            pubs = {c: session.declare_publisher(keys.video(c), priority=zenoh.Priority.DATA,
+                                                 congestion_control=zenoh.CongestionControl.DROP)
+                    for c in cfg.cameras}  # fmt: skip
+            time.sleep(0.5)  # declarations need a moment to propagate (STACK.md)
+            rep = _robot_source(cfg, theta_ns, theta_est_ns, lambda: latest["L"],
+                                lambda cam, payload: pubs[cam].put(payload))
+            for p in pubs.values():
+                p.undeclare()
+            sub.undeclare()
+        out.put(("ok", rep))
+    except BaseException as e:  # report instead of dying silently
+        out.put(("error", repr(e)))
+
+
+def run(
+    cfg: VideoBenchConfig,
+    *,
+    progress: bool = False,
+    on_start: Callable[[OperatorVideoPipeline], None] | None = None,
+) -> VideoBenchResult:
+    """Run the robot source, the delay line and the pipeline for ``cfg.duration_s`` in real time.
+
+    With ``transport="zenoh"`` the robot side runs in a child process with its own Zenoh session (as the robot
+    station would), publishes the frames after the delay line and learns L from the operator's announcements;
+    the operator side (this process) receives them through :class:`OperatorLink` and announces L.
+
+    Args:
+        cfg: the run's settings.
+        progress: show a progress bar (in-process source only).
+        on_start: called with the started pipeline (e.g. to open its web page) before the first frame.
+    """
+    rng = np.random.default_rng(cfg.seed + 1_000_003)
+    theta_ns = int(round(cfg.theta_s * _S))
+    op_clock = MonotonicClock(offset_ns=theta_ns)
+    theta_est_ns = theta_ns + int(round(rng.normal(0.0, 1.0) * cfg.theta_error_ms * 1e6))
+    pipeline = OperatorVideoPipeline(
+        op_clock,
+        VideoPipelineConfig(
+            cameras=cfg.cameras, reference_camera=cfg.cameras[0], latency=cfg.latency, compose=cfg.compose,
+            record_path=cfg.record_path, record_fps=cfg.fps,
+            live_view="none" if cfg.web_port is None or not cfg.compose else "web", web_port=cfg.web_port or 0,
+            gil_switch_interval_s=cfg.gil_switch_interval_s,
+        ),
+    )
+    stop = threading.Event()
+
+    def commands() -> None:  # the operator's commands at 100 Hz, for the sync error
+        nxt = time.monotonic()
+        while not stop.is_set():
+            t_op = op_clock.now_ns()
+            pipeline.record_command(t_op, _command(t_op / _S))
+            nxt += 0.01
+            time.sleep(max(0.0, nxt - time.monotonic()))
+
+    threads = [threading.Thread(target=commands, name="bench-commands", daemon=True)]
+    stack = contextlib.ExitStack()
+    try:
+        pipeline.start()
+        if on_start is not None:
+            on_start(pipeline)
+        if cfg.transport == "zenoh":
+            rep = _run_over_zenoh(stack, cfg, op_clock, pipeline, theta_ns, theta_est_ns, stop, threads)
+        else:
+            for t in threads:
+                t.start()
+            rep = _robot_source(cfg, theta_ns, theta_est_ns, pipeline.playout_latency_ns,
+                                lambda cam, payload: pipeline.on_payload(payload), progress=progress)
         # let the last frames play out (L after their capture), and stop before the end of the stream would be
         # taken for a freeze (less than one period after the last playout)
         L = pipeline.playout_latency_ns() or 0
-        t_end_op = t_last_capture + theta_est_ns + L + int(0.3 * _S / cfg.fps)
+        t_end_op = rep.t_last_capture_ns + theta_est_ns + L + int(0.3 * _S / cfg.fps)
         time.sleep(min(max(0.0, (t_end_op - op_clock.now_ns()) / _S), 10.0))
     finally:
-        done.set()
-        with cond:
-            cond.notify_all()
-        stop_cmd.set()
-        cmd_thread.join(timeout=2)
+        stop.set()
+        for t in threads:
+            if t.is_alive():
+                t.join(timeout=2)
         try:
             stats = pipeline.stop()
         finally:
             stack.close()
-    e = np.asarray(release_err) if release_err else np.zeros(1)
+    e = np.asarray(rep.release_error_ms) if rep.release_error_ms else np.zeros(1)
     return VideoBenchResult(
         stats=stats,
-        frames_sent=counters["sent"],
-        frames_lost_by_link=counters["lost"],
-        frames_duplicated_by_link=counters["dup"],
+        frames_sent=rep.sent,
+        frames_lost_by_link=rep.lost,
+        frames_duplicated_by_link=rep.duplicated,
         release_error_ms=(float(np.median(e)), float(np.percentile(e, 99)), float(e.max())),
-        capture_overrun=counters["overrun"],
+        capture_overrun=rep.overrun,
     )
 
 
-def _zenoh_path(
-    stack: contextlib.ExitStack, cfg: VideoBenchConfig, op_clock: MonotonicClock, pipeline: OperatorVideoPipeline
-) -> Callable[[str, bytes], None]:
-    """Two Zenoh sessions on loopback (the operator listens, the robot side connects; scouting and shared
-    memory off); returns the robot side's publish function. Everything is closed by ``stack``."""
+def _run_over_zenoh(
+    stack: contextlib.ExitStack,
+    cfg: VideoBenchConfig,
+    op_clock: MonotonicClock,
+    pipeline: OperatorVideoPipeline,
+    theta_ns: int,
+    theta_est_ns: int,
+    stop: threading.Event,
+    threads: list[threading.Thread],
+) -> _SourceReport:
+    """Operator side on a listening Zenoh session (scouting and shared memory off), robot side in a child
+    process connecting to it; announces L every 200 ms while the child runs; returns the child's report."""
+    import multiprocessing as mp
+
     from operator_station.command_link import OperatorLink
     from shared.keys import Keys
     from shared.transport import TransportConfig, free_tcp_port, open_session
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    keys = Keys("videobench")
-    op_session = stack.enter_context(open_session(TransportConfig(listen=(endpoint,))))
-    robot_session = stack.enter_context(open_session(TransportConfig(connect=(endpoint,))))
+    session = stack.enter_context(open_session(TransportConfig(listen=(endpoint,))))
     link = stack.enter_context(
-        OperatorLink(op_session, keys, op_clock, on_frame=lambda rf: pipeline.on_frame(rf.frame, rf.t_arrival_ns))
-    )
-    del link
-    import zenoh
+        OperatorLink(session, Keys("videobench"), op_clock,
+                     on_frame=lambda rf: pipeline.on_frame(rf.frame, rf.t_arrival_ns))
+    )  # fmt: skip
 
-    pubs = {
-        c: robot_session.declare_publisher(keys.video(c), priority=zenoh.Priority.DATA,
-                                           congestion_control=zenoh.CongestionControl.DROP)
-        for c in cfg.cameras
-    }
-    for p in pubs.values():
-        stack.callback(p.undeclare)
-    time.sleep(0.5)  # declarations need a moment to propagate (STACK.md)
+    def announce() -> None:
+        while not stop.wait(0.2):
+            link.announce(pipeline.playout_latency_ns(), playout_effective_seq=pipeline.playout_effective_seq())
 
-    def publish(camera: str, payload: bytes) -> None:
-        pubs[camera].put(payload)
-
-    return publish
+    threads.append(threading.Thread(target=announce, name="bench-announce", daemon=True))
+    for t in threads:
+        t.start()
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    child = ctx.Process(target=_robot_process, args=(cfg, endpoint, theta_ns, theta_est_ns, out), daemon=True)
+    child.start()
+    stack.callback(lambda: (child.is_alive() and child.terminate(), child.join(5)))
+    try:
+        status, rep = out.get(timeout=cfg.duration_s + cfg.delay_ms / 1e3 + 10 * cfg.jitter_ms / 1e3 + 30)
+    except Exception as e:
+        raise ConfigError(f"the robot-side process did not report back: {e!r}") from e
+    if status != "ok":
+        raise ConfigError(f"the robot-side process failed: {rep}")
+    child.join(timeout=10)
+    return rep
 
 
 def summary(result: VideoBenchResult) -> dict[str, Any]:
@@ -413,6 +495,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-view", action="store_true", help="run only the jitter buffer and display loop")
     p.add_argument("--transport", choices=("inproc", "zenoh"), default="inproc",
                    help="deliver frames directly (inproc) or over real Zenoh sessions on 127.0.0.1 (zenoh)")
+    p.add_argument("--switch-interval-ms", type=float, default=0.0,
+                   help="Python thread switch interval while the pipeline runs [ms] (default 0: leave the "
+                   "interpreter's 5 ms)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     a = p.parse_args(argv)
     lat = PlayoutLatencyConfig() if a.latency_ms is None else PlayoutLatencyConfig(fixed_latency_ns=int(a.latency_ms * 1e6))
@@ -420,6 +505,7 @@ def main(argv: list[str] | None = None) -> int:
         duration_s=a.duration_s, fps=a.fps, delay_ms=a.delay_ms, jitter_ms=a.jitter_ms, loss=a.loss,
         duplicate=a.duplicate, latency=lat, compensation=not a.no_compensation, record_path=a.record,
         web_port=a.web_port, compose=not a.no_view, seed=a.seed, tau_f_ms=a.delay_ms, transport=a.transport,
+        gil_switch_interval_s=None if a.switch_interval_ms <= 0 else a.switch_interval_ms / 1e3,
     )
     result = run(cfg, progress=True)
     print(json.dumps(_finite(summary(result)), indent=1, default=str))

@@ -28,6 +28,7 @@ from __future__ import annotations
 import logging
 import math
 import queue
+import sys
 import threading
 from collections import deque
 from dataclasses import asdict, dataclass, field
@@ -83,6 +84,11 @@ class VideoPipelineConfig:
         web_port: port of the live web page on 127.0.0.1 (0: any free port).
         web_jpeg_quality: JPEG quality of the live stream, 1..100.
         command_history: operator commands kept for the sync error (100 Hz: 512 = about 5 s).
+        gil_switch_interval_s: while running, the interpreter's thread switch interval (sys.setswitchinterval)
+            [s]: a woken display thread may wait for the GIL up to this long when another thread is busy in
+            Python. None (default) leaves the interpreter's 5 ms: on the shared 2-core test machine 0.5 ms made
+            the display-time error's p99 worse (more GIL hand-offs), not better. Process-wide; restored by
+            :meth:`OperatorVideoPipeline.stop`.
     """
 
     cameras: tuple[str, ...] = ("head", "external")
@@ -100,6 +106,7 @@ class VideoPipelineConfig:
     web_port: int = 0
     web_jpeg_quality: int = 80
     command_history: int = 512
+    gil_switch_interval_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.reference_camera not in self.cameras:
@@ -110,6 +117,8 @@ class VideoPipelineConfig:
             raise ConfigError(f"record_fps={self.record_fps!r} must be in [1, 240] Hz")
         if not 1 <= self.web_jpeg_quality <= 100:
             raise ConfigError(f"web_jpeg_quality={self.web_jpeg_quality!r} must be in [1, 100]")
+        if self.gil_switch_interval_s is not None and not 1e-5 <= self.gil_switch_interval_s <= 0.1:
+            raise ConfigError(f"gil_switch_interval_s={self.gil_switch_interval_s!r} must be in [1e-5, 0.1] s or None")
         if self.change_lead_frames < 0:
             raise ConfigError(f"change_lead_frames={self.change_lead_frames!r} must be >= 0")
         if self.live_view not in ("auto", "web", "window", "none"):
@@ -249,6 +258,7 @@ class OperatorVideoPipeline:
         self._frozen = {c: False for c in self.cfg.cameras}
         self._last_mode: str | None = None
         self._started = False
+        self._saved_switch_interval: float | None = None
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -256,6 +266,9 @@ class OperatorVideoPipeline:
         if self._started:
             raise ConfigError("video pipeline already started")
         self._started = True
+        if self.cfg.gil_switch_interval_s is not None:
+            self._saved_switch_interval = sys.getswitchinterval()
+            sys.setswitchinterval(self.cfg.gil_switch_interval_s)
         try:
             if self.cfg.compose:
                 if self.cfg.record_path is not None:
@@ -296,6 +309,9 @@ class OperatorVideoPipeline:
                         self._web.close()
                     if self._window is not None:
                         self._window.close()
+                    if self._saved_switch_interval is not None:
+                        sys.setswitchinterval(self._saved_switch_interval)
+                        self._saved_switch_interval = None
         return self.stats()
 
     def __enter__(self) -> "OperatorVideoPipeline":
