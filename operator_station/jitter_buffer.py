@@ -274,6 +274,7 @@ class _Stream:
     freeze_repeats: int = 0  # missing frames after `last` for which a freeze event was emitted
     freeze_start_ns: int | None = None
     periods_ns: deque = field(default_factory=lambda: deque(maxlen=31))
+    period_cache_ns: float | None = None  # median of periods_ns, recomputed when it changes
     # counters
     received: int = 0
     shown: int = 0
@@ -308,8 +309,10 @@ class _Stream:
             return float(self.cfg.frame_period_ns)
         if not self.periods_ns:
             return float(self.cfg.default_frame_period_ns)
-        # floor at 1 ms: a degenerate estimate must not make freeze events fire in a burst
-        return max(float(np.median(np.asarray(self.periods_ns, dtype=np.float64))), 1e6)
+        if self.period_cache_ns is None:
+            # floor at 1 ms: a degenerate estimate must not make freeze events fire in a burst
+            self.period_cache_ns = max(float(np.median(np.asarray(self.periods_ns, dtype=np.float64))), 1e6)
+        return self.period_cache_ns
 
     def head(self) -> _Queued | None:
         return self.queued[self.heap[0]] if self.heap else None
@@ -496,6 +499,7 @@ class JitterBuffer:
             dseq = seq - s.last.seq
             if q.latency_ns is not None and dseq > 0 and q.meta.t_capture_ns > s.last.t_capture_ns:
                 s.periods_ns.append((q.meta.t_capture_ns - s.last.t_capture_ns) / dseq)
+                s.period_cache_ns = None
         if s.freeze_start_ns is not None:
             dur = scheduled_ns - s.freeze_start_ns
             s.total_freeze_ns += dur

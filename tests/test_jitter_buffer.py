@@ -247,3 +247,15 @@ def test_out_of_order_before_latency_is_known_is_not_counted_late():
     assert buf.push(f[4], t + 1) == PushOutcome.LATE
     s = buf.stats()
     assert (s.unscheduled_dropped, s.late_dropped, s.late_drop_rate) == (1, 0, 0.0)
+
+
+def test_freeze_times_follow_the_estimated_frame_period():
+    """With a 50 ms capture period (not the 30 Hz default) the freeze for a missing frame is placed one
+    estimated period after the last shown frame."""
+    L = 100 * MS
+    frames = [FrameMeta("head", k, 10**9 + k * 50 * MS, 0) for k in range(12)]
+    arrivals = [(f.t_capture_operator_ns + 10 * MS, f) for f in frames if f.seq != 9]
+    buf = JitterBuffer(JitterBufferConfig(cameras=("head",)), latency_ns=L)
+    events = _simulate(buf, arrivals, t_end_ns=frames[-1].t_capture_operator_ns + L)
+    fz = [e for e in events if e.kind == "freeze"]
+    assert len(fz) == 1 and fz[0].scheduled_ns == frames[9].t_capture_operator_ns + L
