@@ -17,7 +17,7 @@ tracking noise, so the sync error measures the bookkeeping (display-time error, 
 ``--no-compensation`` it executes the command issued tau_f ago (the delayed robot), and the sync error grows
 with the round trip.
 
-Run: ``python3 -m operator_station.video_bench --duration-s 30 --delay-ms 750 --jitter-ms 30 --transport zenoh``.
+Run: ``teleop bench video --duration-s 30 --delay-ms 750 --jitter-ms 30 --transport zenoh``.
 """
 
 from __future__ import annotations
@@ -477,9 +477,10 @@ def _finite(x: Any) -> Any:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
-        prog="python3 -m operator_station.video_bench",
+        prog="teleop bench video",
         description="Real-time benchmark of the operator's video path (jitter buffer, display loop, view) over a "
-        "synthetic camera source and an in-process jittery return path. Prints the figures as JSON.",
+        "synthetic camera source and a jittery return path (per-frame delay ~ Normal(delay, jitter), which reorders "
+        "frames). Prints the figures as JSON: times in ms, sync error in cm, counts in frames.",
     )
     p.add_argument("--duration-s", type=float, default=20.0, help="capture duration [s] (default 20)")
     p.add_argument("--fps", type=float, default=30.0, help="capture rate per camera [Hz] (default 30)")

@@ -32,6 +32,7 @@ COMMANDS: Mapping[str, Entry] = {
         "predictor": "robot_station.prediction.bench:main",
         "faults": "shared.bench_faults:main",
         "soak": "shared.bench_soak:main",
+        "video": "operator_station.video_bench:main",
     },
     "experiment": {
         "prediction": "robot_station.prediction.experiment:main",
