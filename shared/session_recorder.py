@@ -1,0 +1,243 @@
+"""Record a teleoperation session to an MCAP file, and read it back (for ``teleop report``).
+
+One file per station run. Every message is logged at the station's own clock (``log_time`` [ns]; for the
+operator's recording, the operator clock). Topics:
+
+* JSON topics (``message_encoding="json"``, one JSON schema each, :data:`SCHEMAS`): ``/session`` (what was
+  run: policy, injected clock offset, the operator session's segments), ``/source_start`` (operator time of the
+  stream's first sample), ``/command`` (every command sent), ``/telemetry`` (every robot telemetry message
+  received, with its arrival time), ``/display`` (every display event: the frame's robot state, capture and
+  display times, L), ``/clock`` (the robot's clock estimate whenever it changes), ``/announce`` (the
+  announcements sent), ``/stats`` (final statistics);
+* ``/video/<camera>``: the JPEG bytes exactly as received (``message_encoding="jpeg"``, no schema), with
+  ``publish_time`` = capture time on the robot clock and ``sequence`` = the frame's seq.
+
+Chunks are zstd-compressed and the file is flushed at least every ``flush_period_s`` (1 s), so killing the
+process loses at most the last second; :func:`read_session` reads such a truncated file up to its last whole
+chunk.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping
+
+import numpy as np
+
+from shared.errors import ConfigError, DecodeError
+
+__all__ = ["SCHEMAS", "SessionRecorder", "RecordedSession", "read_session"]
+
+log = logging.getLogger(__name__)
+
+_VEC = {"type": "array", "items": {"type": "number"}}
+_NS = {"type": "integer"}
+
+#: JSON schema of every JSON topic (the file carries them, so a generic MCAP viewer can decode the messages)
+SCHEMAS: Mapping[str, dict[str, Any]] = {
+    "/session": {"type": "object", "properties": {"policy": {"type": "string"}, "theta_true_ns": _NS,
+                                                  "segments": {"type": "array"}}},
+    "/source_start": {"type": "object", "properties": {"t0_operator_ns": _NS}, "required": ["t0_operator_ns"]},
+    "/command": {"type": "object", "properties": {"seq": _NS, "t_operator_ns": _NS, "values": _VEC},
+                 "required": ["seq", "t_operator_ns", "values"]},
+    "/telemetry": {"type": "object", "properties": {
+        "seq": _NS, "t_robot_ns": _NS, "t_arrival_ns": _NS, "reference": _VEC, "l_hand": _VEC, "r_hand": _VEC,
+        "com": _VEC, "reference_source": {"type": "string"}, "info": {"type": "object"}},
+        "required": ["t_robot_ns", "t_arrival_ns", "reference"]},
+    "/display": {"type": "object", "properties": {
+        "t_display_ns": _NS, "camera": {"type": "string"}, "kind": {"enum": ["frame", "freeze"]},
+        "frame_seq": _NS, "t_capture_ns": _NS, "scheduled_ns": _NS, "latency_ns": {"type": ["integer", "null"]},
+        "state": {"type": "object"}}, "required": ["t_display_ns", "camera", "kind", "state"]},
+    "/clock": {"type": "object", "properties": {"theta_ns": _NS, "theta_std_ns": _NS, "converged": {"type": "boolean"},
+                                                "t_robot_ns": _NS}},
+    "/announce": {"type": "object"},
+    "/stats": {"type": "object"},
+}
+
+
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, (np.bool_,)):
+        return bool(o)
+    if isinstance(o, (set, tuple)):
+        return list(o)
+    return str(o)
+
+
+class SessionRecorder:
+    """Thread-safe MCAP writer of one station's session (module docstring). Use as a context manager.
+
+    Args:
+        path: the .mcap file (parent directories are created).
+        flush_period_s: longest time between two flushes to disk [s].
+        monotonic_ns: clock pacing the flushes (default :func:`time.monotonic_ns`; injected in tests).
+        chunk_size: uncompressed bytes per chunk before a chunk is closed early [bytes].
+    """
+
+    def __init__(self, path: str | Path, *, flush_period_s: float = 1.0,
+                 monotonic_ns: Callable[[], int] = time.monotonic_ns, chunk_size: int = 1 << 20) -> None:
+        if not 0 < flush_period_s <= 60:
+            raise ConfigError(f"flush_period_s = {flush_period_s!r} must be in (0, 60] s")
+        from mcap.writer import CompressionType, Writer
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "wb")
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="prescient")
+        self._writer.flush()  # the header is on disk at once: an early kill leaves a readable, empty file
+        self._lock = threading.Lock()
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self._flush_ns = int(flush_period_s * 1e9)
+        self._mono = monotonic_ns
+        self._last_flush = monotonic_ns()
+        self._closed = False
+        self.counts: dict[str, int] = {}
+
+    def __enter__(self) -> "SessionRecorder":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _channel(self, topic: str) -> int:
+        cid = self._channels.get(topic)
+        if cid is None:
+            if topic.startswith("/video/"):
+                cid = self._writer.register_channel(topic, "jpeg", 0)
+            else:
+                schema = SCHEMAS.get(topic)
+                if schema is None:
+                    raise ConfigError(f"unknown topic {topic!r}; valid: {', '.join(SCHEMAS)} and /video/<camera>")
+                sid = self._writer.register_schema(topic.strip("/"), "jsonschema", json.dumps(schema).encode())
+                cid = self._writer.register_channel(topic, "json", sid)
+            self._channels[topic] = cid
+        return cid
+
+    def _add(self, topic: str, log_time_ns: int, data: bytes, publish_time_ns: int | None = None,
+             sequence: int | None = None) -> None:  # fmt: skip
+        with self._lock:
+            if self._closed:
+                return
+            cid = self._channel(topic)
+            seq = self._seq.get(topic, 0) if sequence is None else int(sequence)
+            self._seq[topic] = seq + 1
+            t = max(0, int(log_time_ns))
+            self._writer.add_message(cid, t, data, max(0, int(publish_time_ns if publish_time_ns is not None else t)),
+                                     sequence=seq & 0xFFFFFFFF)  # fmt: skip
+            self.counts[topic] = self.counts.get(topic, 0) + 1
+            now = self._mono()
+            if now - self._last_flush >= self._flush_ns:
+                self._writer.flush()
+                self._last_flush = now
+
+    def write(self, topic: str, log_time_ns: int, message: Mapping[str, Any]) -> None:
+        """Log a JSON message on ``topic`` (one of :data:`SCHEMAS`) at ``log_time_ns`` [ns, this station's clock]."""
+        self._add(topic, log_time_ns, json.dumps(message, default=_jsonable, separators=(",", ":")).encode())
+
+    def write_jpeg(self, camera: str, log_time_ns: int, jpeg: bytes, *, t_capture_ns: int, seq: int) -> None:
+        """Log a frame's JPEG bytes as received, on ``/video/<camera>``."""
+        self._add(f"/video/{camera}", log_time_ns, bytes(jpeg), publish_time_ns=t_capture_ns, sequence=seq)
+
+    def flush(self) -> None:
+        with self._lock:
+            if not self._closed:
+                self._writer.flush()
+                self._last_flush = self._mono()
+
+    def close(self) -> None:
+        """Write the summary and close the file (idempotent)."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            try:
+                self._writer.finish()
+            finally:
+                self._file.close()
+
+
+@dataclass
+class RecordedSession:
+    """What :func:`read_session` found.
+
+    Attributes:
+        messages: JSON topic -> list of (log_time_ns, message), in file order.
+        frames: camera -> list of (log_time_ns, t_capture_ns, seq, jpeg bytes).
+        complete: the file ended with its summary (False: it was cut, e.g. the process was killed).
+    """
+
+    messages: dict[str, list[tuple[int, dict[str, Any]]]] = field(default_factory=dict)
+    frames: dict[str, list[tuple[int, int, int, bytes]]] = field(default_factory=dict)
+    complete: bool = False
+
+    def topic(self, name: str) -> list[dict[str, Any]]:
+        """The messages of one JSON topic (empty when none)."""
+        return [m for _, m in self.messages.get(name, [])]
+
+    def first(self, name: str) -> dict[str, Any] | None:
+        xs = self.messages.get(name)
+        return xs[0][1] if xs else None
+
+
+def _records(path: Path) -> Iterator[Any]:
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as f:
+        reader = StreamReader(f, skip_magic=False)
+        it = iter(reader.records)
+        while True:
+            try:
+                yield next(it)
+            except StopIteration:
+                return
+            except Exception as e:  # a cut file ends inside a record: keep what was whole
+                log.info("%s ends early (%s): read up to the last whole record", path, e)
+                return
+
+
+def read_session(path: str | Path, *, with_frames: bool = True) -> RecordedSession:
+    """Read a recording (also one cut by a kill: up to its last whole chunk).
+
+    Raises:
+        shared.errors.DecodeError: the file is not an MCAP recording.
+    """
+    from mcap.records import Channel, Chunk, DataEnd, Footer, Message
+
+    p = Path(path)
+    try:
+        head = p.read_bytes()[:8]
+    except OSError as e:
+        raise DecodeError(f"cannot read recording {p}: {e}", reason="io") from e
+    if not head.startswith(b"\x89MCAP"):
+        raise DecodeError(f"{p} is not an MCAP file (bad magic {head!r})", reason="magic")
+    out = RecordedSession()
+    channels: dict[int, Channel] = {}
+    for rec in _records(p):
+        if isinstance(rec, Channel):
+            channels[rec.id] = rec
+        elif isinstance(rec, Message):
+            ch = channels.get(rec.channel_id)
+            if ch is None:
+                continue
+            if ch.message_encoding == "json":
+                out.messages.setdefault(ch.topic, []).append((rec.log_time, json.loads(rec.data)))
+            elif with_frames and ch.topic.startswith("/video/"):
+                out.frames.setdefault(ch.topic[len("/video/"):], []).append(
+                    (rec.log_time, rec.publish_time, rec.sequence, bytes(rec.data)))  # fmt: skip
+        elif isinstance(rec, (DataEnd, Footer)):
+            out.complete = True
+        elif isinstance(rec, Chunk):
+            pass
+    return out
