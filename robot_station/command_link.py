@@ -35,7 +35,7 @@ import zenoh
 
 from shared.channels import validate_command_vector
 from shared.clock import Clock
-from shared.clock_sync import ClockSyncConfig, OffsetEstimator, sample_from_timestamps
+from shared.clock_sync import ClockFit, ClockSyncConfig, OffsetEstimator, sample_from_timestamps
 from shared.errors import ClockError, ConfigError, DecodeError, ValidationError
 from shared.keys import Keys
 from shared.link_stats import RejectionCounter, WindowStats
@@ -187,6 +187,10 @@ class RobotLink:
 
         # clock sync
         self._estimator = OffsetEstimator(self.config.clock_sync)
+        # the estimator is refitted under its own lock (about 1 ms with a full window); readers use the
+        # immutable snapshot, so neither the command callback nor the control loop ever waits for a refit
+        self._clock_lock = threading.Lock()
+        self._clock_fit: ClockFit | None = None
         self._ping_seq = 0
         self._pending_pings: dict[int, int] = {}
         self._n_pings = 0
@@ -309,7 +313,8 @@ class RobotLink:
                 self._queue.popleft()
                 self._n_queue_overflow += 1
             self._queue.append(ReceivedCommand(seq, msg.t_operator_ns, values, t_arrival_ns, out_of_order))
-            theta = self._estimator.estimate(t_arrival_ns).theta_ns if self._estimator.has_estimate() else None
+        fit = self._clock_fit
+        theta = fit.at(t_arrival_ns).theta_ns if fit is not None else None
         if theta is not None:
             # tau_f = arrival (robot clock) - send time converted to the robot clock
             self._tau_f_ms.add((t_arrival_ns - (msg.t_operator_ns - theta)) * 1e-6)
@@ -360,15 +365,19 @@ class RobotLink:
             if t1 is None or t1 != msg.t1_ns:
                 self._n_pongs_unmatched += 1
                 return
-            try:
-                s = sample_from_timestamps(msg.t1_ns, msg.t2_ns, msg.t3_ns, t4_ns)
-            except ClockError as e:
-                self._rejected_other.reject("pong_inconsistent", str(e))
-                return
             self._n_pongs += 1
-            if self._estimator.add(s):
+        try:
+            s = sample_from_timestamps(msg.t1_ns, msg.t2_ns, msg.t3_ns, t4_ns)
+        except ClockError as e:
+            self._rejected_other.reject("pong_inconsistent", str(e))
+            return
+        with self._clock_lock:
+            stepped = self._estimator.add(s)
+            self._clock_fit = self._estimator.snapshot()
+        if stepped:
+            with self._lock:
                 self._n_clock_steps += 1
-                log.warning("clock step detected: the offset estimate restarted")
+            log.warning("clock step detected: the offset estimate restarted")
         self._rtt_ms.add(s.round_trip_ns * 1e-6)
 
     def clock_estimate(self) -> ClockState:
@@ -377,10 +386,10 @@ class RobotLink:
         Before the first exchanges complete: ``ClockState(converged=False)`` with theta 0.
         """
         now = self.clock.now_ns()
-        with self._lock:
-            if not self._estimator.has_estimate():
-                return ClockState(theta_ns=0, theta_std_ns=0, converged=False, t_robot_ns=now, drift_ppm=0.0)
-            e = self._estimator.estimate(now)
+        fit = self._clock_fit
+        if fit is None:
+            return ClockState(theta_ns=0, theta_std_ns=0, converged=False, t_robot_ns=now, drift_ppm=0.0)
+        e = fit.at(now)
         std = e.theta_std_ns if math.isfinite(e.theta_std_ns) else 9e18
         return ClockState(
             theta_ns=int(round(e.theta_ns)),
@@ -558,7 +567,7 @@ class RobotLink:
                 "pongs_received": self._n_pongs,
                 "pongs_unmatched": self._n_pongs_unmatched,
                 "clock_steps_detected": self._n_clock_steps,
-                "clock_samples": self._estimator.n_samples,
+                "clock_samples": 0 if self._clock_fit is None else self._clock_fit.n_samples,
                 "playout_latency_ns": (
                     None if self._operator_announcement is None else self._operator_announcement.playout_latency_ns
                 ),

@@ -59,6 +59,7 @@ __all__ = [
     "ClockSyncConfig",
     "ClockEstimate",
     "OffsetEstimator",
+    "ClockFit",
     "sample_from_timestamps",
     "offset_and_delay_ns",
 ]
@@ -200,6 +201,44 @@ class ClockEstimate:
     steps_detected: int
 
 
+@dataclass(frozen=True, eq=False)
+class ClockFit:
+    """An immutable snapshot of the fitted model, safe to read from any thread without a lock.
+
+    ``theta(t) = a_ns + b_ns_per_s * (t - t_ref_ns) * 1e-9`` with covariance ``cov`` of (a, b).
+    """
+
+    t_ref_ns: int
+    a_ns: float
+    b_ns_per_s: float
+    scale_ns: float
+    cov: np.ndarray
+    n_samples: int
+    round_trip_ns_median: float
+    steps_detected: int
+    converged_std_ns: float
+    converged_min_samples: int
+
+    def at(self, t_robot_ns: int | None = None) -> ClockEstimate:
+        """The estimate at robot time ``t_robot_ns`` (default: the newest sample's time)."""
+        t = self.t_ref_ns if t_robot_ns is None else int(t_robot_ns)
+        dt_s = (t - self.t_ref_ns) * 1e-9
+        c = self.cov
+        var = c[0, 0] + 2 * dt_s * c[0, 1] + dt_s * dt_s * c[1, 1]
+        std = math.sqrt(max(float(var), 0.0))
+        return ClockEstimate(
+            theta_ns=self.a_ns + self.b_ns_per_s * dt_s,
+            theta_std_ns=std,
+            drift_ppm=self.b_ns_per_s / 1e3,
+            converged=self.n_samples >= self.converged_min_samples and std < self.converged_std_ns,
+            n_samples=self.n_samples,
+            noise_scale_ns=self.scale_ns,
+            round_trip_ns_median=self.round_trip_ns_median,
+            t_robot_ns=t,
+            steps_detected=self.steps_detected,
+        )
+
+
 class OffsetEstimator:
     """Robust sliding-window linear fit of theta(t) (see the module docstring).
 
@@ -316,34 +355,36 @@ class OffsetEstimator:
     def has_estimate(self) -> bool:
         return self._fit is not None
 
+    def snapshot(self) -> ClockFit | None:
+        """The current fit as an immutable :class:`ClockFit` (None before ``min_samples`` samples)."""
+        if self._fit is None:
+            return None
+        t_ref, a, b, scale, cov = self._fit
+        cov = np.array(cov, dtype=np.float64)
+        cov.setflags(write=False)
+        return ClockFit(
+            t_ref_ns=int(t_ref),
+            a_ns=a,
+            b_ns_per_s=b,
+            scale_ns=scale,
+            cov=cov,
+            n_samples=len(self._samples),
+            round_trip_ns_median=float(np.median([s.round_trip_ns for s in self._samples])),
+            steps_detected=self._steps,
+            converged_std_ns=self.config.converged_std_ns,
+            converged_min_samples=self.config.converged_min_samples,
+        )
+
     def estimate(self, t_robot_ns: int | None = None) -> ClockEstimate:
         """The estimate at robot time ``t_robot_ns`` (default: the newest sample's time).
 
         Raises:
             ClockError: fewer than ``min_samples`` samples so far.
         """
-        if self._fit is None:
+        fit = self.snapshot()
+        if fit is None:
             raise ClockError(
                 f"no clock estimate yet: {len(self._samples)} of {self.config.min_samples} exchanges completed "
                 "(is the other station answering clock pings?)"
             )
-        t_ref, a, b, scale, cov = self._fit
-        t = int(t_ref) if t_robot_ns is None else int(t_robot_ns)
-        dt_s = (t - t_ref) * 1e-9
-        theta = a + b * dt_s
-        var = cov[0, 0] + 2 * dt_s * cov[0, 1] + dt_s * dt_s * cov[1, 1]
-        std = math.sqrt(max(float(var), 0.0))
-        n = len(self._samples)
-        converged = n >= self.config.converged_min_samples and std < self.config.converged_std_ns
-        rtt = float(np.median([s.round_trip_ns for s in self._samples]))
-        return ClockEstimate(
-            theta_ns=theta,
-            theta_std_ns=std,
-            drift_ppm=b / 1e9 * 1e6,
-            converged=converged,
-            n_samples=n,
-            noise_scale_ns=scale,
-            round_trip_ns_median=rtt,
-            t_robot_ns=t,
-            steps_detected=self._steps,
-        )
+        return fit.at(t_robot_ns)
