@@ -113,6 +113,8 @@ class VideoPipelineConfig:
             raise ConfigError(f"reference_camera={self.reference_camera!r} is not one of cameras={self.cameras!r}")
         if self.view is not None and tuple(self.view.cameras) != tuple(self.cameras):
             raise ConfigError(f"view cameras {self.view.cameras!r} must equal cameras {self.cameras!r}")
+        if self.record_backend not in ("auto", "ffmpeg", "opencv"):
+            raise ConfigError(f"record_backend={self.record_backend!r} must be one of 'auto', 'ffmpeg', 'opencv'")
         if not 1.0 <= self.record_fps <= 240.0:
             raise ConfigError(f"record_fps={self.record_fps!r} must be in [1, 240] Hz")
         if not 1 <= self.web_jpeg_quality <= 100:

@@ -63,6 +63,8 @@ def test_config_is_validated():
         VideoPipelineConfig(cameras=("external",))
     with pytest.raises(ConfigError, match="compose"):
         VideoPipelineConfig(compose=False, record_path="x.mp4", live_view="none")
+    with pytest.raises(ConfigError, match="record_backend"):
+        VideoPipelineConfig(record_backend="vlc")
     with pytest.raises(ConfigError, match="live_view"):
         VideoPipelineConfig(live_view="tv")
     with pytest.raises(ConfigError, match="unknown overlay"):
