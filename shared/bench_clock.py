@@ -185,6 +185,7 @@ def run_profile(
         pings_sent=probe_out["stats"]["pings_sent"],
         steps_detected=probe_out["stats"]["clock_steps_detected"],
         final_theta_std_ms=float(rows[-1, 2] * 1e-6) if rows.size else float("nan"),
+        drift_ppm_estimated=probe_out["stats"]["clock"]["drift_ppm"],
     )
     return fig
 
