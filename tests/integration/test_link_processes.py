@@ -100,6 +100,8 @@ def test_emulator_and_stations_deliver_the_profile_and_survive_garbage(
     assert rs["tau_f_ms"]["mean"] == pytest.approx(150.0, abs=6.0)
     assert rs["tau_f_ms"]["std"] == pytest.approx(15.0, abs=5.0)
     assert rs["commands_out_of_order"] > 0  # independent per-message delays reorder
+    # no second path around the emulator (it would deliver every command twice, almost without delay)
+    assert rs["commands_duplicates"] == 0 and rs["tau_f_ms"]["min"] > 50.0
     # the backward direction is constant: the emulator scheduled exactly 150 ms and released on time
     back = netem_out["backward"]
     assert back["intended_delay_ms"]["min"] >= 20.0 - 1e-6
