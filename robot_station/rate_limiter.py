@@ -154,7 +154,7 @@ class RateLimiter:
         v_new = np.clip(v_new, -vmax, vmax)
         acc = (v_new - self._v) / dt
         p_new = self._p + v_new * dt
-        if not np.allclose(p_new, r, rtol=0.0, atol=1e-12):
+        if float(np.max(np.abs(p_new - r))) > 1e-12:
             self.n_limited += 1
         for idx in self._hand_idx:
             self.max_hand_speed_m_s = max(self.max_hand_speed_m_s, float(np.linalg.norm(v_new[idx])))

@@ -312,7 +312,8 @@ def _fig7(path: Path, sweep: dict[str, dict[str, Any]]) -> None:
         a.set_xlabel("mean round trip [s]")
         a.set_ylabel("RMS tracking error [cm]")
         a.grid(alpha=0.3)
-        a.legend(fontsize=7)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
