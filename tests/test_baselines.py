@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from robot_station.prediction.baselines import ConstantVelocity, HoldLast
-from robot_station.prediction.synthetic import SyntheticTasks
 from shared.errors import PredictionError
 from shared.trajectory import Trajectory
 

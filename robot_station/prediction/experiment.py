@@ -17,9 +17,9 @@ paper's way (seeds as separate samples).
 
 from __future__ import annotations
 
-import os
 import argparse
 import json
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Sequence
@@ -386,15 +386,16 @@ def _plots(cfg: ExperimentConfig, per_motion, f5, results) -> None:
             for v in VARIANTS:
                 s = results[key][preset][v]
                 mean = [s[f]["mean"] for f in FRACTIONS]
-                ax.plot(x, mean, marker="o", lw=2 if v == cfg.main_variant else 1, label=v)
+                (line,) = ax.plot(x, mean, marker="o", lw=2 if v == cfg.main_variant else 1, label=v)
                 if v == cfg.main_variant:
-                    ax.fill_between(x, [s[f]["min"] for f in FRACTIONS], [s[f]["max"] for f in FRACTIONS], alpha=0.2)
+                    lo, hi = [s[f]["min"] for f in FRACTIONS], [s[f]["max"] for f in FRACTIONS]
+                    ax.fill_between(x, lo, hi, alpha=0.2, color=line.get_color())
             ax.set_xticks(x, FRACTIONS, fontsize=8)
             ax.set_ylabel(unit)
             ax.set_title(preset if i == 0 else "")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle("Fig. 4: error over the not-yet-observed remainder vs. observed fraction (mean, min-max band)")
+    fig.suptitle("Fig. 4: RMS error over the unobserved remainder\n(mean over test motions; band: min-max, main variant)", fontsize=10)
     fig.tight_layout()
     fig.savefig(os.path.join(cfg.out_dir, "fig4_prediction_error.png"), dpi=110)
     plt.close(fig)
