@@ -114,6 +114,11 @@ def _child_main(variant: SceneVariant, mesh_reduction: float, cameras: Sequence[
                 nq: int, nmocap: int, conn, stop_evt, nice: int) -> None:  # fmt: skip
     """The render process: rebuild the scene, render the newest state at each camera's rate, send frames."""
     try:
+        import signal
+
+        # the parent owns this process's lifetime (stop event, daemon): Ctrl-C to the process group must not
+        # kill the renderer before the parent has stopped it cleanly
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if nice:
             os.nice(nice)
         from robot_station.cameras import CameraThread, select_gl_backend
