@@ -157,8 +157,10 @@ class StreamStats:
         total_freeze_ms, longest_freeze_ms: time the screen stayed frozen, in total and the longest episode,
             until the next frame was scheduled [ms] (an ongoing freeze counts up to ``now_ns`` of the query).
         late_drop_rate: late_dropped / distinct frames received with a playout time (once L was known).
-        display_error_ms: handed-to-viewer time - scheduled playout time, over display events [ms].
-        glass_to_glass_ms: handed-to-viewer time - capture time (operator clock), new frames only [ms].
+        display_error_ms: handed-to-viewer time - scheduled playout time, over display events played out at a
+            fixed latency (pass-through events before L is known are not counted) [ms].
+        glass_to_glass_ms: handed-to-viewer time - capture time (operator clock), new frames played out at a
+            fixed latency [ms].
         arrival_margin_ms: scheduled playout - arrival, queued frames [ms] (slack the buffer had).
         occupancy_mean, occupancy_max: frames queued, sampled after each push (mean since start, max).
         occupancy_now: frames queued at the query.
@@ -515,6 +517,8 @@ class JitterBuffer:
     def record_display(self, event: DisplayEvent, t_display_ns: int) -> None:
         """Report that ``event`` was handed to the viewer and recorder at operator time ``t_display_ns``."""
         s = self._stream(event.camera)
+        if event.latency_ns is None:  # pass-through (before L): there is no playout schedule to measure against
+            return
         s.display_error_ms.append((t_display_ns - event.scheduled_ns) / _MS)
         if event.kind == "frame":
             s.glass_to_glass_ms.append((t_display_ns - event.frame.t_capture_operator_ns) / _MS)

@@ -16,7 +16,8 @@ of (almost) every frame. It is chosen from measured delays as
 
 clamped to [min_latency_ns, max_latency_ns]; or, when the configuration fixes it, ``fixed_latency_ns``.
 Only frames whose clock estimate has converged are measured (before that, theta may still move by the whole
-delay). Everything here is pure: times come in as arguments.
+delay), and not during a short warm-up after the first of them. Everything here is pure: times come in as
+arguments.
 """
 
 from __future__ import annotations
@@ -40,6 +41,10 @@ class PlayoutLatencyConfig:
 
     Attributes:
         fixed_latency_ns: use exactly this L [ns] once the clock has converged (None: measure and choose).
+        warmup_ns: frames captured before, or within this time after, the capture of the first converged
+            frame seen are not measured [ns]: the first frames of a starting camera can be seconds late (seen
+            with the robot station's render process), and with a few hundred samples a high quantile is the
+            maximum.
         min_samples: converged frames to measure before choosing [frames].
         min_duration_ns: span of arrival times to measure before choosing [ns].
         quantile: the delay quantile that sets the jitter margin, in (0, 1].
@@ -52,6 +57,7 @@ class PlayoutLatencyConfig:
     """
 
     fixed_latency_ns: int | None = None
+    warmup_ns: int = 500 * _MS
     min_samples: int = 60
     min_duration_ns: int = 2_000 * _MS
     quantile: float = 0.995
@@ -66,6 +72,8 @@ class PlayoutLatencyConfig:
     def __post_init__(self) -> None:
         if self.fixed_latency_ns is not None and not 0 <= self.fixed_latency_ns <= 60_000 * _MS:
             raise ConfigError(f"fixed_latency_ns={self.fixed_latency_ns!r} must be in [0, 60 s] (or None to measure)")
+        if self.warmup_ns < 0:
+            raise ConfigError(f"warmup_ns={self.warmup_ns!r} must be >= 0")
         if self.min_samples < 2:
             raise ConfigError(f"min_samples={self.min_samples!r} must be >= 2 (a quantile needs samples)")
         if self.min_duration_ns < 0:
@@ -158,8 +166,9 @@ class PlayoutLatencySelector:
     def __init__(self, cfg: PlayoutLatencyConfig | None = None) -> None:
         self.cfg = cfg or PlayoutLatencyConfig()
         self._delays: deque[int] = deque(maxlen=self.cfg.window)
-        self._first_arrival_ns: int | None = None
-        self._last_arrival_ns: int | None = None
+        self._first_converged_ns: int | None = None
+        self._min_arrival_ns: int | None = None  # span of the measured arrivals (any order)
+        self._max_arrival_ns: int | None = None
         self._theta_std_ns = 0
         self._choice: PlayoutLatencyChoice | None = None
 
@@ -192,11 +201,16 @@ class PlayoutLatencySelector:
         """
         if not converged:
             return None
+        t_capture_op = int(t_capture_ns) + int(theta_ns)
+        if self._first_converged_ns is None:
+            self._first_converged_ns = t_capture_op
+        if t_capture_op - self._first_converged_ns < self.cfg.warmup_ns and self.cfg.fixed_latency_ns is None:
+            return None
         self._delays.append(int(t_arrival_ns) - (int(t_capture_ns) + int(theta_ns)))
         self._theta_std_ns = max(0, int(theta_std_ns))
-        if self._first_arrival_ns is None:
-            self._first_arrival_ns = int(t_arrival_ns)
-        self._last_arrival_ns = int(t_arrival_ns)
+        t = int(t_arrival_ns)
+        self._min_arrival_ns = t if self._min_arrival_ns is None else min(self._min_arrival_ns, t)
+        self._max_arrival_ns = t if self._max_arrival_ns is None else max(self._max_arrival_ns, t)
         if self._choice is not None:
             return None
         if self.cfg.fixed_latency_ns is not None:
@@ -210,7 +224,8 @@ class PlayoutLatencySelector:
                 fixed=True,
             )
             return self._choice
-        span = self._last_arrival_ns - self._first_arrival_ns
+        assert self._min_arrival_ns is not None and self._max_arrival_ns is not None
+        span = self._max_arrival_ns - self._min_arrival_ns
         if len(self._delays) >= self.cfg.min_samples and span >= self.cfg.min_duration_ns:
             self._choice = choose_playout_latency(self.delays_ns(), self._theta_std_ns, self.cfg)
             return self._choice

@@ -192,6 +192,8 @@ def test_pass_through_before_latency_is_known_then_scheduled():
     ev2 = _simulate(buf, arrivals[10:], t_end_ns=frames[-1].t_capture_operator_ns + 80 * MS)
     assert [e.kind for e in ev2] == ["frame"] * 10, "the switch to a fixed latency must not count as a freeze"
     assert all(e.scheduled_ns - e.frame.t_capture_operator_ns == 80 * MS for e in ev2)
+    # display-time error and glass-to-glass are measured against the schedule: pass-through events are left out
+    assert buf.stats().display_error_ms.n == len(ev2) and buf.stats().glass_to_glass_ms.n == len(ev2)
 
 
 def test_two_cameras_are_scheduled_independently_and_merged_in_time_order():

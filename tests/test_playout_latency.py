@@ -62,7 +62,7 @@ def test_normal_backward_jitter_keeps_late_frames_under_one_percent():
 
 
 def test_not_chosen_before_convergence_and_enough_samples():
-    cfg = PlayoutLatencyConfig(min_samples=10, min_duration_ns=300 * MS)
+    cfg = PlayoutLatencyConfig(min_samples=10, min_duration_ns=300 * MS, warmup_ns=0)
     sel = PlayoutLatencySelector(cfg)
     for k in range(50):  # unconverged frames are not measured
         assert sel.observe(t_arrival_ns=k * 33 * MS + 100 * MS, t_capture_ns=k * 33 * MS, theta_ns=0,
@@ -92,9 +92,28 @@ def test_fixed_latency_from_configuration():
     assert c is not None and c.fixed and c.latency_ns == 800 * MS
 
 
+def test_a_late_first_frame_during_warm_up_does_not_set_the_latency():
+    """The first converged frames of a starting camera can be seconds late; they are not measured."""
+    cfg = PlayoutLatencyConfig(min_samples=10, min_duration_ns=0, warmup_ns=500 * MS)
+    sel = PlayoutLatencySelector(cfg)
+    for k in range(40):
+        d = 2_500 * MS if k == 0 else 20 * MS
+        sel.observe(t_arrival_ns=k * 33 * MS + d, t_capture_ns=k * 33 * MS, theta_ns=0, theta_std_ns=0,
+                    converged=True)
+    assert sel.choice is not None and sel.choice.latency_ns == 30 * MS  # 20 + 5 -> 30
+    assert sel.delays_ns().max() == 20 * MS
+    # the same stream without warm-up: the outlier is the maximum and sets L
+    sel0 = PlayoutLatencySelector(PlayoutLatencyConfig(min_samples=10, min_duration_ns=0, warmup_ns=0))
+    for k in range(40):
+        d = 2_500 * MS if k == 0 else 20 * MS
+        sel0.observe(t_arrival_ns=k * 33 * MS + d, t_capture_ns=k * 33 * MS, theta_ns=0, theta_std_ns=0,
+                     converged=True)
+    assert sel0.choice is not None and sel0.choice.latency_ns > 2_500 * MS
+
+
 @pytest.mark.parametrize(
     "kwargs",
-    [{"quantile": 0.0}, {"quantile": 1.5}, {"jitter_scale": 0.5}, {"rounding_ns": 0}, {"min_samples": 1},
+    [{"quantile": 0.0}, {"warmup_ns": -1}, {"quantile": 1.5}, {"jitter_scale": 0.5}, {"rounding_ns": 0}, {"min_samples": 1},
      {"min_latency_ns": 5, "max_latency_ns": 1}, {"fixed_latency_ns": -1}, {"offset_sigmas": float("nan")}],
 )
 def test_config_rejects_bad_values(kwargs):

@@ -28,7 +28,7 @@ def test_latency_is_chosen_after_convergence_announced_and_changed_at_a_future_b
     clock = ManualClock()
     cfg = VideoPipelineConfig(
         cameras=("head", "external"), compose=False, live_view="none", change_lead_frames=30,
-        latency=PlayoutLatencyConfig(min_samples=20, min_duration_ns=0),
+        latency=PlayoutLatencyConfig(min_samples=20, min_duration_ns=0, warmup_ns=0),
     )
     p = OperatorVideoPipeline(clock, cfg)
     delay = 700 * MS
@@ -74,7 +74,7 @@ def test_config_is_validated():
 def test_an_explicit_latency_before_the_automatic_choice_wins():
     clock = ManualClock()
     cfg = VideoPipelineConfig(cameras=("head",), compose=False, live_view="none", change_lead_frames=5,
-                              latency=PlayoutLatencyConfig(min_samples=5, min_duration_ns=0))
+                              latency=PlayoutLatencyConfig(min_samples=5, min_duration_ns=0, warmup_ns=0))
     p = OperatorVideoPipeline(clock, cfg)
     clock.t_ns = THETA + 300 * MS
     p.on_frame(_frame("head", 0))
