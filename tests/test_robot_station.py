@@ -13,7 +13,7 @@ pytest.importorskip("mujoco")
 from robot_station.policy import IncomingCommand  # noqa: E402
 from robot_station.reference_motion import generate_reference, minimum_jerk  # noqa: E402
 from robot_station.station import RobotStation, StationConfig  # noqa: E402
-from shared.channels import CHANNEL_INDEX, N_CHANNELS  # noqa: E402
+from shared.channels import CHANNEL_INDEX  # noqa: E402
 
 MS = 1_000_000
 LH = slice(3, 6)
