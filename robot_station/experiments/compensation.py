@@ -9,8 +9,13 @@ tau_b = L = tau/2) and a clock offset theta between the stations. The same sessi
 twice: compensated (L announced) and uncompensated (the robot executes the newest command). Scores are defined
 in :mod:`robot_station.experiments.scoring`.
 
+Online mode (``--mode online``, :func:`run_online_experiment`): a subset through the real processes (robot
+station and emulator processes, Zenoh on loopback, the operator station in this process), scored the same way,
+compared with the fast mode on the same session.
+
 Outputs in ``--out DIR``: ``results.json`` (every figure, the targets and whether they are met),
-``table_s2.csv``, ``fig6_box_pick.png``, ``fig7_delay_sweep.png``.
+``table_s2.csv``, ``fig6_box_pick.png``, ``fig7_delay_sweep.png`` (fast mode); ``results.json`` with the
+agreement check (online mode).
 """
 
 from __future__ import annotations
@@ -69,6 +74,8 @@ class CompensationExperimentConfig:
         sweep_rtts_s: mean round trips of Fig. 7 [s].
         sweep_presets: datasets of Fig. 7b.
         sweep_seeds: seeds of the sweep (default: ``seeds``).
+        sweep_tasks: tasks of the sweep's sessions (the paper's Fig. 7 uses reaching the bottle on the table;
+            the Obstacles and Goals datasets hold only that task).
         theta_true_s: injected clock offset, operator clock - robot clock [s].
         theta_error_s: error of the robot's theta estimate [s] (the sync error does not see it).
         rest_s: rest between two motions of a session [s].
@@ -82,6 +89,7 @@ class CompensationExperimentConfig:
     sweep_rtts_s: tuple[float, ...] = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
     sweep_presets: tuple[str, ...] = ("multiple-tasks", "obstacles", "goals")
     sweep_seeds: tuple[int, ...] | None = None
+    sweep_tasks: tuple[str, ...] = ("BottleTable",)
     theta_true_s: float = 3.2
     theta_error_s: float = 0.0
     rest_s: float = 4.5
@@ -331,15 +339,23 @@ def run_experiment(cfg: CompensationExperimentConfig, out_dir: Path, *, sweep: b
 
     out_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    cache: dict[tuple[str, int], tuple[TaskLibrary, Session]] = {}
+    libs: dict[tuple[str, int], tuple[TaskLibrary, list[Trajectory]]] = {}
+    sessions: dict[tuple[str, int, tuple[str, ...] | None], Session] = {}
 
-    def setup(preset: str, seed: int) -> tuple[TaskLibrary, Session]:
-        if (preset, seed) not in cache:
+    def setup(preset: str, seed: int, tasks: tuple[str, ...] | None = None) -> tuple[TaskLibrary, Session]:
+        if (preset, seed) not in libs:
             ds = generate_dataset(preset, seed)
-            lib = train_library(ds.train, cfg.policy)
-            test = list(ds.test)[: cfg.max_motions] if cfg.max_motions else list(ds.test)
-            cache[(preset, seed)] = (lib, build_session(test, rest_s=cfg.rest_s, bridge_s=min(2.0, cfg.rest_s / 2)))
-        return cache[(preset, seed)]
+            libs[(preset, seed)] = (train_library(ds.train, cfg.policy), list(ds.test))
+        lib, test_all = libs[(preset, seed)]
+        if (preset, seed, tasks) not in sessions:
+            test = [t for t in test_all if tasks is None or t.task in tasks]
+            test = test[: cfg.max_motions] if cfg.max_motions else test
+            sessions[(preset, seed, tasks)] = build_session(test, rest_s=cfg.rest_s, bridge_s=min(2.0, cfg.rest_s / 2))
+        return lib, sessions[(preset, seed, tasks)]
+
+    def write(results: dict[str, Any]) -> None:
+        results["wall_time_s"] = time.perf_counter() - t_start
+        (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=_json_default) + "\n")
 
     main_scores: list[MotionScore] = []
     per_seed: dict[str, Any] = {}
@@ -397,30 +413,107 @@ def run_experiment(cfg: CompensationExperimentConfig, out_dir: Path, *, sweep: b
         "fig6": fig6,
         "motions": _score_dicts(main_scores),
     }
+    write(results)
+    _write_table_csv(out_dir / "table_s2.csv", results["table_s2"])
     if sweep:
         sweep_res: dict[str, dict[str, Any]] = {}
         seeds = cfg.sweep_seeds if cfg.sweep_seeds is not None else cfg.seeds
         jobs = [(p, s, r) for p in cfg.sweep_presets for s in seeds for r in cfg.sweep_rtts_s]
         acc: dict[tuple[str, float], list[MotionScore]] = {}
+        tasks = tuple(cfg.sweep_tasks) or None
         for preset, seed, rtt in tqdm(jobs, desc="Fig. 7 sweep", unit="run"):
             if preset == "multiple-tasks" and rtt == cfg.table_rtt_s and seed in runs_at_table:
-                scores = runs_at_table[seed]
+                # the main run already played these motions at this round trip
+                scores = [s for s in runs_at_table[seed] if tasks is None or s.task in tasks]
             else:
-                lib, session = setup(preset, seed)
+                lib, session = setup(preset, seed, tasks)
                 comp, uncomp, _, lat, _ = run_condition(lib, session, rtt, _rng(seed, preset, rtt), cfg)
                 scores = score_motions(session, comp, uncomp, playout_latency_ns=lat)
             acc.setdefault((preset, rtt), []).extend(scores)
-        for (preset, rtt), scores in acc.items():
-            sweep_res.setdefault(preset, {})[f"{rtt:g}"] = {"right_hand_cm": _right_hand(scores), "hands": summarise(scores)}
-            if preset == "multiple-tasks":
-                bt = [s for s in scores if s.task == "BottleTable"]
-                sweep_res.setdefault("multiple-tasks/BottleTable", {})[f"{rtt:g}"] = {"right_hand_cm": _right_hand(bt)}
-        results["fig7"] = sweep_res
-        results["fig7_paper_reference_cm"] = {k: {f"{x:g}": y for x, y in v.items()} for k, v in PAPER_FIG7.items()}
-        _fig7(out_dir / "fig7_delay_sweep.png", sweep_res)
-    results["wall_time_s"] = time.perf_counter() - t_start
+            sweep_res = {}
+            for (p_, r_), sc in acc.items():
+                sweep_res.setdefault(p_, {})[f"{r_:g}"] = {"right_hand_cm": _right_hand(sc), "hands": summarise(sc)}
+                if p_ == "multiple-tasks":
+                    bt = [x for x in sc if x.task == "BottleTable"]
+                    sweep_res.setdefault("multiple-tasks/BottleTable", {})[f"{r_:g}"] = {"right_hand_cm": _right_hand(bt)}
+            results["fig7"] = sweep_res
+            results["fig7_tasks"] = list(cfg.sweep_tasks)
+            results["fig7_seeds"] = list(seeds)
+            results["fig7_paper_reference_cm"] = {k: {f"{x:g}": y for x, y in v.items()} for k, v in PAPER_FIG7.items()}
+            write(results)
+        _fig7(out_dir / "fig7_delay_sweep.png", results.get("fig7", {}))
+    write(results)
+    return results
+
+
+def _agree(fast: float | None, online: float | None, *, abs_cm: float, rel: float) -> dict[str, Any]:
+    if fast is None or online is None:
+        return {"fast": fast, "online": online, "agree": False}
+    tol = max(abs_cm, rel * abs(fast))
+    return {"fast": fast, "online": online, "difference": online - fast, "tolerance": tol, "agree": abs(online - fast) <= tol}
+
+
+def run_online_experiment(
+    cfg: CompensationExperimentConfig, out_dir: Path, *, n_motions: int = 3, seed: int | None = None,
+    lead_in_s: float = 10.0, tolerance_cm: float = 1.0, tolerance_rel: float = 0.35,
+) -> dict[str, Any]:
+    """The online mode for a subset: ``n_motions`` test motions of Multiple Tasks (seed ``seed``, default the
+    first of ``cfg.seeds``) through the real processes (:mod:`robot_station.experiments.online`), compensated
+    (``--policy prescient``) and uncompensated (``--policy delayed``), scored like the fast mode; then the fast
+    mode on the same session and profile (its own delay draws), and whether the two agree within
+    ``max(tolerance_cm, tolerance_rel * fast)`` on each compensation error figure."""
+    from operator_station.inputs.presets import generate_dataset
+    from robot_station.experiments.online import run_online
+
+    seed = cfg.seeds[0] if seed is None else seed
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    ds = generate_dataset("multiple-tasks", seed)
+    lib = train_library(ds.train, cfg.policy)
+    lib_path = out_dir / "library.npz"
+    lib.save(str(lib_path))
+    session = build_session(list(ds.test)[:n_motions], rest_s=cfg.rest_s, bridge_s=min(2.0, cfg.rest_s / 2), lead_in_s=lead_in_s)
+    profile = fig7_profile(cfg.table_rtt_s)
+    latency_ms = profile.backward.delay.mean_ms
+    comp = run_online(session, out_dir, policy="prescient", library_path=lib_path, profile=profile.name, seed=seed,
+                      theta_true_s=cfg.theta_true_s, playout_latency_ms=latency_ms)  # fmt: skip
+    uncomp = run_online(session, out_dir, policy="delayed", library_path=None, profile=profile.name, seed=seed + 1,
+                        theta_true_s=cfg.theta_true_s, playout_latency_ms=latency_ms)  # fmt: skip
+    lat_ns = int(round(latency_ms * 1e6))
+    scores_online = score_motions(session, comp.run, uncomp.run, playout_latency_ns=lat_ns)
+    f_comp, f_uncomp, _, _, lim = run_condition(lib, session, cfg.table_rtt_s, _rng(seed, "multiple-tasks", cfg.table_rtt_s), cfg)
+    scores_fast = score_motions(session, f_comp, f_uncomp, playout_latency_ns=lat_ns)
+    on, fa = summarise(scores_online), summarise(scores_fast)
+    agreement = {
+        f"{run}_{win}": _agree(fa["compensation_error_cm"][run][win], on["compensation_error_cm"][run][win],
+                               abs_cm=tolerance_cm, rel=tolerance_rel)  # fmt: skip
+        for run in ("compensated", "uncompensated")
+        for win in ("including_transition", "after_transition")
+    }
+    results = {
+        "mode": "online",
+        "round_trip_s": cfg.table_rtt_s,
+        "profile": profile.name,
+        "dataset": "multiple-tasks",
+        "seed": seed,
+        "motions": [m.name for m in session.segments],
+        "theta_true_s": cfg.theta_true_s,
+        "theta_estimated_by_robot_s": None if comp.theta_est_ns is None else comp.theta_est_ns * 1e-9,
+        "playout_latency_s": latency_ms * 1e-3,
+        "telemetry_ticks": {"compensated": comp.n_telemetry, "uncompensated": uncomp.n_telemetry},
+        "compensation_error_cm": on["compensation_error_cm"],
+        "sync_error_cm": on["sync_error_cm"],
+        "sync_error_note": "from the executed references and L (cameras off), as in the fast mode",
+        "n_never_reached_transition": on["n_never_reached_transition"],
+        "fallback_fraction": on["fallback_fraction"],
+        "fast_mode_same_session": {"compensation_error_cm": fa["compensation_error_cm"], "sync_error_cm": fa["sync_error_cm"]},
+        "agreement": agreement,
+        "agree": all(a["agree"] for a in agreement.values()),
+        "per_motion_online": _score_dicts(scores_online),
+        "logs": {**comp.logs, **uncomp.logs},
+        "wall_time_s": time.perf_counter() - t_start,
+    }
     (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=_json_default) + "\n")
-    _write_table_csv(out_dir / "table_s2.csv", results["table_s2"])
     return results
 
 
@@ -454,14 +547,19 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
         ),
     )
     p.add_argument("--out", required=True, type=Path, help="output directory (results.json, table_s2.csv, PNGs)")
-    p.add_argument("--mode", choices=("fast",), default="fast",
-                   help="fast: delays simulated in one process (the online mode through real processes is not available yet)")
+    p.add_argument("--mode", choices=("fast", "online"), default="fast",
+                   help="fast: delays simulated in one process; online: robot station and emulator processes over Zenoh "
+                   "on loopback with the operator station in this process, for --online-motions motions of the first "
+                   "seed, then the fast mode on the same session and a check that the two agree")
+    p.add_argument("--online-motions", type=int, default=3, help="test motions played in the online mode (default 3)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="dataset seeds (default: 0 1 2)")
     p.add_argument("--rtt", type=float, default=1.5, help="mean round trip tau of the main figures and Table S2 [s] (default 1.5)")
     p.add_argument("--sweep-rtts", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0],
                    help="mean round trips of Fig. 7 [s]")
     p.add_argument("--sweep-presets", nargs="+", default=["multiple-tasks", "obstacles", "goals"], help="datasets of Fig. 7b")
     p.add_argument("--sweep-seeds", type=int, nargs="+", default=None, help="seeds of the sweep (default: --seeds)")
+    p.add_argument("--sweep-tasks", nargs="+", default=["BottleTable"],
+                   help="tasks of the sweep's sessions (default BottleTable, as in the paper's Fig. 7)")
     p.add_argument("--no-sweep", action="store_true", help="skip Fig. 7")
     p.add_argument("--theta", type=float, default=3.2, help="injected clock offset, operator clock - robot clock [s]")
     p.add_argument("--theta-error", type=float, default=0.0, help="error of the robot's offset estimate [s]")
@@ -489,9 +587,16 @@ def main(argv: list[str] | None = None) -> int:
         pol = replace(pol, online=replace(pol.online, recognize_after_s=a.recognize_after))
     cfg = CompensationExperimentConfig(
         seeds=tuple(a.seeds), table_rtt_s=a.rtt, sweep_rtts_s=tuple(a.sweep_rtts), sweep_presets=tuple(a.sweep_presets),
-        sweep_seeds=None if a.sweep_seeds is None else tuple(a.sweep_seeds), theta_true_s=a.theta,
+        sweep_seeds=None if a.sweep_seeds is None else tuple(a.sweep_seeds), sweep_tasks=tuple(a.sweep_tasks), theta_true_s=a.theta,
         theta_error_s=a.theta_error, rest_s=a.rest, max_motions=a.max_motions, policy=pol,
     )
+    if a.mode == "online":
+        res = run_online_experiment(cfg, a.out, n_motions=a.online_motions)
+        f = lambda x: "n/a" if x is None else f"{x:.2f}"  # noqa: E731
+        for k, v in res["agreement"].items():
+            print(f"  {k}: online {f(v['online'])} cm, fast {f(v['fast'])} cm -> {'agree' if v['agree'] else 'DISAGREE'}")
+        print(f"  results in {a.out / 'results.json'}")
+        return 0 if res["agree"] else 1
     res = run_experiment(cfg, a.out, sweep=not a.no_sweep)
     ce, se = res["compensation_error_cm"], res["sync_error_cm"]
     f = lambda x: "n/a" if x is None else f"{x:.2f}"  # noqa: E731
