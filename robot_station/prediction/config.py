@@ -39,6 +39,8 @@ class PrompConfig:
         recognition_weighting: ``"plain"`` is the paper's unweighted L1 distance of eq. 8; ``"scaled"``
             divides each channel's L1 residual by the channel's spread in the training data; ``"likelihood"``
             scores the prefix by its negative log-likelihood under the task's prior (see :mod:`.recognition`).
+        velocity_weight_s: weight of the L1 distance on first differences (velocities) added to eq. 8's
+            distance on positions [s] (0: positions only, the paper's form).
         max_recognition_samples: the observed prefix is subsampled to at most this many samples for eq. 8
             (bounds the cost of a recognition).
         n_mean_table: number of phase points of the precomputed mean trajectory used by recognition.
@@ -55,6 +57,7 @@ class PrompConfig:
     n_alpha_fine: int = 15
     n_fine_tasks: int = 3
     recognition_weighting: Literal["plain", "scaled", "likelihood"] = "plain"
+    velocity_weight_s: float = 0.5
     max_recognition_samples: int = 60
     n_mean_table: int = 501
 
@@ -69,6 +72,8 @@ class PrompConfig:
             raise ConfigError(f"n_alpha must be >= 2 and n_alpha_fine >= 0, got {self.n_alpha!r}, {self.n_alpha_fine!r}")
         if self.recognition_weighting not in ("plain", "scaled", "likelihood"):
             raise ConfigError(f"recognition_weighting must be 'plain', 'scaled' or 'likelihood', got {self.recognition_weighting!r}")
+        if self.velocity_weight_s < 0:
+            raise ConfigError(f"velocity_weight_s must be >= 0, got {self.velocity_weight_s!r}")
         if self.max_recognition_samples < 2 or self.n_mean_table < 11:
             raise ConfigError("max_recognition_samples must be >= 2 and n_mean_table >= 11")
 

@@ -106,6 +106,7 @@ def fig4_motion(lib: TaskLibrary, tr: Trajectory, cfg: ExperimentConfig) -> dict
         "duration_estimated_s": rec.duration_s,
         "hand_cm": {},
         "posture_deg": {},
+        "rerecognised_correct": {},
     }
     preds = {"paper": PrompPredictor(lib), "rerecognize": PrompPredictor(lib), "correlated": PrompPredictor(lib, correlated=True)}
     for variant, pred in preds.items():
@@ -119,6 +120,8 @@ def fig4_motion(lib: TaskLibrary, tr: Trajectory, cfg: ExperimentConfig) -> dict
                 rem = slice(0, tr.n_samples) if f == "whole" else slice(k, tr.n_samples)
                 r = rec if variant == "paper" or f == "recognition" else None
                 p = pred.predict(tr.t_s[:k], tr.values[:k], tr.t_s[rem], recognition=r, t_onset_s=0.0)
+                if variant == "rerecognize":
+                    out["rerecognised_correct"][f] = p.recognition.task == tr.task
             hand[f] = hand_rms_cm(p.mean, tr.values[rem], tr.channels)
             post[f] = posture_rms_deg(p.mean, tr.values[rem], tr.channels)
         out["hand_cm"][variant] = hand
@@ -329,6 +332,9 @@ def _assemble(cfg, per_motion, f5, seeds_seen, mannwhitneyu) -> dict[str, Any]:
             "brier": float(np.mean([(m["confidence"] - float(m["correct"])) ** 2 for m in motions])),
         }
         res["novelty_rate"][preset] = float(np.mean([m["is_novel"] for m in motions]))
+        res.setdefault("recognition_accuracy_rerecognised", {})[preset] = {
+            f: float(np.mean([m["rerecognised_correct"][f] for m in motions])) for f in FRACTIONS if f not in ("prior",)
+        }
         res["duration_error_rel"][preset] = float(np.median([abs(m["duration_estimated_s"] / m["duration_s"] - 1) for m in motions]))
         for key, src in (("hand_rms_cm", "hand_cm"), ("posture_rms_deg", "posture_deg")):
             by_var = {v: {f: _summary([m[src][v][f] for m in motions]) for f in FRACTIONS} for v in VARIANTS}

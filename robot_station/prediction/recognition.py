@@ -6,7 +6,9 @@ mean replayed at that speed:
     s_k(alpha) = 1/(n C) sum_t sum_c | y_c(t) - Phi(z_k,alpha(t)) mu_{c,w_k} | / scale_c,   z = t_rel alpha / D_k
 
 (eq. 8 sums the same L1 residuals; ``scale_c`` = 1 for the paper's ``"plain"`` weighting, the channel's spread in
-the training data for ``"scaled"``). The ``"likelihood"`` weighting replaces the L1 residual by the negative
+the training data for ``"scaled"``), plus ``velocity_weight_s`` times the same L1 distance on first differences
+(velocities between consecutive prefix samples), as one of the authors' code bases does: early in a motion the
+direction of the hands tells tasks apart before their positions do. The ``"likelihood"`` weighting replaces the L1 residual by the negative
 log-likelihood under the task's prior at that phase, 0.5 (r^2 / v + log v) with v = psi^T Sigma_c psi + sigma^2,
 so channels that vary little within a task weigh more. k_hat, alpha_hat = argmin. The motion's expected
 duration is D_k / alpha.
@@ -89,7 +91,13 @@ def _residuals(
     table = tp.mean_table * inv_scale
     mean = table[i0] * (1.0 - f) + table[i0 + 1] * f  # (A, n, C)
     if config.recognition_weighting != "likelihood":
-        return np.abs(mean - y_scaled[None]).mean(axis=(1, 2))
+        r = mean - y_scaled[None]
+        s = np.abs(r).mean(axis=(1, 2))
+        if config.velocity_weight_s > 0 and t_rel_s.shape[0] > 1:
+            # first differences: the residual's rate of change between consecutive samples [unit/s]
+            dr = np.diff(r, axis=1) / np.diff(t_rel_s)[None, :, None]
+            s = s + config.velocity_weight_s * np.abs(dr).mean(axis=(1, 2))
+        return s
     var = tp.var_table[i0] * (1.0 - f) + tp.var_table[i0 + 1] * f + config.obs_var
     r = mean - y_scaled[None]
     return 0.5 * (r * r / var + np.log(var)).mean(axis=(1, 2))
