@@ -251,6 +251,8 @@ class Deployment:
             "role": role,
             "common_name": self.certificates[role].common_name,
             "robot_id": c.robot_id,
+            "ca_common_name": self.ca.common_name,
+            "hosts": list(c.hosts),
             "common_names": {"operator": c.operator, "robot": c.robot, "emulator": c.emulator},
             "operator_key_ids": {c.operator: self.signing_key.key_id},
         }

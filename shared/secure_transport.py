@@ -1,0 +1,364 @@
+"""The secure deployment's Zenoh settings: TLS with mutual authentication and deny-by-default access control.
+
+A deployment folder written by ``teleop certs`` (:mod:`shared.certs`) holds one hop's certificate and key, the
+CA certificate and a ``deployment.json`` naming every hop. From it, :func:`secure_transport` turns a station's
+plain :class:`shared.transport.TransportConfig` into the secure one:
+
+- only ``tls/`` (or ``quic/``) endpoints, and ``transport/link/protocols`` limited to them, so plain tcp/udp
+  links are refused in both directions;
+- mutual TLS: ``root_ca_certificate`` = the deployment's CA only, the hop's certificate as listen *and* connect
+  certificate, ``enable_mtls: true`` (Zenoh 1.10 sends no client certificate without it, on either side);
+- scouting off, static endpoints, shared memory off (as always in this project), and client/router modes only:
+  a session that listens is a router, one that only connects is a client, so no two hops can meet directly
+  and bypass the access control enforced by the router between them (zenoh issue #2137);
+- on every session that listens, an ``access_control`` block (``enabled: true``, ``default_permission: deny``)
+  that lets only the hop's expected neighbours, identified by certificate common name, use the teleoperation
+  keys in their own direction: the operator (or the emulator forwarding for it) may publish commands, stops,
+  clock pongs and operator announcements and receive video, telemetry, pings and robot announcements; the
+  robot the reverse (when it connects to the emulator). Everyone else, including a valid certificate of the
+  same CA, gets nothing.
+
+TLS and ACLs are per hop; commands are also signed end to end (:mod:`shared.command_auth`).
+
+When authentication fails Zenoh reports only "Unable to connect" (client) or nothing (the listening side logs
+the reason): :func:`open_secure_session` adds a list of what to check, with what it can check itself
+(certificate chain, validity, key match, the connect address among the certificates' names) done first by
+:meth:`SecureDeployment.preflight`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as dt
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, Mapping, Sequence
+
+import zenoh
+from cryptography import x509
+from cryptography.hazmat.primitives import serialization
+from cryptography.x509.oid import NameOID
+
+from shared.command_auth import CommandSigner, CommandVerifier, Keyring, SigningKey
+from shared.errors import ConfigError, TransportError
+from shared.keys import Keys
+from shared.transport import TransportConfig, open_session
+
+__all__ = [
+    "Side",
+    "SIDES",
+    "SECURE_PROTOCOLS",
+    "SecureDeployment",
+    "access_control_block",
+    "tls_block",
+    "secure_transport",
+    "open_secure_session",
+    "connect_failure_help",
+]
+
+#: which hop a session is: the robot station, the operator station, or one of the emulator's two sessions
+Side = Literal["robot", "operator", "emulator_operator_side", "emulator_robot_side"]
+SIDES: tuple[str, ...] = ("robot", "operator", "emulator_operator_side", "emulator_robot_side")
+#: the only link protocols a secure session accepts
+SECURE_PROTOCOLS: tuple[str, ...] = ("tls", "quic")
+
+_ROLE_OF_SIDE = {"robot": "robot", "operator": "operator", "emulator_operator_side": "emulator",
+                 "emulator_robot_side": "emulator"}  # fmt: skip
+
+
+def _load_cert(path: Path) -> x509.Certificate:
+    try:
+        return x509.load_pem_x509_certificate(path.read_bytes())
+    except ValueError as e:
+        raise ConfigError(f"{path} is not a PEM certificate: {e}") from e
+
+
+def _cn(cert: x509.Certificate) -> str:
+    attrs = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)
+    return str(attrs[0].value) if attrs else ""
+
+
+@dataclass(frozen=True)
+class SecureDeployment:
+    """One hop's deployment folder (written by ``teleop certs``), read and checked.
+
+    Attributes:
+        directory: the folder.
+        role: "robot", "operator", "emulator" (or an extra name).
+        common_name: this hop's certificate common name.
+        robot_id: the robot whose keys the ACLs open.
+        common_names: role -> common name of every hop ("emulator" may be None).
+        hosts: the addresses and names in the certificates (where the robot and emulator may be reached).
+        ca_file, cert_file, key_file: paths of the CA certificate, this hop's certificate and key.
+    """
+
+    directory: Path
+    role: str
+    common_name: str
+    robot_id: str
+    common_names: Mapping[str, str | None]
+    hosts: tuple[str, ...]
+    ca_file: Path
+    cert_file: Path
+    key_file: Path
+
+    @classmethod
+    def load(cls, directory: str | Path) -> "SecureDeployment":
+        """Read ``directory/deployment.json`` and check the files it needs exist.
+
+        Raises:
+            ConfigError: with what is missing and how to create it.
+        """
+        d = Path(directory)
+        manifest = d / "deployment.json"
+        if not manifest.is_file():
+            raise ConfigError(
+                f"{d} is not a deployment folder (no deployment.json): create one with `teleop certs --out DIR` "
+                "and pass DIR/<role> (robot, operator or emulator) to --secure"
+            )
+        try:
+            m = json.loads(manifest.read_text())
+            dep = cls(
+                directory=d,
+                role=str(m["role"]),
+                common_name=str(m["common_name"]),
+                robot_id=str(m["robot_id"]),
+                common_names={k: (None if v is None else str(v)) for k, v in dict(m["common_names"]).items()},
+                hosts=tuple(str(h) for h in m.get("hosts", ())),
+                ca_file=d / "ca.pem",
+                cert_file=d / "cert.pem",
+                key_file=d / "key.pem",
+            )
+        except (ValueError, KeyError, TypeError) as e:
+            raise ConfigError(f"{manifest} is malformed ({e!r}): recreate the deployment with `teleop certs`") from e
+        for f in (dep.ca_file, dep.cert_file, dep.key_file):
+            if not f.is_file():
+                raise ConfigError(f"{f} is missing: copy the whole {d.name}/ folder written by `teleop certs`")
+        return dep
+
+    def preflight(self, *, now: dt.datetime) -> None:
+        """Check locally what would otherwise show up only as a refused connection.
+
+        The certificate is issued by ``ca.pem``, valid at ``now``, carries the expected common name, and the
+        private key belongs to it.
+
+        Raises:
+            ConfigError: naming the problem and the fix.
+        """
+        ca = _load_cert(self.ca_file)
+        cert = _load_cert(self.cert_file)
+        try:
+            cert.verify_directly_issued_by(ca)
+        except (ValueError, TypeError, Exception) as e:  # InvalidSignature has no common base with ValueError
+            raise ConfigError(
+                f"{self.cert_file} was not issued by {self.ca_file} ({e.__class__.__name__}): every hop needs the "
+                "files of one `teleop certs` run; copy this host's folder again"
+            ) from e
+        if not cert.not_valid_before_utc <= now <= cert.not_valid_after_utc:
+            raise ConfigError(
+                f"{self.cert_file} is valid from {cert.not_valid_before_utc:%Y-%m-%d %H:%M} to "
+                f"{cert.not_valid_after_utc:%Y-%m-%d %H:%M} UTC, not now ({now:%Y-%m-%d %H:%M} UTC): check this "
+                "host's clock, or issue new certificates with `teleop certs`"
+            )
+        if _cn(cert) != self.common_name:
+            raise ConfigError(f"{self.cert_file} has common name {_cn(cert)!r}, deployment.json says {self.common_name!r}")
+        try:
+            key = serialization.load_pem_private_key(self.key_file.read_bytes(), password=None)
+        except (ValueError, TypeError) as e:
+            raise ConfigError(f"{self.key_file} is not an unencrypted PEM private key: {e}") from e
+        pub = serialization.PublicFormat.SubjectPublicKeyInfo
+        if key.public_key().public_bytes(serialization.Encoding.PEM, pub) != cert.public_key().public_bytes(
+            serialization.Encoding.PEM, pub
+        ):
+            raise ConfigError(f"{self.key_file} is not the key of {self.cert_file}: copy both from the same folder")
+
+    def ca_fingerprint(self) -> str:
+        """SHA-256 fingerprint of the CA certificate (compare it across hosts: it must be the same everywhere)."""
+        from cryptography.hazmat.primitives import hashes
+
+        return _load_cert(self.ca_file).fingerprint(hashes.SHA256()).hex(":")[:47]
+
+    def signer(self) -> CommandSigner:
+        """The operator's command signer (``signing-key.pem``; operator folder only)."""
+        path = self.directory / "signing-key.pem"
+        if not path.is_file():
+            raise ConfigError(f"{path} is missing: only the operator folder written by `teleop certs` holds the signing key")
+        return CommandSigner(SigningKey.from_pem(path.read_bytes()), robot_id=self.robot_id)
+
+    def keyring(self) -> Keyring:
+        """The trusted operator keys (``trusted-operators/*.pub.pem``; robot folder only)."""
+        folder = self.directory / "trusted-operators"
+        pems = {p.name[: -len(".pub.pem")]: p.read_bytes() for p in sorted(folder.glob("*.pub.pem"))} if folder.is_dir() else {}
+        if not pems:
+            raise ConfigError(f"no trusted operator keys in {folder}: copy the robot folder written by `teleop certs`")
+        return Keyring.from_pems(pems)
+
+    def verifier(self, *, window_size: int = 1024) -> CommandVerifier:
+        """A command verifier for this robot (signatures required)."""
+        return CommandVerifier(self.keyring(), robot_id=self.robot_id, window_size=window_size)
+
+
+# ---------------------------------------------------------------------------------------------- settings
+def tls_block(dep: SecureDeployment) -> dict[str, Any]:
+    """The ``transport/link/tls`` block: the CA, this hop's certificate for both listening and connecting, mTLS."""
+    return {
+        "root_ca_certificate": str(dep.ca_file),
+        "listen_certificate": str(dep.cert_file),
+        "listen_private_key": str(dep.key_file),
+        "connect_certificate": str(dep.cert_file),
+        "connect_private_key": str(dep.key_file),
+        "enable_mtls": True,
+        "verify_name_on_connect": True,
+    }
+
+
+def _directional_keys(keys: Keys) -> tuple[list[str], list[str]]:
+    """(operator -> robot keys, robot -> operator keys)."""
+    up = [keys.command, keys.estop, keys.clock_pong, keys.announce_operator]
+    down = [keys.video_all, keys.telemetry, keys.clock_ping, keys.announce_robot]
+    return up, down
+
+
+def access_control_block(
+    keys: Keys, *, operator_side: Sequence[str] = (), robot_side: Sequence[str] = (), emulator_keys: bool = False
+) -> dict[str, Any]:
+    """A deny-by-default ``access_control`` block for a listening session.
+
+    Args:
+        keys: the robot's keys.
+        operator_side: common names of the neighbours that speak for the operator (the operator, or the
+            emulator forwarding for it): they may put operator -> robot keys and receive robot -> operator keys.
+        robot_side: common names of the neighbours that speak for the robot: the reverse.
+        emulator_keys: also let the operator side switch the emulator's profile and read its statistics.
+
+    Declaring subscribers is allowed on the whole teleoperation space in both directions (it moves no data,
+    and the emulator subscribes to all of it); every ``put`` is allowed only in its own direction.
+    """
+    if not operator_side and not robot_side:
+        raise ConfigError("an access-control block needs at least one allowed neighbour (Zenoh refuses empty subjects)")
+    up, down = _directional_keys(keys)
+    netem = [keys.netem_control, keys.netem_stats] if emulator_keys else []
+    rules: list[dict[str, Any]] = [
+        {"id": "declare_subscribers", "permission": "allow", "flows": ["ingress", "egress"],
+         "messages": ["declare_subscriber"], "key_exprs": [keys.teleop_space, *([f"{keys.base}/netem/*"] if netem else [])]},
+        {"id": "put_operator_to_robot", "permission": "allow", "flows": ["ingress"], "messages": ["put"],
+         "key_exprs": up + ([keys.netem_control] if netem else [])},
+        {"id": "get_robot_to_operator", "permission": "allow", "flows": ["egress"], "messages": ["put"],
+         "key_exprs": down + ([keys.netem_stats] if netem else [])},
+        {"id": "put_robot_to_operator", "permission": "allow", "flows": ["ingress"], "messages": ["put"], "key_exprs": down},
+        {"id": "get_operator_to_robot", "permission": "allow", "flows": ["egress"], "messages": ["put"], "key_exprs": up},
+    ]  # fmt: skip
+    subjects: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+    if operator_side:
+        subjects.append({"id": "operator_side", "cert_common_names": list(operator_side)})
+        policies.append({"id": "operator_side", "subjects": ["operator_side"],
+                         "rules": ["declare_subscribers", "put_operator_to_robot", "get_robot_to_operator"]})  # fmt: skip
+    if robot_side:
+        subjects.append({"id": "robot_side", "cert_common_names": list(robot_side)})
+        policies.append({"id": "robot_side", "subjects": ["robot_side"],
+                         "rules": ["declare_subscribers", "put_robot_to_operator", "get_operator_to_robot"]})  # fmt: skip
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
+
+
+def _neighbours(dep: SecureDeployment, side: Side) -> tuple[list[str], list[str]]:
+    """(operator-side, robot-side) common names a listening session of ``side`` accepts."""
+    cn = dep.common_names
+    op, robot, emu = cn.get("operator"), cn.get("robot"), cn.get("emulator")
+    if side == "robot":
+        return [c for c in (op, emu) if c], []
+    if side == "emulator_operator_side":
+        return [c for c in (op,) if c], []
+    if side == "emulator_robot_side":
+        return [], [c for c in (robot,) if c]
+    return [], [c for c in (robot, emu) if c]  # an operator that listens (the robot connects to it)
+
+
+def secure_transport(dep: SecureDeployment, base: TransportConfig, *, side: Side) -> TransportConfig:
+    """The secure version of ``base`` for one hop (see the module docstring).
+
+    Args:
+        dep: this hop's deployment folder.
+        base: the plain settings (endpoints must already be ``tls/host:port`` or ``quic/host:port``).
+        side: which hop this session is.
+
+    Raises:
+        ConfigError: a plain endpoint, scouting or shared memory asked for, or a folder of the wrong role.
+    """
+    if side not in SIDES:
+        raise ConfigError(f"side {side!r} must be one of {SIDES}")
+    if dep.role != _ROLE_OF_SIDE[side]:
+        raise ConfigError(
+            f"{dep.directory} is the {dep.role!r} folder; the {side.replace('_', ' ')} needs the "
+            f"{_ROLE_OF_SIDE[side]!r} folder of the same `teleop certs` run"
+        )
+    plain = [ep for ep in base.listen + base.connect if ep.split("/", 1)[0] not in SECURE_PROTOCOLS]
+    if plain:
+        fixed = ", ".join("tls/" + ep.split("/", 1)[1] for ep in plain)
+        raise ConfigError(f"secure mode accepts only tls/ or quic/ endpoints, got {plain}: use {fixed}")
+    if not base.listen and not base.connect:
+        raise ConfigError("secure mode needs static endpoints: give --listen or --connect (scouting stays off)")
+    if base.multicast_scouting or base.gossip_scouting or base.shared_memory:
+        raise ConfigError("secure mode keeps scouting and shared memory off (they would bypass the access control)")
+    mode = "router" if base.listen else "client"
+    settings: list[tuple[str, str]] = [
+        ("transport/link/protocols", json.dumps([p for p in SECURE_PROTOCOLS])),
+        ("transport/link/tls", json.dumps(tls_block(dep))),
+    ]
+    if base.listen:
+        operator_side, robot_side = _neighbours(dep, side)
+        acl = access_control_block(
+            Keys(dep.robot_id), operator_side=operator_side, robot_side=robot_side,
+            emulator_keys=side.startswith("emulator"),
+        )  # fmt: skip
+        settings.append(("access_control", json.dumps(acl)))
+    return dataclasses.replace(base, mode=mode, extra_json5=tuple(base.extra_json5) + tuple(settings))
+
+
+def connect_failure_help(dep: SecureDeployment, cfg: TransportConfig, error: BaseException) -> str:
+    """What to check when a secure session could not be opened (Zenoh only says it could not connect)."""
+    lines = [f"could not open a secure Zenoh session ({cfg.mode}, listen={list(cfg.listen)}, "
+             f"connect={list(cfg.connect)}) as {dep.common_name!r}: {error}", "check, in order:"]  # fmt: skip
+    n = 0
+
+    def item(text: str) -> None:
+        nonlocal n
+        n += 1
+        lines.append(f"  {n}. {text}")
+
+    if cfg.connect:
+        item("the router you connect to is running and listens on exactly that tls/ endpoint (a router refuses "
+             "plain tcp/ links in secure mode, and a plain router refuses TLS)")  # fmt: skip
+        hosts = {ep.split("/", 1)[1].rsplit(":", 1)[0].strip("[]") for ep in cfg.connect}
+        missing = sorted(h for h in hosts if dep.hosts and h not in dep.hosts)
+        if missing:
+            item(f"the address(es) {missing} are not among the certificates' names {list(dep.hosts)}: the TLS name "
+                 "check fails; re-run `teleop certs` with --host for each address the robot and emulator are reached at")  # fmt: skip
+        item(f"both hosts use folders of the same `teleop certs` run: this host's CA fingerprint is "
+             f"{dep.ca_fingerprint()}; a certificate from another CA is refused")  # fmt: skip
+        item("the other side also runs with --secure (Zenoh sends no client certificate unless both sides enable "
+             "mutual TLS), and its certificate and key are its own folder's")  # fmt: skip
+        item(f"the router's access control lists this host's common name {dep.common_name!r} (literal match): it was "
+             "written into the router's deployment.json by the same `teleop certs` run")  # fmt: skip
+        item("the clocks of both hosts are right (a certificate not yet valid or expired is refused)")
+        item("the router's log (run it with RUST_LOG=zenoh=debug) names the reason of a refused TLS handshake")
+    else:
+        item("the listen endpoint's port is free and its address exists on this host")
+        item("the certificate files are readable (teleop certs makes key.pem mode 0600: run as the same user)")
+    return "\n".join(lines)
+
+
+def open_secure_session(dep: SecureDeployment, cfg: TransportConfig, *, now: dt.datetime | None = None) -> zenoh.Session:
+    """Check the deployment locally, then open the session; on failure raise a TransportError saying what to check.
+
+    Args:
+        dep: this hop's deployment folder.
+        cfg: the output of :func:`secure_transport`.
+        now: time for the certificate validity check (default: the system's UTC clock).
+    """
+    dep.preflight(now=now or dt.datetime.now(dt.timezone.utc))
+    try:
+        return open_session(cfg)
+    except TransportError as e:
+        raise TransportError(connect_failure_help(dep, cfg, e.__cause__ or e)) from e
