@@ -34,12 +34,14 @@ samples scales as sigma / sqrt(n)).
 The estimator (:class:`OffsetEstimator`):
 
 1. keeps a sliding window of samples (``window_s`` long, at most ``max_samples``),
-2. fits ``theta(t) = a + b (t - t_ref)`` by iteratively reweighted least squares with Huber weights (scale
-   from the median absolute deviation), so drift is tracked (b is the operator clock's rate error) and rare
-   spikes (a scheduling stall on one side) barely move the estimate,
-3. reports ``theta_std_ns``, the standard error of the fit at the query time (it does not include the
+2. gives no weight to exchanges whose round trip is a spike (beyond the window's median by ``rtt_gate_mads``
+   robust standard deviations: held up by a scheduling stall or a queue, rarely symmetrically),
+3. fits ``theta(t) = a + b (t - t_ref)`` by iteratively reweighted least squares with Huber weights (scale
+   from the median absolute deviation) and a zero-mean Gaussian prior on the drift b, so drift is tracked
+   (b is the operator clock's rate error) and rare offset outliers barely move the estimate,
+4. reports ``theta_std_ns``, the standard error of the fit at the query time (it does not include the
    unobservable mean asymmetry),
-4. detects a step of either clock (an NTP step on a real host): when the last ``step_window`` residuals
+5. detects a step of either clock (an NTP step on a real host): when the last ``step_window`` residuals
    are consistently on one side, with a mean beyond ``step_sigmas`` standard errors and beyond
    ``step_min_ns``, the window is restarted from those samples and the estimate re-converges.
 """
@@ -130,7 +132,13 @@ class ClockSyncConfig:
         scale_floor_ns: smallest noise scale assumed [ns] (keeps weights sane when samples are nearly equal).
         drift_prior_ppm: standard deviation of the zero-mean prior on the drift [ppm] (quartz oscillators are
             within about 50 ppm; the prior only matters while the window holds little information).
-        step_window: consecutive samples examined by the step detector.
+        rtt_gate_mads: a sample whose round trip exceeds the window's median by more than this many robust
+            standard deviations (from the median absolute deviation) gets no weight: it was held up somewhere
+            (a scheduling stall of either station, a queue), and such holds are rarely symmetric. Like NTP's
+            popcorn-spike suppressor; on the paper's profile it excludes nothing (5 sigma of Normal(1500, 100)).
+        rtt_gate_floor_ns: smallest robust standard deviation of the round trip assumed by the gate [ns].
+        step_window: consecutive (gated) samples examined by the step detector (30 at 20 Hz: 1.5 s, longer
+            than the scheduling stalls of a loaded machine, which otherwise look like steps).
         step_sigmas: a step is declared when the mean residual of ``step_window`` samples exceeds this many of
             its standard errors ...
         step_min_ns: ... and this absolute size [ns] ...
@@ -146,7 +154,9 @@ class ClockSyncConfig:
     irls_iterations: int = 4
     scale_floor_ns: float = 2e3
     drift_prior_ppm: float = 100.0
-    step_window: int = 12
+    rtt_gate_mads: float = 5.0
+    rtt_gate_floor_ns: float = 2e5
+    step_window: int = 30
     step_sigmas: float = 6.0
     step_min_ns: float = 2e6
     step_same_sign_fraction: float = 0.9
@@ -162,6 +172,8 @@ class ClockSyncConfig:
             raise ConfigError("converged_min_samples must be >= min_samples")
         if not self.converged_std_ns > 0 or not self.scale_floor_ns > 0:
             raise ConfigError("converged_std_ns and scale_floor_ns must be > 0 ns")
+        if not self.rtt_gate_mads > 0 or self.rtt_gate_floor_ns < 0:
+            raise ConfigError("rtt_gate_mads must be > 0 and rtt_gate_floor_ns >= 0 ns")
         if not self.drift_prior_ppm > 0:
             raise ConfigError(f"drift_prior_ppm = {self.drift_prior_ppm!r} must be > 0 ppm")
         if not self.huber_k > 0 or self.irls_iterations < 1:
@@ -251,6 +263,7 @@ class OffsetEstimator:
         self._fit: tuple[float, float, float, float, np.ndarray] | None = None  # t_ref, a, b, scale, cov
         self._steps = 0
         self._added = 0
+        self._gated = np.ones(0, dtype=bool)
 
     # ------------------------------------------------------------------ samples
     @property
@@ -297,6 +310,15 @@ class OffsetEstimator:
         y = np.fromiter((s.offset_ns for s in self._samples), dtype=np.float64, count=n) - y0
         return t_s, y, t_ref, y0
 
+    def _gate(self) -> np.ndarray:
+        """Which samples of the window take part in the fit (round-trip spike suppression), shape (n,) bool."""
+        cfg = self.config
+        rtt = np.fromiter((s.round_trip_ns for s in self._samples), dtype=np.float64, count=len(self._samples))
+        med = float(np.median(rtt))
+        sd = max(1.4826 * float(np.median(np.abs(rtt - med))), cfg.rtt_gate_floor_ns)
+        keep = rtt <= med + cfg.rtt_gate_mads * sd
+        return keep if int(keep.sum()) >= cfg.min_samples else np.ones_like(keep)
+
     def _refit(self) -> None:
         """Robust weighted least squares of ``y = a + b t`` with a Gaussian prior on the drift ``b``.
 
@@ -310,31 +332,35 @@ class OffsetEstimator:
             self._fit = None
             return
         t_s, y, t_ref, y0 = self._arrays()
+        gate = self._gate()
+        self._gated = gate
         X = np.column_stack([np.ones(n), t_s])
         prior_b_ns_per_s = cfg.drift_prior_ppm * 1e3  # 1 ppm = 1e-6 s/s = 1e3 ns/s
-        w = np.ones(n)
-        scale = cfg.scale_floor_ns
-        beta = np.zeros(2)
+        g = gate.astype(np.float64)
         # start from the median so the first weights are sane even with large outliers
-        r = y - np.median(y)
-        scale = max(1.4826 * float(np.median(np.abs(r))), cfg.scale_floor_ns)
+        r = y - np.median(y[gate])
+        scale = max(1.4826 * float(np.median(np.abs(r[gate]))), cfg.scale_floor_ns)
+        w = g
         for _ in range(cfg.irls_iterations):
             u = np.abs(r) / (cfg.huber_k * scale)
-            w = np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-12))
+            w = g * np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-12))
             A = X.T @ (X * w[:, None])
             A[1, 1] += (scale / prior_b_ns_per_s) ** 2
             beta = np.linalg.solve(A, X.T @ (w * y))
             r = y - X @ beta
-            scale = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), cfg.scale_floor_ns)
+            rg = r[gate]
+            scale = max(1.4826 * float(np.median(np.abs(rg - np.median(rg)))), cfg.scale_floor_ns)
         A = X.T @ (X * w[:, None])
         A[1, 1] += (scale / prior_b_ns_per_s) ** 2
         cov = scale**2 * np.linalg.inv(A)
         self._fit = (float(t_ref), float(beta[0]) + y0, float(beta[1]), scale, cov)
 
     def _residuals_recent(self) -> np.ndarray:
+        """Residuals of the newest ``step_window`` samples that pass the round-trip gate."""
         assert self._fit is not None
         t_ref, a, b, _, _ = self._fit
-        recent = list(self._samples)[-self.config.step_window :]
+        kept = [s for s, ok in zip(self._samples, self._gated) if ok]
+        recent = kept[-self.config.step_window :]
         return np.array([s.offset_ns - (a + b * (s.t_robot_ns - t_ref) * 1e-9) for s in recent])
 
     def _detect_step(self) -> bool:

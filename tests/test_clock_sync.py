@@ -230,3 +230,28 @@ def test_no_estimate_before_min_samples() -> None:
 def test_config_is_validated(kwargs: dict) -> None:
     with pytest.raises(ConfigError):
         ClockSyncConfig(**kwargs)
+
+
+def _stalling(base: Draw, seed: int) -> Draw:
+    """``base`` plus scheduling stalls of a loaded machine: now and then, for a few consecutive exchanges, one
+    side is held up by 20 to 300 ms (asymmetric, in bursts: what fooled a plain step detector)."""
+    state = {"left": 0, "extra": 0.0}
+    rng = np.random.default_rng(seed)
+
+    def draw(r: np.random.Generator) -> float:
+        if state["left"] == 0 and rng.random() < 0.01:
+            state["left"], state["extra"] = int(rng.integers(3, 15)), float(rng.uniform(20, 300)) * MS
+        if state["left"] > 0:
+            state["left"] -= 1
+            return base(r) + state["extra"] * rng.uniform(0.5, 1.0)
+        return base(r)
+
+    return draw
+
+
+@pytest.mark.parametrize("profile, p95_ms", [(LOOPBACK, 0.5), (QUEUEING, 5.0), (PAPER, 10.0)])
+def test_scheduling_stalls_are_neither_steps_nor_errors(profile: tuple[Draw, Draw], p95_ms: float) -> None:
+    backward, forward = profile
+    t, err, est = simulate(_stalling(backward, 1), forward, seed=4, duration_s=60.0)
+    assert est.steps_detected == 0
+    assert np.percentile(np.abs(err[t >= 15.0]), 95) / MS < p95_ms
