@@ -439,7 +439,10 @@ class OperatorVideoPipeline:
         if self._view_thread is not None:
             self._view_queue.put(_ViewItem(ev, t_display_ns))
 
-    def _overlay(self) -> OverlayInfo:
+    def overlay(self) -> OverlayInfo:
+        """What the overlay shows now: round trip = tau_f_s + tau_b_hat_s of the newest telemetry (or its
+        round_trip_s), its task and blend weight, the newest sync error of the reference camera, L, the late and
+        freeze counts, the robot's mode in the frame on screen; :meth:`set_overlay` values take precedence."""
         with self._info_lock:
             info = dict(self._telemetry_info)
             over = dict(self._overlay_override)
@@ -488,7 +491,7 @@ class OperatorVideoPipeline:
                         if ev.camera == self.cfg.reference_camera:
                             self._last_mode = frame.state.mode
                 if real:
-                    img = comp.compose(self._overlay(), self._frozen)
+                    img = comp.compose(self.overlay(), self._frozen)
                     t_last = real[-1].t_display_ns
                     if self._recorder is not None:
                         self._recorder.write(img, t_last)

@@ -11,7 +11,7 @@ from operator_station.playout_latency import PlayoutLatencyConfig
 from operator_station.video_pipeline import OperatorVideoPipeline, VideoPipelineConfig
 from shared.clock import ManualClock
 from shared.errors import ConfigError
-from shared.messages import ClockState, VideoFrame
+from shared.messages import ClockState, Telemetry, VideoFrame
 
 MS = 1_000_000
 THETA = 4_000 * MS  # operator clock - robot clock
@@ -85,3 +85,17 @@ def test_an_explicit_latency_before_the_automatic_choice_wins():
         p.on_frame(_frame("head", seq))
     assert p.playout_latency_ns() == 900 * MS and p.playout_effective_seq() == 6
     assert p.recommended_playout_latency_ns() == 320 * MS  # 300 + 3 * 2 (offset) + 5 (scheduling) -> 320
+
+
+def test_overlay_takes_task_blend_and_round_trip_from_telemetry():
+    p = OperatorVideoPipeline(ManualClock(), VideoPipelineConfig(compose=False, live_view="none"))
+    assert p.overlay().round_trip_s is None and p.overlay().task is None
+    tel = Telemetry(seq=0, t_robot_ns=0, joint_names=(), joint_positions=np.zeros(0), l_hand=np.zeros(3),
+                    r_hand=np.zeros(3), com=np.zeros(3), reference=np.zeros(20), reference_source="blend",
+                    info={"task": "BottleTable", "blend_weight": 0.25, "tau_f_s": 0.8, "tau_b_hat_s": 0.75})
+    p.on_telemetry(tel)
+    o = p.overlay()
+    assert (o.task, o.blend_weight) == ("BottleTable", 0.25)
+    assert o.round_trip_s == pytest.approx(1.55)
+    p.set_overlay(task="override")
+    assert p.overlay().task == "override"
