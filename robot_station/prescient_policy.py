@@ -30,9 +30,10 @@ Pure apart from the predictor's own computation: time comes in as ``now_ns``, no
 from __future__ import annotations
 
 import bisect
+import concurrent.futures
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Protocol, Sequence
+from typing import Any, Literal, Protocol, Sequence
 
 import numpy as np
 
@@ -42,6 +43,7 @@ from robot_station.compensation import CompensationTiming, compensation_timing
 from robot_station.motion_segmentation import MotionSegmenter, SegmentationConfig
 from robot_station.prediction.config import OnlineConfig
 from robot_station.prediction.online import OnlinePredictor, Prediction
+from robot_station.prediction.recognition import Recognition, recognize
 from robot_station.prediction.task_library import TaskLibrary
 from robot_station.rate_limiter import RateLimiter, RateLimits, default_rate_limits
 from shared.channels import CHANNEL_NAMES, LEFT_HAND, RIGHT_HAND, lower_bounds, upper_bounds
@@ -72,6 +74,10 @@ class PrescientPolicyConfig:
         history_samples: most received samples kept (60 s at 100 Hz by default).
         prediction_log_s: how long the predictions issued for future instants are kept for the divergence
             check [s] (must exceed the round trip).
+        recognition: ``"inline"`` runs the (re-)recognitions of eq. 8 inside :meth:`PrescientPolicy.step`
+            (deterministic: the experiments' fast mode); ``"background"`` runs them in a worker thread on a
+            snapshot of the motion and applies the result at a later tick, so a 100 Hz control loop does not
+            stall for the 15 to 50 ms a recognition takes (the station's default).
     """
 
     dt_s: float = 0.01
@@ -81,8 +87,11 @@ class PrescientPolicyConfig:
     limits: RateLimits = field(default_factory=default_rate_limits)
     history_samples: int = 6000
     prediction_log_s: float = 10.0
+    recognition: Literal["inline", "background"] = "background"
 
     def __post_init__(self) -> None:
+        if self.recognition not in ("inline", "background"):
+            raise ConfigError(f"recognition must be 'inline' or 'background', got {self.recognition!r}")
         if not 0 < self.dt_s <= 1:
             raise ConfigError(f"dt_s must be in (0, 1] s, got {self.dt_s!r}")
         if tuple(self.limits.channels) != CHANNEL_NAMES:
@@ -127,7 +136,14 @@ class PrescientPolicy:
         self.config = config
         self.history = CommandHistory(max_samples=config.history_samples)
         self.segmenter = MotionSegmenter(config.segmentation)
-        self.predictor = OnlinePredictor(library, config.online)
+        background = config.recognition == "background"
+        self.predictor = OnlinePredictor(library, config.online, auto_recognize=not background)
+        self._executor = (
+            concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="recognition") if background else None
+        )
+        self._job: tuple[concurrent.futures.Future[Recognition], int] | None = None
+        self._motion_id = 0
+        self._next_recognition_s = config.online.recognize_after_s
         self.blender = Blender(config.blend)
         self.limiter = RateLimiter(config.limits, config.dt_s)
         ch = list(CHANNEL_NAMES)
@@ -164,6 +180,8 @@ class PrescientPolicy:
         """
         for cmd in received:
             self._receive(cmd)
+        if self._executor is not None:
+            self._schedule_recognition()
         newest = self.history.newest
         if newest is None:
             return PolicyOutput(None, self._info(None, None, 0.0, "no_command"))
@@ -213,8 +231,49 @@ class PrescientPolicy:
         if self._in_motion and self._onset_ns is not None and t_ns >= self._onset_ns:
             self._add_to_predictor(t_ns, v)
 
+    def _schedule_recognition(self) -> None:
+        """Background recognition: apply a finished job of the current motion, then submit the next one when
+        the schedule of :class:`~robot_station.prediction.config.OnlineConfig` asks for it."""
+        assert self._executor is not None
+        if self._job is not None:
+            fut, motion_id = self._job
+            if not fut.done():
+                return
+            self._job = None
+            try:
+                rec = fut.result()
+            except Exception:  # a failed recognition leaves the robot on the delayed command
+                self.counts["recognition_failed"] = self.counts.get("recognition_failed", 0) + 1
+                rec = None
+            if rec is not None and motion_id == self._motion_id and self._in_motion:
+                old = self.predictor.recognition
+                # same task and speed: keep the incrementally conditioned posterior (and its recognition)
+                if old is None or (old.task, old.alpha) != (rec.task, rec.alpha):
+                    self.predictor.set_recognition(rec)  # rebuilds the posterior on every sample since the onset
+                self._recognition_changed()
+        if not self._in_motion or self._onset_ns is None:
+            return
+        t, v = self.history.window(self._onset_ns, None)
+        if t.shape[0] < 2:
+            return
+        t_rel = (t - self._onset_ns) * 1e-9
+        if t_rel[-1] < self._next_recognition_s:
+            return
+        every = self.config.online.rerecognize_every_s
+        self._next_recognition_s = float(t_rel[-1]) + (every if every > 0 else float("inf"))
+        lib = self.library
+        fut = self._executor.submit(recognize, lib.tasks, lib.channel_scale, lib.config, lib.calibration, t_rel, v)
+        self._job = (fut, self._motion_id)
+
+    def close(self) -> None:
+        """Stop the background recognition thread (if any)."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+
     def _start_motion(self, t_onset_ns: int) -> None:
         self.counts["onsets"] += 1
+        self._motion_id += 1
+        self._next_recognition_s = self.config.online.recognize_after_s
         self._in_motion = True
         self._onset_ns = t_onset_ns
         self.predictor.reset(t_onset_ns * 1e-9)
@@ -225,6 +284,7 @@ class PrescientPolicy:
 
     def _end_motion(self) -> None:
         self.counts["ends"] += 1
+        self._motion_id += 1
         self._in_motion = False
         self._onset_ns = None
         self.predictor.reset()
@@ -242,6 +302,9 @@ class PrescientPolicy:
             self.predictor.add_sample(t_ns * 1e-9, v)
         except PredictionError:
             self.counts["predictor_rejected"] += 1
+        self._recognition_changed()
+
+    def _recognition_changed(self) -> None:
         rec = self.predictor.recognition
         key = None if rec is None else (rec.task, float(rec.alpha))
         if key != self._rec_key:

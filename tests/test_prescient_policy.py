@@ -100,7 +100,7 @@ THETA = 3_200 * MS
 L = 750 * MS
 
 
-FAST = PrescientPolicyConfig(online=OnlineConfig(recognize_after_s=0.5), blend=BlendConfig(transition_s=1.0))
+FAST = PrescientPolicyConfig(online=OnlineConfig(recognize_after_s=0.5), blend=BlendConfig(transition_s=1.0), recognition="inline")
 
 
 def _run(library, motion, *, latency=L, theta_est=None, converged=True, corrupt=None, seed=1, config=FAST):
@@ -155,7 +155,7 @@ def test_without_latency_the_robot_executes_the_newest_command(library) -> None:
 
 def test_limits_hold_at_every_switch(library) -> None:
     motion = _demo("ReachLeft", np.random.default_rng(13), speed=1.1)
-    cfg = PrescientPolicyConfig()
+    cfg = FAST
     _, run, _, _ = _run(library, motion, config=cfg)
     x = run.executed[np.all(np.isfinite(run.executed), axis=1)]
     vel = np.diff(x, axis=0) / DT
@@ -205,3 +205,27 @@ def test_a_motion_that_leaves_the_prediction_falls_back_to_delayed(library) -> N
     assert np.max(np.abs(np.diff(b))) <= DT / PrescientPolicyConfig().blend.fallback_s + 0.05
     fb = [k for k, r in enumerate(reasons) if r in ("divergence", "novelty", "confidence")]
     assert b[fb[-1]] < 1.0
+
+
+def test_background_recognition_gives_the_same_task_and_a_compensated_reference(library) -> None:
+    """Recognition in a worker thread: results arrive some ticks later (the simulated ticks here run much faster
+    than real time), the task is the same, and the reference still ends up compensated."""
+    import time
+
+    motion = _demo("ReachHigh", np.random.default_rng(11), speed=1.0)
+    cfg = PrescientPolicyConfig(online=OnlineConfig(recognize_after_s=0.5), blend=BlendConfig(transition_s=1.0),
+                                recognition="background")  # fmt: skip
+    t, v, _ = _stream(motion)
+    d = forward_delays_s(t.shape[0], 0.75, 0.10, np.random.default_rng(1))
+    policy = PrescientPolicy(library, cfg)
+
+    def paced(*a, **k):  # give the worker thread a moment each tick, like a real 100 Hz loop would
+        time.sleep(0.0005)
+        return policy.step(*a, **k)
+
+    try:
+        run = simulate_policy(paced, t, v, d, theta_true_ns=THETA, playout_latency_ns=L)
+    finally:
+        policy.close()
+    assert {i["task"] for i in run.info if i["task"]} == {"ReachHigh"}
+    assert run.blend_weight.max() >= 0.95

@@ -81,7 +81,7 @@ class CompensationExperimentConfig:
         rest_s: rest between two motions of a session [s].
         max_motions: keep only the first motions of each test split (None: all), for a quick run.
         fig6_task: the task of the Fig. 6 example (its first test motion, seed of ``seeds[0]``).
-        policy: the policy's settings.
+        policy: the policy's settings (recognition inline: the fast mode is deterministic).
     """
 
     seeds: tuple[int, ...] = (0, 1, 2)
@@ -95,7 +95,7 @@ class CompensationExperimentConfig:
     rest_s: float = 4.5
     max_motions: int | None = None
     fig6_task: str = "PickBoxMid"
-    policy: PrescientPolicyConfig = field(default_factory=PrescientPolicyConfig)
+    policy: PrescientPolicyConfig = field(default_factory=lambda: PrescientPolicyConfig(recognition="inline"))
 
     def __post_init__(self) -> None:
         if not self.seeds:
@@ -575,7 +575,7 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     """``teleop experiment compensation --out DIR``."""
     a = _parse(argv)
-    pol = PrescientPolicyConfig()
+    pol = PrescientPolicyConfig(recognition="inline")
     if a.blend is not None or a.transition is not None:
         blend = pol.blend
         if a.blend is not None:
