@@ -149,6 +149,9 @@ class RobotLink:
             :class:`shared.errors.ValidationError` to reject it (``reason`` is counted).
         on_estop: optional callback run in the Zenoh thread for every new emergency stop message (keep it
             short); stops are also queued for :meth:`poll_estops`.
+        verify_estop: optional check of a decoded emergency stop (e.g. its signature, so that a relay cannot
+            forge a reset); raise :class:`shared.errors.ValidationError` to reject it (counted as
+            ``estop_<reason>``).
     """
 
     def __init__(
@@ -160,12 +163,14 @@ class RobotLink:
         config: RobotLinkConfig | None = None,
         verify: Callable[[Command], None] | None = None,
         on_estop: Callable[[EmergencyStop, int], None] | None = None,
+        verify_estop: Callable[[EmergencyStop], None] | None = None,
     ) -> None:
         self.config = config or RobotLinkConfig()
         self.keys = keys
         self.clock = clock
         self._session = session
         self._verify = verify
+        self._verify_estop = verify_estop
         self._on_estop = on_estop
         self._lock = threading.Lock()
         self._closed = threading.Event()
@@ -440,7 +445,9 @@ class RobotLink:
             msg = decode(sample.payload.to_bytes())
             if not isinstance(msg, EmergencyStop):
                 raise DecodeError(f"a {msg.TYPE!r} message on the estop key", reason="wrong_type")
-        except DecodeError as e:
+            if self._verify_estop is not None:
+                self._verify_estop(msg)
+        except (DecodeError, ValidationError) as e:
             self._rejected_other.reject(f"estop_{e.reason}", str(e))
             return
         with self._lock:
