@@ -65,7 +65,8 @@ def write_snapshots(directory: str | Path, scenes: Sequence[str] | None = None,
 
 def run(station_config, transport, *, robot_id: str = "icub", duration_s: float | None = None,
         clock_offset_ns: int = 0, clock_drift_ppm: float = 0.0, stats_json: str | None = None,
-        stop_event: threading.Event | None = None, realtime_priority: int | None = None) -> dict:  # fmt: skip
+        stop_event: threading.Event | None = None, realtime_priority: int | None = None,
+        secure_dir: str | Path | None = None) -> dict:  # fmt: skip
     """Run the robot station on Zenoh until ``duration_s`` passes, ``stop_event`` is set, or Ctrl-C/SIGTERM.
 
     Args:
@@ -76,6 +77,9 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         clock_offset_ns, clock_drift_ppm: artificial robot clock offset [ns] and drift [ppm] (tests of clock sync).
         stats_json: write the loop report here at the end.
         realtime_priority: SCHED_FIFO priority of the control loop (None: normal scheduling).
+        secure_dir: the robot's folder of a secure deployment (``teleop certs``): TLS with mutual authentication,
+            deny-by-default access control on the listening session, and only commands signed by a trusted
+            operator key and never seen before are executed (docs/security.md). None: plain transport.
 
     Returns:
         The loop report (:meth:`robot_station.station.LoopReport.as_dict`) with the link's statistics.
@@ -91,7 +95,22 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
     clock = MonotonicClock(offset_ns=clock_offset_ns, drift_ppm=clock_drift_ppm)
     keys = Keys(robot_id)
     stop_event = stop_event or threading.Event()
-    with open_session(transport) as session, RobotLink(session, keys, clock) as link:
+    verify = verify_estop = None
+    if secure_dir is not None:
+        from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
+
+        dep = SecureDeployment.load(secure_dir)
+        if dep.robot_id != robot_id:
+            from shared.errors import ConfigError
+
+            raise ConfigError(f"the secure deployment in {secure_dir} is for robot id {dep.robot_id!r}, not {robot_id!r}: "
+                              f"pass --robot-id {dep.robot_id} or create certificates with --robot-id {robot_id}")  # fmt: skip
+        transport = secure_transport(dep, transport, side="robot")
+        verify = verify_estop = dep.verifier()
+        session_cm = open_secure_session(dep, transport)
+    else:
+        session_cm = open_session(transport)
+    with session_cm as session, RobotLink(session, keys, clock, verify=verify, verify_estop=verify_estop) as link:
 
         def context(now_ns: int) -> dict:
             c = link.clock_estimate()
@@ -113,6 +132,8 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         link.publish_announcement(status="stopped")
         out = report.as_dict()
         out["link"] = link.stats()
+        if verify is not None:
+            out["link"]["command_auth"] = verify.stats()
     if stats_json:
         Path(stats_json).write_text(json.dumps(out, indent=2, default=str) + "\n")
     return out
@@ -158,6 +179,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--snapshot-scenes", default=None, help="comma-separated variants for --snapshot (default: all)")
     p.add_argument("-v", "--verbose", action="store_true", help="log more")
     add_transport_arguments(p)
+    p.add_argument("--secure", metavar="DIR", default=None,
+                   help="secure mode with the robot folder written by `teleop certs` (TLS with mutual authentication, "
+                   "access control, signed commands only); endpoints must then be tls/HOST:PORT (default: plain)")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if a.verbose else logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     logging.getLogger("OpenGL").setLevel(logging.WARNING)
@@ -191,7 +215,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, lambda *_: stop.set())
         out = run(cfg, transport_from_args(a), robot_id=a.robot_id, duration_s=a.duration_s,
                   clock_offset_ns=int(a.clock_offset_ms * 1e6), clock_drift_ppm=a.clock_drift_ppm,
-                  stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority)  # fmt: skip
+                  stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority,
+                  secure_dir=a.secure)  # fmt: skip
         log.info("stopped: %d ticks, %d late, counters %s", out["ticks"], out["late_ticks"], out["counters"])
         return 0
     except PrescientError as e:
