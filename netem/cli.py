@@ -49,6 +49,7 @@ class NetemConfig:
         stats_json: write the final statistics to this file at exit.
         realtime: run the process under SCHED_FIFO (if permitted) for a tighter release schedule.
         realtime_priority: its SCHED_FIFO priority (1-99).
+        keep_congestion_control: re-publish with the sender's congestion control instead of BLOCK.
     """
 
     operator_side: TransportConfig
@@ -61,6 +62,7 @@ class NetemConfig:
     stats_json: str | None = None
     realtime: bool = False
     realtime_priority: int = 10
+    keep_congestion_control: bool = False
 
     def __post_init__(self) -> None:
         if not (self.operator_side.listen or self.operator_side.connect):
@@ -86,7 +88,8 @@ def run(cfg: NetemConfig, *, duration_s: float | None = None, stop: threading.Ev
         log.info("netem: real-time scheduling %s", "on" if try_realtime(cfg.realtime_priority) else "unavailable")
     with open_session(cfg.operator_side) as op_s, open_session(cfg.robot_side) as rb_s:
         with NetemLink(
-            op_s, rb_s, keys, cfg.profile, seed=cfg.seed, annotate=cfg.annotate, stats_period_s=cfg.stats_period_s
+            op_s, rb_s, keys, cfg.profile, seed=cfg.seed, annotate=cfg.annotate, stats_period_s=cfg.stats_period_s,
+            keep_congestion_control=cfg.keep_congestion_control,
         ) as link:
             log.info(
                 "netem: forwarding %s, profile %r (%s); operator side %s, robot side %s",
@@ -142,6 +145,9 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
                    help="SCHED_FIFO scheduling when permitted (default on; release lateness p99 about 0.2 ms instead "
                    "of 1 to 4 ms on a busy virtual machine); falls back to the default scheduler otherwise")
+    p.add_argument("--keep-congestion-control", action="store_true",
+                   help="re-publish with the sender's congestion control (DROP for commands and video) instead of "
+                   "BLOCK; with DROP, samples are lost whenever the emulator is starved of CPU")
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p
 
@@ -160,6 +166,7 @@ def _main_run(argv: list[str]) -> int:
             stats_period_s=args.stats_period_s,
             stats_json=args.stats_json,
             realtime=args.realtime,
+            keep_congestion_control=args.keep_congestion_control,
         )
     except PrescientError as e:
         print(f"teleop netem: {e}", file=sys.stderr)

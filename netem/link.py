@@ -77,6 +77,11 @@ class NetemLink:
         profile: the initial link profile.
         seed: seed of the random generator (default: the profile's).
         annotate: attach the intended delay to every forwarded sample (for benchmarks).
+        keep_congestion_control: re-publish with the sender's congestion control. By default the emulator
+            re-publishes with BLOCK: the sender's DROP already applied on its own hop, and on the emulator's
+            hop a DROP sample is dropped whenever Zenoh's transmit thread is starved of CPU for about a
+            millisecond (measured: 8 of 3000 commands lost on a loaded 2-core machine), a loss no profile asked
+            for. Losses are the profile's business.
         stats_period_s: how often statistics are published [s] (0: never).
         now_ns: the time source of the schedule [ns] (monotonic).
     """
@@ -90,6 +95,7 @@ class NetemLink:
         *,
         seed: int | None = None,
         annotate: bool = False,
+        keep_congestion_control: bool = False,
         stats_period_s: float = 1.0,
         now_ns: Callable[[], int] = time.monotonic_ns,
     ) -> None:
@@ -97,6 +103,7 @@ class NetemLink:
             raise ConfigError(f"stats_period_s = {stats_period_s!r} must be >= 0 s")
         self.keys = keys
         self.annotate = annotate
+        self.keep_congestion_control = keep_congestion_control
         self._now_ns = now_ns
         self._sessions = {"operator": operator_session, "robot": robot_session}
         self._profile = profile
@@ -171,7 +178,8 @@ class NetemLink:
             try:
                 payload = sample.payload.to_bytes()
                 key = str(sample.key_expr)
-                qos = (sample.priority, sample.congestion_control, bool(sample.express))
+                cc = sample.congestion_control if self.keep_congestion_control else zenoh.CongestionControl.BLOCK
+                qos = (sample.priority, cc, bool(sample.express))
             except Exception as e:  # never let a callback raise into Zenoh
                 log.warning("netem: unreadable sample dropped: %r", e)
                 return
