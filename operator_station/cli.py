@@ -91,6 +91,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action="store_true",
                    help="SCHED_FIFO scheduling when permitted (tighter command pacing and pong stamping)")
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
+    p.add_argument("--secure", metavar="DIR", default=None,
+                   help="secure mode with the operator folder written by `teleop certs`: TLS with mutual "
+                   "authentication (endpoints tls/HOST:PORT) and every command signed with the operator's key "
+                   "(default: plain)")
     return p
 
 
@@ -129,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     try:
         with source:
-            stats = run(cfg, source, duration_s=args.duration_s, stop=stop)
+            stats = run(cfg, source, duration_s=args.duration_s, stop=stop, secure_dir=args.secure)
     except PrescientError as e:
         print(f"teleop operator: {e}", file=sys.stderr)
         return 1

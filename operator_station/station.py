@@ -95,6 +95,7 @@ def run(
     on_command: Callable[[Command], None] | None = None,
     on_telemetry: Callable[[Telemetry, int], None] | None = None,
     playout_latency: Callable[[], tuple[int | None, int | None]] | None = None,
+    secure_dir: str | None = None,
 ) -> dict[str, Any]:
     """Run the operator station until ``duration_s`` elapses, ``stop`` is set or the source finishes.
 
@@ -102,6 +103,10 @@ def run(
     command sent (seq and operator timestamp inside); ``on_telemetry`` every telemetry message drained, with its
     arrival time on the operator clock [ns]; ``playout_latency`` returns the (L [ns], effective seq) to announce
     (e.g. the L chosen by the video pipeline), replacing the fixed ``cfg.playout_latency_ms``.
+
+    ``secure_dir``: the operator's folder of a secure deployment (``teleop certs``): the session uses TLS with
+    mutual authentication (endpoints ``tls/HOST:PORT``), and every command and stop is signed with the
+    operator's key (docs/security.md). None: plain transport, unsigned commands.
 
     Returns the final statistics (the link's counters, the loop's lateness, the clock's parameters so a
     benchmark can compute the true offset: ``operator_clock.mono_ref_ns`` / ``.op_ref_ns`` are one reading of the
@@ -126,8 +131,20 @@ def run(
             lat_ns, eff_seq = playout_latency()
             link.announce(lat_ns, playout_effective_seq=eff_seq, status=status)
 
-    with open_session(cfg.transport) as session, OperatorLink(
-        session, keys, clock, config=cfg.link, on_frame=frame_sink
+    sign = None
+    if secure_dir is not None:
+        from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
+
+        dep = SecureDeployment.load(secure_dir)
+        if dep.robot_id != cfg.robot_id:
+            raise ConfigError(f"the secure deployment in {secure_dir} is for robot id {dep.robot_id!r}, not "
+                              f"{cfg.robot_id!r}: pass --robot-id {dep.robot_id}")  # fmt: skip
+        sign = dep.signer()
+        session_cm = open_secure_session(dep, secure_transport(dep, cfg.transport, side="operator"))
+    else:
+        session_cm = open_session(cfg.transport)
+    with session_cm as session, OperatorLink(
+        session, keys, clock, config=cfg.link, on_frame=frame_sink, sign=sign
     ) as link:
         announce("starting")
         stop.wait(cfg.warmup_s)
