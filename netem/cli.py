@@ -50,6 +50,9 @@ class NetemConfig:
         realtime: run the process under SCHED_FIFO (if permitted) for a tighter release schedule.
         realtime_priority: its SCHED_FIFO priority (1-99).
         keep_congestion_control: re-publish with the sender's congestion control instead of BLOCK.
+        secure_dir: the emulator's folder of a secure deployment (``teleop certs``): both sessions use TLS with
+            mutual authentication under the emulator's own certificate, a listening side becomes a router with
+            deny-by-default access control (docs/security.md). None: plain transport.
     """
 
     operator_side: TransportConfig
@@ -63,6 +66,7 @@ class NetemConfig:
     realtime: bool = False
     realtime_priority: int = 10
     keep_congestion_control: bool = False
+    secure_dir: str | None = None
 
     def __post_init__(self) -> None:
         if not (self.operator_side.listen or self.operator_side.connect):
@@ -86,7 +90,21 @@ def run(cfg: NetemConfig, *, duration_s: float | None = None, stop: threading.Ev
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     if cfg.realtime:
         log.info("netem: real-time scheduling %s", "on" if try_realtime(cfg.realtime_priority) else "unavailable")
-    with open_session(cfg.operator_side) as op_s, open_session(cfg.robot_side) as rb_s:
+    if cfg.secure_dir is not None:
+        from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
+
+        dep = SecureDeployment.load(cfg.secure_dir)
+        if dep.robot_id != cfg.robot_id:
+            raise ConfigError(f"the secure deployment in {cfg.secure_dir} is for robot id {dep.robot_id!r}, not "
+                              f"{cfg.robot_id!r}: pass --robot-id {dep.robot_id}")  # fmt: skip
+        op_sec = secure_transport(dep, cfg.operator_side, side="emulator_operator_side")
+        rb_sec = secure_transport(dep, cfg.robot_side, side="emulator_robot_side")
+        open_op = lambda: open_secure_session(dep, op_sec)  # noqa: E731 (opened one after the other below)
+        open_rb = lambda: open_secure_session(dep, rb_sec)  # noqa: E731
+    else:
+        open_op = lambda: open_session(cfg.operator_side)  # noqa: E731
+        open_rb = lambda: open_session(cfg.robot_side)  # noqa: E731
+    with open_op() as op_s, open_rb() as rb_s:
         with NetemLink(
             op_s, rb_s, keys, cfg.profile, seed=cfg.seed, annotate=cfg.annotate, stats_period_s=cfg.stats_period_s,
             keep_congestion_control=cfg.keep_congestion_control,
@@ -148,6 +166,10 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--keep-congestion-control", action="store_true",
                    help="re-publish with the sender's congestion control (DROP for commands and video) instead of "
                    "BLOCK; with DROP, samples are lost whenever the emulator is starved of CPU")
+    p.add_argument("--secure", metavar="DIR", default=None,
+                   help="secure mode with the emulator folder written by `teleop certs`: TLS with mutual "
+                   "authentication on both sides (endpoints tls/HOST:PORT), access control on a listening side "
+                   "(default: plain)")
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p
 
@@ -167,6 +189,7 @@ def _main_run(argv: list[str]) -> int:
             stats_json=args.stats_json,
             realtime=args.realtime,
             keep_congestion_control=args.keep_congestion_control,
+            secure_dir=args.secure,
         )
     except PrescientError as e:
         print(f"teleop netem: {e}", file=sys.stderr)
