@@ -321,3 +321,63 @@ def test_intruder_cannot_use_the_emulator_either(deployments) -> None:  # type: 
 def test_a_folder_of_the_wrong_role_is_refused_before_connecting(deployments) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ConfigError, match="'operator' folder"):
         secure_transport(_dep(deployments, "robot"), TransportConfig(connect=(_tls_ep(),)), side="operator")
+
+
+def test_a_relay_cannot_forge_an_emergency_stop_reset(deployments) -> None:  # type: ignore[no-untyped-def]
+    """Stops are signed too: a genuine stop is taken once; a reset made from it by a relay is refused."""
+    ep = _tls_ep()
+    dep = _dep(deployments, "robot")
+    session = open_secure_session(dep, secure_transport(dep, TransportConfig(listen=(ep,)), side="robot"))
+    verifier = dep.verifier()
+    taken: list[bool] = []
+    try:
+        with RobotLink(session, KEYS, MonotonicClock(), config=RobotLinkConfig(ping_rate_hz=0, announce_period_s=0),
+                       verify=verifier, verify_estop=verifier, on_estop=lambda m, t: taken.append(m.engage)) as link:  # fmt: skip
+            dep_op = _dep(deployments, "operator")
+            with _client(dep_op, ep) as s, OperatorLink(s, KEYS, MonotonicClock(), sign=dep_op.signer()) as op:
+                pub = s.declare_publisher(KEYS.estop)
+                assert _matched(pub)
+                stop = op.send_estop(engage=True)
+                assert _wait(lambda: taken == [True])
+                pub.put(dataclasses.replace(stop, seq=stop.seq + 1, engage=False).encode())  # forged reset
+                pub.put(stop.encode())  # the same stop again
+                assert _wait(lambda: sum(link.stats()["other_rejected"].values()) >= 2)
+            stops = link.poll_estops()
+            assert [(m.seq, m.engage) for m, _ in stops] == [(stop.seq, True)]
+            assert link.stats()["other_rejected"] == {"estop_bad_signature": 1, "estop_replayed": 1}
+    finally:
+        session.close()
+
+
+
+@pytest.mark.slow
+def test_the_three_real_processes_run_in_secure_mode(deployments, spawn, wait_line, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """``teleop robot --secure`` (router), ``teleop netem --secure`` (router towards the operator, client of the
+    robot) and ``teleop operator --secure`` (client): the robot executes the operator's signed commands through
+    the emulator and refuses none."""
+    pytest.importorskip("placo")
+    pytest.importorskip("mujoco")
+    main = deployments["main"]
+    ep_robot, ep_emu = _tls_ep(), _tls_ep()
+    robot = spawn("robot", "robot_station", ["--robot-id", ROBOT_ID, "--listen", ep_robot, "--secure", str(main / "robot"),
+                                             "--no-cameras", "--duration-s", "12", "--stats-json", str(tmp_path / "robot.json")])  # fmt: skip
+    wait_line(robot, "running", timeout_s=120)
+    emu = spawn("netem", "netem", ["--robot-id", ROBOT_ID, "--operator-listen", ep_emu, "--robot-connect", ep_robot,
+                                   "--secure", str(main / "emulator"), "--profile", "none", "--stats-period-s", "0",
+                                   "--no-realtime"])  # fmt: skip
+    wait_line(emu, "netem: ready")
+    op = spawn("operator", "operator_station", ["--robot-id", ROBOT_ID, "--connect", ep_emu, "--secure", str(main / "operator"),
+                                                "--motions", "1", "--duration-s", "4", "--stats-json", str(tmp_path / "op.json")])  # fmt: skip
+    wait_line(op, "operator: sent", timeout_s=90)
+    deadline = time.monotonic() + 60
+    while robot.running and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert robot.stop() == 0, robot.tail()
+    emu.stop()
+    out = json.loads((tmp_path / "robot.json").read_text())
+    sent = json.loads((tmp_path / "op.json").read_text())["commands_sent"]
+    auth = out["link"]["command_auth"]
+    assert sent > 200
+    assert out["link"]["commands_received"] >= 0.95 * sent, out["link"]
+    assert auth["accepted"] == out["link"]["commands_received"] and auth["rejected"] == {}
+    assert out["link"]["commands_rejected_total"] == 0
