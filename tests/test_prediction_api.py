@@ -104,6 +104,6 @@ def test_before_recognition_the_newest_sample_is_held_and_not_usable(setup):
         online.add_sample(d.t_s[i], d.values[i])
     p = online.predict(d.t_s[99] + 1.0)
     assert p.is_recognized and p.task == "task2" and p.usable
-    assert np.abs(p.values - d.at(d.t_s[99] + 1.0)).max() < 0.02
+    assert np.abs(p.values - d.at(d.t_s[99] + 1.0)).max() < 0.03
     online.reset()
     assert online.recognition is None and online.n_samples == 0

@@ -43,9 +43,14 @@ def test_train_writes_a_loadable_model(dataset_dir, tmp_path, capsys):
 
 
 def test_experiment_writes_results_and_figures(dataset_dir, tmp_path):
+    from robot_station.prediction.config import OnlineConfig
     from robot_station.prediction.experiment import ExperimentConfig, run
 
-    cfg = ExperimentConfig(out_dir=str(tmp_path), dataset_dir=str(dataset_dir), presets=("synthetic",), with_lstm=False, horizons_s=(1.0,))
+    # analytic motions have no timing scatter: the single-speed prediction is the right one here
+    cfg = ExperimentConfig(
+        out_dir=str(tmp_path), dataset_dir=str(dataset_dir), presets=("synthetic",), with_lstm=False, horizons_s=(1.0,),
+        online=OnlineConfig(speed_spread=0.0), main_variant="rerecognize",
+    )
     res = run(cfg, progress=False)
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert on_disk["recognition_accuracy"]["synthetic"] == res["recognition_accuracy"]["synthetic"] == 1.0

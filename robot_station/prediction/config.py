@@ -91,15 +91,22 @@ class OnlineConfig:
             recognition (0 disables re-recognition: the paper's plain method). A changed task or speed restarts
             the conditioning from the prior on every received sample.
         min_confidence: below this recognition confidence, :meth:`Prediction.usable` is False.
+        speed_spread: the prediction averages ``n_speeds`` posteriors at speeds alpha x exp(u), u evenly spaced
+            in [-speed_spread, +speed_spread] (0: the single estimated speed, the paper's method) [-].
+        n_speeds: number of speeds of that mixture (1 when ``speed_spread`` is 0).
     """
 
     correlated: bool = False
     recognize_after_s: float = 1.0
     rerecognize_every_s: float = 0.5
     min_confidence: float = 0.6
+    speed_spread: float = 0.1
+    n_speeds: int = 5
 
     def __post_init__(self) -> None:
         _positive("recognize_after_s", self.recognize_after_s)
+        if self.speed_spread < 0 or self.n_speeds < 1:
+            raise ConfigError(f"speed_spread must be >= 0 and n_speeds >= 1, got {self.speed_spread!r}, {self.n_speeds!r}")
         if self.rerecognize_every_s < 0:
             raise ConfigError(f"rerecognize_every_s must be >= 0, got {self.rerecognize_every_s!r}")
         if not 0.0 <= self.min_confidence <= 1.0:

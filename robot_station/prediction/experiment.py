@@ -5,12 +5,14 @@ then the RMS hand error (cm) and posture error (deg) over the not-yet-observed r
 the observed fraction f: "prior" (the recognised task's mean at the recognised speed, over the whole motion),
 "recognition" (f = 0.1), f = 0.25, f = 0.5, "whole" (f = 1, error over the whole motion). Variants:
 ``paper`` (recognise once at 10 %, per-channel conditioning), ``rerecognize`` (task and speed re-estimated on the
-whole observed prefix), ``correlated`` (re-recognition + full covariance across channels).
+whole observed prefix), ``correlated`` (re-recognition + full covariance across channels), ``speed_mixture``
+(re-recognition + the prediction averaged over speeds alpha x exp(u), u in [-0.1, 0.1]).
 
 Fig. 5 — along every test motion, every 0.1 s from the recognition point to the end minus the horizon, the point
 predicted 1 s and 2 s ahead from the samples received so far, per coordinate of each hand: ProMP (the online
 predictor as the robot station runs it), the paper's LSTM, constant velocity, and "delayed" (the newest sample:
-what the robot does without prediction). Per test motion, the mean absolute error per coordinate [cm];
+what the robot does without prediction); also the ProMP without re-recognition and speed mixture
+(``promp_paper``) and without the speed mixture (``promp_single_speed``). Per test motion, the mean absolute error per coordinate [cm];
 Mann-Whitney U tests over (motion, coordinate) samples, the LSTM averaged over its seeds per motion, and the
 paper's way (seeds as separate samples).
 """
@@ -21,7 +23,7 @@ import argparse
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Sequence
 
 import numpy as np
@@ -43,7 +45,7 @@ __all__ = ["ExperimentConfig", "run", "main", "FRACTIONS", "VARIANTS"]
 
 FRACTIONS: tuple[str, ...] = ("prior", "recognition", "1/4", "1/2", "whole")
 _FRACTION_VALUE = {"recognition": 0.1, "1/4": 0.25, "1/2": 0.5, "whole": 1.0}
-VARIANTS: tuple[str, ...] = ("paper", "rerecognize", "correlated")
+VARIANTS: tuple[str, ...] = ("paper", "rerecognize", "correlated", "speed_mixture")
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,7 @@ class ExperimentConfig:
     with_lstm: bool = True
     promp: PrompConfig = field(default_factory=PrompConfig)
     online: OnlineConfig = field(default_factory=OnlineConfig)
-    main_variant: str = "rerecognize"
+    main_variant: str = "speed_mixture"
     novelty_check: bool = True
 
     def __post_init__(self) -> None:
@@ -108,7 +110,12 @@ def fig4_motion(lib: TaskLibrary, tr: Trajectory, cfg: ExperimentConfig) -> dict
         "posture_deg": {},
         "rerecognised_correct": {},
     }
-    preds = {"paper": PrompPredictor(lib), "rerecognize": PrompPredictor(lib), "correlated": PrompPredictor(lib, correlated=True)}
+    preds = {
+        "paper": PrompPredictor(lib, speed_spread=0.0),
+        "rerecognize": PrompPredictor(lib, speed_spread=0.0),
+        "correlated": PrompPredictor(lib, correlated=True, speed_spread=0.0),
+        "speed_mixture": PrompPredictor(lib, speed_spread=cfg.online.speed_spread, n_speeds=cfg.online.n_speeds),
+    }
     for variant, pred in preds.items():
         hand, post = {}, {}
         for f in FRACTIONS:
@@ -226,13 +233,14 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
     t_start = time.perf_counter()
     per_motion: dict[str, list[dict]] = {p: [] for p in cfg.presets}
     f5: dict[str, dict[str, dict[str, list]]] = {
-        p: {str(h): {"promp": [], "promp_paper": [], "delayed": [], "constant_velocity": [], "lstm": []} for h in cfg.horizons_s}
+        p: {str(h): {"promp": [], "promp_paper": [], "promp_single_speed": [], "delayed": [], "constant_velocity": [], "lstm": []} for h in cfg.horizons_s}
         for p in cfg.presets
     }
     seeds_seen: dict[str, list[int]] = {p: [] for p in cfg.presets}
     novelty: dict[str, dict[str, dict[str, list[bool]]]] = {}
     timing: dict[str, float] = {"fit_s": 0.0, "fig4_s": 0.0, "fig5_promp_s": 0.0, "lstm_train_s": 0.0}
-    paper_online = OnlineConfig(correlated=False, rerecognize_every_s=0.0)
+    paper_online = OnlineConfig(correlated=False, rerecognize_every_s=0.0, speed_spread=0.0)
+    single_online = replace(cfg.online, speed_spread=0.0)
     for preset, seed, ds in iter_datasets(cfg.dataset_dir, cfg.presets, cfg.seeds):
         seeds_seen[preset].append(seed)
         train = [motion_segment(t) for t in ds.train]
@@ -256,9 +264,11 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
         for tr in tqdm(tests, desc=f"{preset} seed {seed}: Fig. 5 ProMP", disable=not progress, unit="motion"):
             e = fig5_promp(lib, tr, cfg, cfg.online)
             ep = fig5_promp(lib, tr, cfg, paper_online)
+            es = fig5_promp(lib, tr, cfg, single_online)
             for h in cfg.horizons_s:
                 f5[preset][str(h)]["promp"].append(e[h].tolist())
                 f5[preset][str(h)]["promp_paper"].append(ep[h].tolist())
+                f5[preset][str(h)]["promp_single_speed"].append(es[h].tolist())
                 f5[preset][str(h)]["delayed"].append(fig5_baseline(tr, cfg, h, "delayed").tolist())
                 f5[preset][str(h)]["constant_velocity"].append(fig5_baseline(tr, cfg, h, "constant_velocity").tolist())
         timing["fig5_promp_s"] += time.perf_counter() - t0
@@ -361,7 +371,7 @@ def _assemble(cfg, per_motion, f5, seeds_seen, mannwhitneyu) -> dict[str, Any]:
             tests = {}
             pr = samples["promp"].reshape(-1)
             pr = pr[np.isfinite(pr)]
-            for other in ("lstm", "delayed", "constant_velocity", "promp_paper"):
+            for other in ("lstm", "delayed", "constant_velocity", "promp_paper", "promp_single_speed"):
                 if other in samples:
                     o = samples[other].reshape(-1)
                     tests[f"promp_vs_{other}"] = {
@@ -449,6 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cov-reg", type=float, default=PrompConfig().cov_reg, help="weight covariance regularisation [unit^2]")
     ap.add_argument("--n-basis", type=int, default=PrompConfig().n_basis, help="RBFs per channel")
     ap.add_argument("--rerecognize-every-s", type=float, default=OnlineConfig().rerecognize_every_s, help="online re-recognition period [s] (0: paper's single recognition)")
+    ap.add_argument("--speed-spread", type=float, default=OnlineConfig().speed_spread, help="half-width of the speed mixture in log-speed [-] (0: single speed)")
     args = ap.parse_args(argv)
     code = rerun_single_threaded("robot_station.prediction.experiment", argv)  # one BLAS thread, as the robot station runs
     if code is not None:
@@ -461,7 +472,7 @@ def main(argv: list[str] | None = None) -> int:
         lstm_seeds=(0, 1, 2) if args.fast else tuple(range(10)),
         lstm_epochs=10 if args.fast else 20,
         with_lstm=not args.no_lstm,
-        online=OnlineConfig(rerecognize_every_s=args.rerecognize_every_s),
+        online=OnlineConfig(rerecognize_every_s=args.rerecognize_every_s, speed_spread=args.speed_spread),
         promp=PrompConfig(cov_reg=args.cov_reg, n_basis=args.n_basis),
     )
     res = run(cfg)

@@ -31,6 +31,7 @@ from robot_station.prediction.conditioning import (
 )
 from robot_station.prediction.config import OnlineConfig
 from robot_station.prediction.recognition import Recognition, recognize
+from robot_station.prediction.speed_mixture import mixture_mean_std, speed_factors
 from robot_station.prediction.task_library import TaskLibrary
 from robot_station.prediction.time_modulation import phase
 from shared.errors import PredictionError
@@ -95,7 +96,9 @@ class OnlinePredictor:
         self._v: list[np.ndarray] = []
         self._onset = t_onset_s
         self._rec: Recognition | None = None
-        self._filter: PerChannelKalman | CorrelatedKalman | None = None
+        # one filter per speed of the speed mixture (alpha x factor), all conditioned on every sample
+        self._filters: list[PerChannelKalman | CorrelatedKalman] = []
+        self._alphas: np.ndarray = np.zeros(0)
         self._t_last_recognition = -np.inf
 
     @property
@@ -135,10 +138,12 @@ class OnlinePredictor:
             raise PredictionError(f"a sample at t = {t!r} s was already added (duplicate); drop duplicates before adding")
         self._t.insert(i, t)
         self._v.insert(i, v)
-        if self._filter is not None and self._rec is not None:
+        if self._filters and self._rec is not None:
             tp = self.library.task(self._rec.task)
-            z = float(phase(t - self.t_onset_s, tp.duration_s, self._rec.alpha))
-            self._filter.update(rbf_basis(z, tp.n_basis), v)
+            z = phase(t - self.t_onset_s, tp.duration_s, self._alphas)
+            psi = rbf_basis(z, tp.n_basis)
+            for f, p in zip(self._filters, psi):
+                f.update(p, v)
         if self.auto_recognize:
             self._maybe_recognize()
 
@@ -184,31 +189,36 @@ class OnlinePredictor:
 
     def _rebuild(self, t_rel: np.ndarray, v: np.ndarray) -> None:
         tp = self.library.task(self._rec.task)
-        if self.config.correlated:
-            mu, sigma = tp.mu_w, tp.sigma_w
-            if t_rel.shape[0]:
-                psi = rbf_basis(phase(t_rel, tp.duration_s, self._rec.alpha), tp.n_basis)
-                mu, sigma = condition_full_batch(mu, sigma, psi, v, self._r)
-            self._filter = CorrelatedKalman(mu, sigma, self._r, tp.n_channels)
-        else:
-            mu, sigma = tp.mu_blocks, tp.sigma_blocks
-            if t_rel.shape[0]:
-                psi = rbf_basis(phase(t_rel, tp.duration_s, self._rec.alpha), tp.n_basis)
-                mu, sigma = condition_blocks_batch(mu, sigma, psi, v, self._r)
-            self._filter = PerChannelKalman(mu, sigma, self._r)
+        self._alphas = self._rec.alpha * speed_factors(self.config.speed_spread, self.config.n_speeds)
+        self._filters = []
+        for alpha in self._alphas:
+            if self.config.correlated:
+                mu, sigma = tp.mu_w, tp.sigma_w
+                if t_rel.shape[0]:
+                    psi = rbf_basis(phase(t_rel, tp.duration_s, alpha), tp.n_basis)
+                    mu, sigma = condition_full_batch(mu, sigma, psi, v, self._r)
+                self._filters.append(CorrelatedKalman(mu, sigma, self._r, tp.n_channels))
+            else:
+                mu, sigma = tp.mu_blocks, tp.sigma_blocks
+                if t_rel.shape[0]:
+                    psi = rbf_basis(phase(t_rel, tp.duration_s, alpha), tp.n_basis)
+                    mu, sigma = condition_blocks_batch(mu, sigma, psi, v, self._r)
+                self._filters.append(PerChannelKalman(mu, sigma, self._r))
 
     def predict(self, t_query_s: float) -> Prediction:
         """The command predicted for ``t_query_s`` [s, operator's timeline] (see :class:`Prediction`)."""
         if not self._t:
             raise PredictionError("no samples yet: nothing to predict from")
-        if self._rec is None or self._filter is None:
+        if self._rec is None or not self._filters:
             n = self.library.n_channels
             return Prediction(float(t_query_s), self._v[-1].copy(), np.full(n, np.nan), False, None, np.nan, np.nan, np.nan, 0.0, np.nan, False)
         rec = self._rec
         tp = self.library.task(rec.task)
         z = float(phase(float(t_query_s) - self.t_onset_s, tp.duration_s, rec.alpha))
-        mean, std = self._filter.mean_std(rbf_basis(z, tp.n_basis)[None, :])
+        psi = rbf_basis(phase(float(t_query_s) - self.t_onset_s, tp.duration_s, self._alphas), tp.n_basis)
+        means, stds = zip(*(f.mean_std(p[None, :]) for f, p in zip(self._filters, psi)))
+        mean, std = mixture_mean_std(np.concatenate(means), np.concatenate(stds))
         usable = rec.confidence >= self.config.min_confidence and not rec.is_novel
         return Prediction(
-            float(t_query_s), mean[0], std[0], True, rec.task, rec.alpha, rec.duration_s, z, rec.confidence, rec.novelty, usable
+            float(t_query_s), mean, std, True, rec.task, rec.alpha, rec.duration_s, z, rec.confidence, rec.novelty, usable
         )

@@ -14,6 +14,7 @@ import numpy as np
 from robot_station.prediction.basis import rbf_basis
 from robot_station.prediction.conditioning import condition_blocks_batch, condition_full_batch
 from robot_station.prediction.recognition import Recognition
+from robot_station.prediction.speed_mixture import mixture_mean_std, speed_factors
 from robot_station.prediction.task_library import TaskLibrary
 from robot_station.prediction.time_modulation import phase
 from robot_station.prediction.validation import check_observations, check_query_times
@@ -47,18 +48,22 @@ class PrompPredictor:
     Args:
         library: the trained task library.
         correlated: condition the full covariance across channels instead of each channel alone.
+        speed_spread, n_speeds: average the prediction over ``n_speeds`` speeds alpha x exp(u), u in
+            [-speed_spread, speed_spread] (:mod:`.speed_mixture`); 0 gives the paper's single speed.
     """
 
     name = "promp"
 
-    def __init__(self, library: TaskLibrary, *, correlated: bool = False) -> None:
+    def __init__(self, library: TaskLibrary, *, correlated: bool = False, speed_spread: float = 0.1, n_speeds: int = 5) -> None:
         self.library = library
         self.correlated = correlated
+        self.speed_factors = speed_factors(speed_spread, n_speeds)
 
     def posterior(
-        self, t_rel_s: np.ndarray, values: np.ndarray, recognition: Recognition
+        self, t_rel_s: np.ndarray, values: np.ndarray, recognition: Recognition, alpha: float | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Weight posterior given the observations (t_rel_s (n,) since onset [s], values (n, C)).
+        """Weight posterior given the observations (t_rel_s (n,) since onset [s], values (n, C)) at speed
+        ``alpha`` (default: the recognised one).
 
         Returns:
             mean (C, m) and covariance: (C, m, m) per channel, or (C m, C m) when ``correlated``.
@@ -67,7 +72,7 @@ class PrompPredictor:
         r = np.full(tp.n_channels, self.library.config.obs_var)
         if t_rel_s.shape[0] == 0:
             return tp.mu_blocks.copy(), (tp.sigma_w.copy() if self.correlated else tp.sigma_blocks.copy())
-        psi = rbf_basis(phase(t_rel_s, tp.duration_s, recognition.alpha), tp.n_basis)
+        psi = rbf_basis(phase(t_rel_s, tp.duration_s, recognition.alpha if alpha is None else alpha), tp.n_basis)
         if self.correlated:
             mu, sigma = condition_full_batch(tp.mu_w, tp.sigma_w, psi, values, r)
             return mu.reshape(tp.n_channels, tp.n_basis), sigma
@@ -105,15 +110,18 @@ class PrompPredictor:
         t_rel = t - onset
         rec = recognition if recognition is not None else self.library.recognize(t_rel, v)
         tp = self.library.task(rec.task)
-        if condition:
-            mu, sigma = self.posterior(t_rel, v, rec)
-        else:
-            mu, sigma = tp.mu_blocks, (tp.sigma_w if self.correlated else tp.sigma_blocks)
-        psi_q = rbf_basis(phase(q - onset, tp.duration_s, rec.alpha), tp.n_basis)
-        mean = psi_q @ mu.T
-        if self.correlated:
-            c, m = tp.n_channels, tp.n_basis
-            idx = np.arange(c)
-            sigma = sigma.reshape(c, m, c, m)[idx, :, idx, :]
-        var = np.einsum("qi,cij,qj->qc", psi_q, sigma, psi_q)
-        return MotionPrediction(rec, q, mean, np.sqrt(np.maximum(var, 0.0)), self.library.channels)
+        means, stds = [], []
+        for alpha in rec.alpha * self.speed_factors:
+            if condition:
+                mu, sigma = self.posterior(t_rel, v, rec, alpha)
+            else:
+                mu, sigma = tp.mu_blocks, (tp.sigma_w if self.correlated else tp.sigma_blocks)
+            psi_q = rbf_basis(phase(q - onset, tp.duration_s, alpha), tp.n_basis)
+            if self.correlated:
+                c, m = tp.n_channels, tp.n_basis
+                idx = np.arange(c)
+                sigma = sigma.reshape(c, m, c, m)[idx, :, idx, :]
+            means.append(psi_q @ mu.T)
+            stds.append(np.sqrt(np.maximum(np.einsum("qi,cij,qj->qc", psi_q, sigma, psi_q), 0.0)))
+        mean, std = mixture_mean_std(np.stack(means), np.stack(stds))
+        return MotionPrediction(rec, q, mean, std, self.library.channels)
