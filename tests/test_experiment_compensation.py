@@ -10,7 +10,7 @@ import pytest
 from robot_station.experiments.scoring import score_motions, summarise
 from robot_station.experiments.session import Session, SessionSegment, build_session
 from robot_station.experiments.simulated_link import SimulatedRun
-from shared.channels import CHANNEL_INDEX, CHANNEL_NAMES, N_CHANNELS, RIGHT_HAND
+from shared.channels import CHANNEL_INDEX, CHANNEL_NAMES, N_CHANNELS
 from shared.trajectory import Trajectory
 
 MS = 1_000_000
