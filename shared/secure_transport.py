@@ -57,14 +57,15 @@ __all__ = [
     "connect_failure_help",
 ]
 
-#: which hop a session is: the robot station, the operator station, or one of the emulator's two sessions
-Side = Literal["robot", "operator", "emulator_operator_side", "emulator_robot_side"]
-SIDES: tuple[str, ...] = ("robot", "operator", "emulator_operator_side", "emulator_robot_side")
+#: which hop a session is: the robot station, the operator station, one of the emulator's two sessions, or a
+#: standalone router on the robot host (e.g. zenohd) that the robot station joins as a client
+Side = Literal["robot", "operator", "emulator_operator_side", "emulator_robot_side", "router"]
+SIDES: tuple[str, ...] = ("robot", "operator", "emulator_operator_side", "emulator_robot_side", "router")
 #: the only link protocols a secure session accepts
 SECURE_PROTOCOLS: tuple[str, ...] = ("tls", "quic")
 
 _ROLE_OF_SIDE = {"robot": "robot", "operator": "operator", "emulator_operator_side": "emulator",
-                 "emulator_robot_side": "emulator"}  # fmt: skip
+                 "emulator_robot_side": "emulator", "router": "robot"}  # fmt: skip
 
 
 def _load_cert(path: Path) -> x509.Certificate:
@@ -110,7 +111,7 @@ class SecureDeployment:
         Raises:
             ConfigError: with what is missing and how to create it.
         """
-        d = Path(directory)
+        d = Path(directory).resolve()  # Zenoh resolves file paths against its working directory
         manifest = d / "deployment.json"
         if not manifest.is_file():
             raise ConfigError(
@@ -268,6 +269,8 @@ def _neighbours(dep: SecureDeployment, side: Side) -> tuple[list[str], list[str]
     op, robot, emu = cn.get("operator"), cn.get("robot"), cn.get("emulator")
     if side == "robot":
         return [c for c in (op, emu) if c], []
+    if side == "router":
+        return [c for c in (op, emu) if c], [c for c in (robot,) if c]
     if side == "emulator_operator_side":
         return [c for c in (op,) if c], []
     if side == "emulator_robot_side":

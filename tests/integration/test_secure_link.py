@@ -381,3 +381,23 @@ def test_the_three_real_processes_run_in_secure_mode(deployments, spawn, wait_li
     assert out["link"]["commands_received"] >= 0.95 * sent, out["link"]
     assert auth["accepted"] == out["link"]["commands_received"] and auth["rejected"] == {}
     assert out["link"]["commands_rejected_total"] == 0
+
+
+def test_a_standalone_router_on_the_robot_host_serves_both_stations(deployments) -> None:  # type: ignore[no-untyped-def]
+    """The other layout of the issue: a separate Zenoh router on the robot host (robot certificate, ACL with the
+    robot on one side and the operator and emulator on the other); the robot station joins it as a client."""
+    dep_robot, dep_op = _dep(deployments, "robot"), _dep(deployments, "operator")
+    ep = _tls_ep()
+    with open_secure_session(dep_robot, secure_transport(dep_robot, TransportConfig(listen=(ep,)), side="router")):
+        rb_cfg = secure_transport(dep_robot, TransportConfig(connect=(ep,)), side="robot")
+        assert rb_cfg.mode == "client"
+        verifier = dep_robot.verifier()
+        with open_secure_session(dep_robot, rb_cfg) as rb_s, \
+                RobotLink(rb_s, KEYS, MonotonicClock(), config=RobotLinkConfig(ping_rate_hz=0, announce_period_s=0),
+                          verify=verifier) as link, \
+                _client(dep_op, ep) as op_s, OperatorLink(op_s, KEYS, MonotonicClock(), sign=dep_op.signer()) as op:  # fmt: skip
+            tel: list[int] = []
+            op_s.declare_subscriber(KEYS.telemetry, lambda smp: tel.append(1))
+            _until_routed(lambda: op.send_command(VALUES), lambda: link.stats()["commands_received"] >= 1)
+            _until_routed(lambda: link.publish_telemetry(_telemetry(0)), lambda: len(tel) >= 1)
+    assert link.stats()["commands_rejected_total"] == 0 and verifier.stats()["accepted"] >= 1
