@@ -140,6 +140,7 @@ def test_compensated_reference_leads_the_operator_by_L_after_the_transition(libr
     assert policy.counts["onsets"] == 1 and policy.counts["ends"] == 1
 
 
+@pytest.mark.slow
 def test_without_latency_the_robot_executes_the_newest_command(library) -> None:
     motion = _demo("ReachLow", np.random.default_rng(12), speed=1.0)
     for kwargs in (dict(latency=None), dict(converged=False)):
@@ -153,6 +154,7 @@ def test_without_latency_the_robot_executes_the_newest_command(library) -> None:
         assert np.nanmean(err_l) > np.nanmean(err0)
 
 
+@pytest.mark.slow
 def test_limits_hold_at_every_switch(library) -> None:
     motion = _demo("ReachLeft", np.random.default_rng(13), speed=1.1)
     cfg = FAST
@@ -165,6 +167,7 @@ def test_limits_hold_at_every_switch(library) -> None:
     assert run.info[-1]["max_hand_speed_m_s"] > 0.1
 
 
+@pytest.mark.slow
 def test_bad_commands_are_rejected_without_stopping_the_robot(library) -> None:
     motion = _demo("ReachHigh", np.random.default_rng(14), speed=1.0)
 
@@ -207,6 +210,7 @@ def test_a_motion_that_leaves_the_prediction_falls_back_to_delayed(library) -> N
     assert b[fb[-1]] < 1.0
 
 
+@pytest.mark.slow
 def test_background_recognition_gives_the_same_task_and_a_compensated_reference(library) -> None:
     """Recognition in a worker thread: results arrive some ticks later (the simulated ticks here run much faster
     than real time), the task is the same, and the reference still ends up compensated."""
