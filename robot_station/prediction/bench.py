@@ -77,6 +77,7 @@ def bench(lib: TaskLibrary, motions, *, lookahead_s: float = 1.5, n_motions: int
         "alpha_grid": [lib.config.n_alpha, lib.config.n_alpha_fine],
         "max_recognition_samples": lib.config.max_recognition_samples,
         "default_filter": "per-channel",
+        "speed_mixture": [OnlineConfig().speed_spread, OnlineConfig().n_speeds],
         "lookahead_s": lookahead_s,
     }
     out["machine"] = {"platform": platform.platform(), "cpus": os.cpu_count(), "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS")}

@@ -53,7 +53,7 @@ class PrompConfig:
     obs_var: float = 1e-4
     alpha_min: float = 0.5
     alpha_max: float = 2.0
-    n_alpha: int = 31
+    n_alpha: int = 21
     n_alpha_fine: int = 15
     n_fine_tasks: int = 3
     recognition_weighting: Literal["plain", "scaled", "likelihood"] = "plain"
