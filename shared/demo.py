@@ -1,0 +1,329 @@
+"""``teleop demo --out DIR``: the whole system on loopback, compensated and uncompensated, and its report.
+
+With no arguments beyond ``--out`` it
+
+1. generates the Multiple Tasks dataset (seed 0) into ``DIR/dataset`` (kept when a rerun finds the same one);
+2. trains a task ProMP library on its train split into ``DIR/models/model-<dataset hash>.npz`` (cached: a rerun
+   on the same dataset loads it), unless ``--model`` is given;
+3. builds the operator's session from a few test motions (never seen in training) separated by rests;
+4. runs it twice through real processes on loopback, each run = emulator (``python -m netem``, the paper's
+   profile: forward Normal(750 ms, 100 ms), backward 750 ms) + robot station (``python -m robot_station``,
+   ``--policy prescient`` then ``--policy delayed``) + operator station (:mod:`shared.operator_session`, its clock
+   offset by ``--theta-true-s``, so clock synchronisation is exercised), the same motions and seed;
+5. writes ``DIR/report.json`` and ``DIR/plots/*.png`` from the recordings (:mod:`shared.report`),
+   ``DIR/operator_view.mp4`` (compensated run) and ``DIR/operator_view_uncompensated.mp4``, and prints a summary.
+
+Phases and elapsed time go to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from shared.errors import ConfigError, PrescientError
+from shared.process_group import ManagedProcess, ProcessGroup
+from shared.transport import free_tcp_port
+
+__all__ = ["DemoConfig", "RunResult", "prepare_dataset", "prepare_model", "pick_motions", "run_once", "run_demo", "main"]
+
+#: one test motion per scenario of Table I's Multiple Tasks dataset: bottle reaching, box picking, box placing
+DEFAULT_TASKS = ("BottleTable", "PickBoxMid", "PlaceBoxTable")
+
+
+def _default_profile() -> str:
+    p = Path(__file__).resolve().parents[1] / "deploy" / "profiles" / "paper.json"
+    return str(p) if p.exists() else "paper"
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """What the demo runs.
+
+    Attributes:
+        seed: dataset seed and emulator seed.
+        tasks: one test motion of each, in this order.
+        motions_per_task: test motions per task.
+        theta_true_s: injected offset of the operator's clock (operator clock - robot clock) [s].
+        profile: delay profile name or JSON file of the emulator.
+        rest_s: rest between two motions [s] (half of it still: longer than the robot's 2 s end-of-motion rule).
+        lead_in_s: rest before the first motion [s]: clock sync converges and L is chosen and announced here.
+        policies: the runs, in order: (run name, robot policy).
+        live_view: the operator's live view ("auto": a window where there is a display, else a local web page).
+        startup_timeout_s: longest wait for a station to come up [s].
+    """
+
+    seed: int = 0
+    tasks: tuple[str, ...] = DEFAULT_TASKS
+    motions_per_task: int = 1
+    theta_true_s: float = 3.2
+    profile: str = field(default_factory=_default_profile)
+    rest_s: float = 5.0
+    lead_in_s: float = 8.0
+    policies: tuple[tuple[str, str], ...] = (("compensated", "prescient"), ("uncompensated", "delayed"))
+    live_view: str = "auto"
+    startup_timeout_s: float = 90.0
+
+    def __post_init__(self) -> None:
+        if not self.tasks or self.motions_per_task < 1:
+            raise ConfigError("the demo needs at least one task and one motion per task")
+        if self.rest_s / 2 <= 2.0:
+            raise ConfigError(f"rest_s = {self.rest_s!r} s: its still half must outlast the robot's 2 s end-of-motion rule")
+        if self.lead_in_s < 4.0:
+            raise ConfigError(f"lead_in_s = {self.lead_in_s!r} s is too short for clock sync and the choice of L (>= 4 s)")
+        bad = [p for _, p in self.policies if p not in ("prescient", "delayed")]
+        if bad:
+            raise ConfigError(f"unknown policies {bad}; valid: prescient, delayed")
+
+
+class _Progress:
+    def __init__(self) -> None:
+        self.t0 = time.monotonic()
+
+    def __call__(self, msg: str) -> None:
+        print(f"[demo {time.monotonic() - self.t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
+
+
+def prepare_dataset(out: Path, seed: int, log: Callable[[str], None]) -> Path:
+    """``out/dataset`` with the Multiple Tasks dataset of ``seed`` (generated unless already there)."""
+    from operator_station.inputs.presets import GENERATOR_VERSION, generate_dataset
+    from shared.dataset import save_dataset
+
+    d = out / "dataset"
+    m = d / "manifest.json"
+    if m.exists():
+        man = json.loads(m.read_text())
+        if man.get("preset") == "multiple-tasks" and man.get("seed") == seed and man.get("generator_version") == GENERATOR_VERSION:
+            log(f"dataset: reusing {d.name}/ (multiple-tasks, seed {seed})")
+            return d
+    log(f"dataset: generating multiple-tasks, seed {seed}")
+    save_dataset(generate_dataset("multiple-tasks", seed), d)
+    return d
+
+
+def dataset_hash(dataset_dir: Path) -> str:
+    """sha256 of the manifest and of every train-split file (what the model is trained on), 16 hex digits."""
+    h = hashlib.sha256((dataset_dir / "manifest.json").read_bytes())
+    for f in sorted((dataset_dir / "train").glob("*.csv")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def prepare_model(out: Path, dataset_dir: Path, log: Callable[[str], None]) -> Path:
+    """The library trained on the dataset's train split, cached by dataset hash."""
+    from robot_station.prediction.train import train
+
+    path = out / "models" / f"model-{dataset_hash(dataset_dir)}.npz"
+    if path.exists():
+        log(f"model: reusing {path.relative_to(out)} (same dataset)")
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    log("model: training task ProMPs on the train split")
+    tmp = path.with_name(path.stem + ".partial.npz")
+    train(str(dataset_dir), str(tmp), progress=False)
+    tmp.replace(path)
+    return path
+
+
+def pick_motions(dataset_dir: Path, tasks: Sequence[str], per_task: int) -> list[str]:
+    """The first ``per_task`` test trajectories of each task (test motions: never seen in training)."""
+    man = json.loads((dataset_dir / "manifest.json").read_text())
+    by_task: dict[str, list[str]] = {}
+    for e in man["trajectories"]:
+        if e["split"] == "test":
+            by_task.setdefault(e["task"], []).append(e["name"])
+    missing = [t for t in tasks if t not in by_task]
+    if missing:
+        raise ConfigError(f"tasks {missing} have no test motion; valid: {sorted(by_task)}")
+    return [n for t in tasks for n in sorted(by_task[t])[:per_task]]
+
+
+@dataclass
+class RunResult:
+    """One run's outcome: exit codes, statistics files read back, and where the recording is."""
+
+    name: str
+    policy: str
+    exit_codes: dict[str, int | None]
+    recording: Path
+    video: Path
+    stats: dict[str, Any]
+    wall_s: float
+
+
+def _wait_line(proc: ManagedProcess, text: str, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if text in proc.tail(400):
+            return
+        if not proc.running:
+            raise PrescientError(f"{proc.name} exited ({proc.popen.returncode}) before it was ready:\n{proc.tail()}")
+        time.sleep(0.1)
+    raise PrescientError(f"{proc.name} was not ready within {timeout_s:.0f} s:\n{proc.tail()}")
+
+
+def _read_json(p: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir: Path, model: Path,
+             motions: Sequence[str], video: Path, log: Callable[[str], None],
+             on_running: Callable[[ProcessGroup], None] | None = None) -> RunResult:  # fmt: skip
+    """One run: emulator + robot + operator as three processes on loopback (module docstring).
+
+    ``on_running(group)`` is called once the operator runs (tests inject faults there).
+    """
+    from tqdm import tqdm
+
+    run_dir = out / "runs" / name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ep_robot = f"tcp/127.0.0.1:{free_tcp_port()}"
+    ep_op = f"tcp/127.0.0.1:{free_tcp_port()}"
+    rec = run_dir / "operator.mcap"
+    t0 = time.monotonic()
+    robot_args = ["--listen", ep_robot, "--policy", policy, "--stats-json", str(run_dir / "robot.json")]
+    if policy == "prescient":
+        robot_args += ["--library", str(model)]
+    netem_args = ["--operator-listen", ep_op, "--robot-connect", ep_robot, "--profile", cfg.profile,
+                  "--seed", str(cfg.seed), "--stats-period-s", "0", "--stats-json", str(run_dir / "netem.json")]  # fmt: skip
+    meta = {"run": name, "policy": policy, "theta_true_ns": int(round(cfg.theta_true_s * 1e9)), "profile": cfg.profile,
+            "seed": cfg.seed}  # fmt: skip
+    op_args = ["--connect", ep_op, "--dataset", str(dataset_dir), "--motions", ",".join(motions),
+               "--rest-s", str(cfg.rest_s), "--lead-in-s", str(cfg.lead_in_s), "--clock-offset-s", str(cfg.theta_true_s),
+               "--record-session", str(rec), "--record", str(video), "--live-view", cfg.live_view, "--web-port", "0",
+               "--meta", json.dumps(meta), "--stats-json", str(run_dir / "operator.json")]  # fmt: skip
+    codes: dict[str, int | None] = {}
+    with ProcessGroup(run_dir / "logs") as group:
+        log(f"{name} run: starting the robot station (--policy {policy})")
+        robot = group.start("robot", "robot_station", robot_args)
+        _wait_line(robot, "running: scene", cfg.startup_timeout_s)
+        netem = group.start("netem", "netem", netem_args)
+        _wait_line(netem, "netem: ready", cfg.startup_timeout_s)
+        log(f"{name} run: emulator up ({Path(cfg.profile).stem} profile); starting the operator station "
+            f"(clock offset {cfg.theta_true_s:+.1f} s), motions {', '.join(motions)}")  # fmt: skip
+        op = group.start("operator", "shared.operator_session", op_args)
+        _wait_line(op, "operator: running", cfg.startup_timeout_s)
+        if on_running is not None:
+            on_running(group)
+        session_s = _session_length_s(dataset_dir, motions, cfg)
+        bar = tqdm(total=round(session_s), unit="s", desc=f"{name} run", file=sys.stderr, mininterval=1.0,
+                   bar_format="{desc}: {n:.0f}/{total:.0f} s session time |{bar}| {elapsed}")  # fmt: skip
+        t_run = time.monotonic()
+        try:
+            while op.running and time.monotonic() - t_run < session_s + 60:
+                if not robot.running:
+                    raise PrescientError(f"the robot station exited during the run:\n{robot.tail()}")
+                time.sleep(0.5)
+                bar.n = min(bar.total, round(time.monotonic() - t_run))
+                bar.refresh()
+        finally:
+            bar.close()
+        codes["operator"] = group.wait_for(op, 30.0)
+        codes.update(group.stop_all(grace_s=10.0))
+    log(f"{name} run: done in {time.monotonic() - t0:.0f} s, exit codes {codes}")
+    stats = {k: _read_json(run_dir / f"{k}.json") for k in ("robot", "netem", "operator")}
+    return RunResult(name, policy, codes, rec, video, stats, time.monotonic() - t0)
+
+
+def _session_length_s(dataset_dir: Path, motions: Sequence[str], cfg: DemoConfig) -> float:
+    man = json.loads((dataset_dir / "manifest.json").read_text())
+    dur = {e["name"]: float(e["duration_s"]) for e in man["trajectories"]}
+    return cfg.lead_in_s + sum(dur[m] for m in motions) + cfg.rest_s * (len(motions) - 1) + 0.5
+
+
+def _process_summary(r: RunResult) -> dict[str, Any]:
+    robot, netem, op = (r.stats.get(k) or {} for k in ("robot", "netem", "operator"))
+    counters = robot.get("counters", {})
+    return {
+        "policy": r.policy,
+        "exit_codes": r.exit_codes,
+        "wall_s": r.wall_s,
+        "robot": {
+            "commands_accepted": counters.get("commands_accepted"),
+            "commands_rejected": counters.get("commands_rejected"),
+            "watchdog_trips": counters.get("watchdog_trips"),
+            "late_tick_fraction": robot.get("late_tick_fraction"),
+            "tick_ms_p99": robot.get("tick_ms_p99"),
+            "link_rejected": (robot.get("link") or {}).get("rejected"),
+        },
+        "operator": {
+            "commands_sent": op.get("commands_sent"),
+            "frames_received": op.get("frames_received"),
+            "telemetry_received": op.get("telemetry_received"),
+            "rejected": op.get("rejected"),
+            "tick_lateness_ms": op.get("tick_lateness_ms"),
+        },
+        "netem": netem,
+    }
+
+
+def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), *, model: Path | None = None) -> dict[str, Any]:
+    """The whole demo (module docstring); returns the report."""
+    from shared.report import regenerate
+
+    log = _Progress()
+    out.mkdir(parents=True, exist_ok=True)
+    ds = prepare_dataset(out, cfg.seed, log)
+    lib = model if model is not None else prepare_model(out, ds, log)
+    motions = pick_motions(ds, cfg.tasks, cfg.motions_per_task)
+    processes: dict[str, Any] = {}
+    for name, policy in cfg.policies:
+        video = out / ("operator_view.mp4" if name == "compensated" else f"operator_view_{name}.mp4")
+        r = run_once(cfg, name, policy, out=out, dataset_dir=ds, model=lib, motions=motions, video=video, log=log)
+        processes[name] = _process_summary(r)
+        (out / "processes.json").write_text(json.dumps(processes, indent=2, default=str) + "\n")
+    log("report: scoring the recordings, writing report.json and plots/")
+    report = regenerate(out)
+    report["wall_time_s"] = time.monotonic() - log.t0
+    report["model"] = str(lib.relative_to(out)) if lib.is_relative_to(out) else str(lib)
+    (out / "report.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
+    log("done")
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    from shared.report import summary_lines
+
+    d = DemoConfig()
+    p = argparse.ArgumentParser(
+        prog="teleop demo",
+        description="Run the emulator, the robot station and the operator station as separate processes on loopback "
+        "with the paper's delay profile (1.5 s mean round trip), once compensated (prescient policy) and once "
+        "uncompensated (delayed), on test motions the model never saw; write DIR/report.json (errors in cm, "
+        "times in ms), DIR/plots/*.png and DIR/operator_view.mp4. Phases and elapsed seconds go to stderr.",
+    )
+    p.add_argument("--out", required=True, type=Path, help="output directory (created; a rerun reuses its dataset and model)")
+    p.add_argument("--model", type=Path, default=None, help="trained library (teleop train); default: trained here and cached")
+    p.add_argument("--seed", type=int, default=d.seed, help=f"dataset and emulator seed (default {d.seed})")
+    p.add_argument("--tasks", default=",".join(d.tasks), help=f"tasks of the test motions, in order (default {','.join(d.tasks)})")
+    p.add_argument("--motions-per-task", type=int, default=d.motions_per_task, help="test motions per task (default 1)")
+    p.add_argument("--theta-true-s", type=float, default=d.theta_true_s,
+                   help=f"offset of the operator's clock from the robot's [s] (default {d.theta_true_s})")
+    p.add_argument("--profile", default=d.profile, help="delay profile name or JSON file (default: the paper's)")
+    p.add_argument("--live-view", choices=("auto", "web", "window", "none"), default=d.live_view,
+                   help="the operator's live view: a window if there is a display, else a web page on 127.0.0.1 (auto)")
+    a = p.parse_args(argv)
+    try:
+        cfg = DemoConfig(seed=a.seed, tasks=tuple(t for t in a.tasks.split(",") if t), motions_per_task=a.motions_per_task,
+                         theta_true_s=a.theta_true_s, profile=a.profile, live_view=a.live_view)  # fmt: skip
+        report = run_demo(a.out, cfg, model=a.model)
+    except PrescientError as e:
+        print(f"teleop demo: {e}", file=sys.stderr)
+        return 1
+    print("\n".join(summary_lines(report)))
+    print(f"wrote {a.out / 'report.json'}, {a.out / 'operator_view.mp4'} and {a.out / 'plots'}/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
