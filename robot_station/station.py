@@ -221,11 +221,13 @@ class RobotStation:
             except ValidationError as e:
                 self.policy_rejected += 1
                 self.rejected[f"policy_{e.reason}"] += 1
-        for k, v in out.info.items():
+        for k, v in out.info.items():  # telemetry carries scalars only: bools as 0/1, None as "", others dropped
             if isinstance(v, (bool, np.bool_)):
                 info[k] = int(v)
             elif isinstance(v, (int, float, str, np.integer, np.floating)):
                 info[k] = v.item() if isinstance(v, np.generic) else v
+            elif v is None:
+                info[k] = ""
         seq = self._newest_seq
 
         if self.mode == "idle" and live is not None:
