@@ -132,14 +132,16 @@ def run(
             link.announce(lat_ns, playout_effective_seq=eff_seq, status=status)
 
     sign = None
+    silence_hint: Callable[[float], str] | None = None  # secure mode: say what to check if the robot stays silent
     if secure_dir is not None:
-        from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
+        from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport, silence_help
 
         dep = SecureDeployment.load(secure_dir)
         if dep.robot_id != cfg.robot_id:
             raise ConfigError(f"the secure deployment in {secure_dir} is for robot id {dep.robot_id!r}, not "
                               f"{cfg.robot_id!r}: pass --robot-id {dep.robot_id}")  # fmt: skip
         sign = dep.signer()
+        silence_hint = lambda waited_s: silence_help(dep, waited_s)  # noqa: E731
         session_cm = open_secure_session(dep, secure_transport(dep, cfg.transport, side="operator"))
     else:
         session_cm = open_session(cfg.transport)
@@ -199,6 +201,9 @@ def run(
             if time.monotonic_ns() >= next_announce:
                 announce("running")
                 next_announce += int(cfg.announce_period_s * 1e9)
+                if silence_hint is not None and now_mono - t_start_mono > 5e9 and link.robot_announcement() is None:
+                    log.warning("%s", silence_hint((now_mono - t_start_mono) * 1e-9))
+                    silence_hint = None
             if frame_sink is None:
                 link.poll_frames()
             for tel, t_arrival_ns in link.poll_telemetry():

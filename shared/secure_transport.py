@@ -55,6 +55,7 @@ __all__ = [
     "secure_transport",
     "open_secure_session",
     "connect_failure_help",
+    "silence_help",
 ]
 
 #: which hop a session is: the robot station, the operator station, one of the emulator's two sessions, or a
@@ -350,6 +351,22 @@ def connect_failure_help(dep: SecureDeployment, cfg: TransportConfig, error: Bas
         item("the listen endpoint's port is free and its address exists on this host")
         item("the certificate files are readable (teleop certs makes key.pem mode 0600: run as the same user)")
     return "\n".join(lines)
+
+
+def silence_help(dep: SecureDeployment, waited_s: float) -> str:
+    """What to check when a secure session is connected but nothing arrives from the other station.
+
+    A certificate of the right CA that the router's access control does not list connects normally, and then
+    every message to and from it is dropped silently: this is how that looks from the client.
+    """
+    other = "robot" if dep.role == "operator" else "operator"
+    return (
+        f"connected as {dep.common_name!r} but nothing from the {other} station for {waited_s:.0f} s; check: "
+        f"1. the {other} station runs (and the emulator, if you connect through it); "
+        f"2. the router's access control lists {dep.common_name!r}: its deployment.json must come from the same "
+        f"`teleop certs` run (common names {dict(dep.common_names)}), the match is literal; "
+        f"3. both stations use robot id {dep.robot_id!r} (--robot-id)"
+    )
 
 
 def open_secure_session(dep: SecureDeployment, cfg: TransportConfig, *, now: dt.datetime | None = None) -> zenoh.Session:

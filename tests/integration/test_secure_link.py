@@ -11,6 +11,7 @@ sends them. Passed: the operator's signed commands, directly and through the emu
 from __future__ import annotations
 
 import dataclasses
+import shutil
 import datetime as dt
 import json
 import time
@@ -401,3 +402,20 @@ def test_a_standalone_router_on_the_robot_host_serves_both_stations(deployments)
             _until_routed(lambda: op.send_command(VALUES), lambda: link.stats()["commands_received"] >= 1)
             _until_routed(lambda: link.publish_telemetry(_telemetry(0)), lambda: len(tel) >= 1)
     assert link.stats()["commands_rejected_total"] == 0 and verifier.stats()["accepted"] >= 1
+
+
+@pytest.mark.slow
+def test_an_operator_the_acl_does_not_list_is_told_what_to_check(deployments, robot, spawn, wait_line, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """The intruder's certificate (same CA, not in the ACL) with the operator's stolen signing key: the operator
+    station connects, nothing passes, and after 5 s it logs what to check; the robot executed nothing."""
+    ep, _, link, _ = robot
+    d = tmp_path / "intruder_as_operator"
+    shutil.copytree(deployments["main"] / "intruder", d)
+    shutil.copy(deployments["main"] / "operator" / "signing-key.pem", d / "signing-key.pem")
+    m = json.loads((d / "deployment.json").read_text())
+    (d / "deployment.json").write_text(json.dumps({**m, "role": "operator"}))
+    op = spawn("operator", "operator_station", ["--robot-id", ROBOT_ID, "--connect", ep, "--secure", str(d),
+                                                "--motions", "1", "--duration-s", "8"])  # fmt: skip
+    wait_line(op, "but nothing from the robot station", timeout_s=60)
+    assert "the router's access control lists 'intruder'" in op.tail(50)
+    assert link.stats()["commands_received"] == 0 and link.stats()["commands_rejected_total"] == 0
