@@ -442,7 +442,16 @@ def telemetry_message(res: TickResult, seq: int):
     """The :class:`shared.messages.Telemetry` of one tick."""
     from shared.messages import Telemetry
 
-    info = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in res.info.items()}
+    # the wire accepts at most 64 finite scalars: non-finite values are dropped, the station's own facts (added
+    # last to res.info) are kept first
+    info: dict[str, float | int | str] = {}
+    for k, v in reversed(list(res.info.items())):
+        if isinstance(v, (float, np.floating)):
+            if not np.isfinite(v):
+                continue
+            v = float(v)
+        if len(info) < 64:
+            info[k] = v
     return Telemetry(
         seq=seq,
         t_robot_ns=res.t_robot_ns,

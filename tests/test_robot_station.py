@@ -186,3 +186,21 @@ def test_pressing_the_box_with_both_hands_grasps_it_and_lifting_carries_it():
     for _ in range(50):
         d.tick(ref)
     assert abs(d.station.sim.object_position("box")[2] - box0[2]) < 0.01
+
+
+def test_telemetry_survives_the_wire_even_with_non_finite_policy_facts():
+    from robot_station.model import JOINT_NAMES
+    from robot_station.station import telemetry_message
+    from shared.messages import Telemetry, decode
+
+    d = Driver()
+    res = d.tick(d.station.controller.current_reference())
+    res.info["confidence"] = float("nan")  # what a policy might report before recognition
+    msg = decode(telemetry_message(res, 42).encode())
+    assert isinstance(msg, Telemetry) and msg.seq == 42
+    assert msg.joint_names == JOINT_NAMES
+    np.testing.assert_array_equal(msg.joint_positions, res.q)
+    np.testing.assert_array_equal(msg.reference, res.reference)
+    np.testing.assert_array_equal(msg.r_hand, res.r_hand)
+    assert msg.reference_source == res.source and msg.info["mode"] == res.mode
+    assert "confidence" not in msg.info
