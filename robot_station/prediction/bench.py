@@ -3,7 +3,8 @@
 Per 100 Hz tick after recognition: add one received sample (one Kalman update, eq. 9) and query the prediction
 one round trip ahead. Separately: one (re-)recognition over all tasks and speeds (eq. 8) on the received prefix.
 Both the default per-channel filter and the correlated one are measured. Figures are wall-clock medians and
-99th percentiles on whatever machine runs it (shared machines give noisy tails).
+99th percentiles on whatever machine runs it (shared machines give noisy tails), plus the process CPU time
+(``*_cpu_*``, less sensitive to other processes) and the load average at the end.
 """
 
 from __future__ import annotations
@@ -44,31 +45,36 @@ def bench(lib: TaskLibrary, motions, *, lookahead_s: float = 1.5, n_motions: int
     out: dict = {}
     variants = (("", False), ("correlated_", True)) if with_correlated else (("", False),)
     for label, correlated in variants:
-        tick, rec_ms = [], []
+        tick, rec_ms, tick_cpu, rec_cpu = [], [], [], []
         for tr in motions[:n_motions]:
             op = OnlinePredictor(lib, OnlineConfig(correlated=correlated), auto_recognize=False)
             op.reset(t_onset_s=0.0)
             n_rec = max(2, int(0.1 * tr.n_samples))
             for i in range(n_rec):
                 op.add_sample(float(tr.t_s[i]), tr.values[i])
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             op.recognize()
             rec_ms.append((time.perf_counter() - t0) * 1e3)
+            rec_cpu.append((time.process_time() - c0) * 1e3)
             for i in range(n_rec, tr.n_samples):
                 if i % 50 == 0:  # a re-recognition every 0.5 s, timed apart from the ticks
-                    t0 = time.perf_counter()
+                    c0, t0 = time.process_time(), time.perf_counter()
                     op.recognize()
                     rec_ms.append((time.perf_counter() - t0) * 1e3)
-                t0 = time.perf_counter()
+                    rec_cpu.append((time.process_time() - c0) * 1e3)
+                c0, t0 = time.process_time(), time.perf_counter()
                 op.add_sample(float(tr.t_s[i]), tr.values[i])
                 op.predict(float(tr.t_s[i]) + lookahead_s)
                 tick.append((time.perf_counter() - t0) * 1e3)
+                tick_cpu.append((time.process_time() - c0) * 1e3)
         out[f"{label}update_ms_p50"] = float(np.percentile(tick, 50))
         out[f"{label}update_ms_p99"] = float(np.percentile(tick, 99))
         out[f"{label}n_ticks"] = len(tick)
+        out[f"{label}update_cpu_ms_mean"] = float(np.mean(tick_cpu))
         if not correlated:
             out["recognize_ms_p50"] = float(np.percentile(rec_ms, 50))
             out["recognize_ms_p99"] = float(np.percentile(rec_ms, 99))
+            out["recognize_cpu_ms_p50"] = float(np.percentile(rec_cpu, 50))
             out["n_recognitions"] = len(rec_ms)
     out["configuration"] = {
         "tasks": len(lib.tasks),
@@ -80,7 +86,12 @@ def bench(lib: TaskLibrary, motions, *, lookahead_s: float = 1.5, n_motions: int
         "speed_mixture": [OnlineConfig().speed_spread, OnlineConfig().n_speeds],
         "lookahead_s": lookahead_s,
     }
-    out["machine"] = {"platform": platform.platform(), "cpus": os.cpu_count(), "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS")}
+    out["machine"] = {
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+        "load_average_1min": os.getloadavg()[0],
+    }
     return out
 
 
