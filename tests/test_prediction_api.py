@@ -107,3 +107,18 @@ def test_before_recognition_the_newest_sample_is_held_and_not_usable(setup):
     assert np.abs(p.values - d.at(d.t_s[99] + 1.0)).max() < 0.03
     online.reset()
     assert online.recognition is None and online.n_samples == 0
+
+
+def test_speed_mixture_moments_match_a_direct_computation():
+    from robot_station.prediction.speed_mixture import mixture_mean_std, speed_factors
+
+    rng = np.random.default_rng(7)
+    means, stds = rng.normal(size=(5, 3)), rng.uniform(0.1, 1.0, (5, 3))
+    # moments of the equal-weight mixture, from a large sample of it
+    comp = rng.integers(0, 5, 400_000)
+    draws = means[comp] + stds[comp] * rng.normal(size=(400_000, 3))
+    m, s = mixture_mean_std(means, stds)
+    np.testing.assert_allclose(m, draws.mean(axis=0), atol=0.01)
+    np.testing.assert_allclose(s, draws.std(axis=0), atol=0.01)
+    np.testing.assert_allclose(np.log(speed_factors(0.1, 5)), [-0.1, -0.05, 0.0, 0.05, 0.1])
+    assert speed_factors(0.0, 5).tolist() == [1.0]
