@@ -20,6 +20,7 @@ import dataclasses
 import multiprocessing as mp
 import os
 import threading
+from collections import deque
 import time
 from multiprocessing import shared_memory
 from typing import Callable, Sequence
@@ -186,9 +187,10 @@ class CameraProcess:
         self._ready = threading.Event()
         self.error: BaseException | None = None
         self.frames = {c.name: 0 for c in cameras}
-        self.render_ms: dict[str, list[float]] = {c.name: [] for c in cameras}
-        self.encode_ms: dict[str, list[float]] = {c.name: [] for c in cameras}
-        self.jpeg_bytes: dict[str, list[int]] = {c.name: [] for c in cameras}
+        # per-frame figures of the last hour at 30 Hz (bounded memory on long runs)
+        self.render_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
+        self.encode_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
+        self.jpeg_bytes: dict[str, deque[int]] = {c.name: deque(maxlen=108_000) for c in cameras}
         self.skipped = {c.name: 0 for c in cameras}
         self.t_first_ns: dict[str, int] = {}
         self.t_last_ns: dict[str, int] = {}

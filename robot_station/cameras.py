@@ -17,6 +17,7 @@ import ctypes.util
 import logging
 import os
 import threading
+from collections import deque
 import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -179,9 +180,10 @@ class CameraThread:
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None
         self.frames = {c.name: 0 for c in cameras}
-        self.render_ms: dict[str, list[float]] = {c.name: [] for c in cameras}
-        self.encode_ms: dict[str, list[float]] = {c.name: [] for c in cameras}
-        self.jpeg_bytes: dict[str, list[int]] = {c.name: [] for c in cameras}
+        # per-frame figures of the last hour at 30 Hz (bounded memory on long runs)
+        self.render_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
+        self.encode_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
+        self.jpeg_bytes: dict[str, deque[int]] = {c.name: deque(maxlen=108_000) for c in cameras}
         self.skipped = {c.name: 0 for c in cameras}
         self.t_first_ns: dict[str, int] = {}
         self.t_last_ns: dict[str, int] = {}

@@ -9,12 +9,16 @@ burst. Time and sleep are injected, so the arithmetic is testable without waitin
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
-__all__ = ["Pacer", "PacerStats"]
+__all__ = ["Pacer", "PacerStats", "WINDOW"]
+
+#: samples kept for the timing percentiles (one hour at 100 Hz), so a long run uses bounded memory
+WINDOW = 360_000
 
 
 @dataclass
@@ -25,15 +29,15 @@ class PacerStats:
         ticks: ticks run.
         late: ticks whose work ended after the next deadline.
         skipped: deadlines skipped because the loop was more than a period behind.
-        tick_ms: work duration of each tick (start of work to end of work) [ms].
-        start_lateness_ms: how late each tick started relative to its deadline [ms].
+        tick_ms: work duration of each tick (start of work to end of work) [ms], the last hour at 100 Hz.
+        start_lateness_ms: how late each tick started relative to its deadline [ms], the last hour at 100 Hz.
     """
 
     ticks: int = 0
     late: int = 0
     skipped: int = 0
-    tick_ms: list[float] = field(default_factory=list)
-    start_lateness_ms: list[float] = field(default_factory=list)
+    tick_ms: deque[float] = field(default_factory=lambda: deque(maxlen=WINDOW))
+    start_lateness_ms: deque[float] = field(default_factory=lambda: deque(maxlen=WINDOW))
 
     def summary(self) -> dict[str, float | int]:
         t = np.asarray(self.tick_ms) if self.tick_ms else np.zeros(1)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Protocol, Sequence
 
@@ -35,7 +35,7 @@ import numpy as np
 from robot_station.cameras import DEFAULT_CAMERAS, CameraConfig, CaptureState, Frame
 from robot_station.controller import ControllerConfig, ControllerOutput, WholeBodyController
 from robot_station.model import JOINT_NAMES
-from robot_station.pacing import Pacer
+from robot_station.pacing import WINDOW, Pacer
 from robot_station.policy import IncomingCommand, make_policy, source_label
 from robot_station.scene import load_scene_variant
 from robot_station.simulation import Simulation, SimulationConfig
@@ -301,15 +301,15 @@ class LoopReport:
 
     pacing: dict
     counters: dict
-    solve_ms: list[float]
+    solve_ms: Sequence[float]
     cameras: dict
     link: dict
 
     def as_dict(self) -> dict:
         return {
             **self.pacing,
-            "controller_solve_ms_p50": float(np.median(self.solve_ms)) if self.solve_ms else 0.0,
-            "controller_solve_ms_p99": float(np.percentile(self.solve_ms, 99)) if self.solve_ms else 0.0,
+            "controller_solve_ms_p50": float(np.median(list(self.solve_ms))) if self.solve_ms else 0.0,
+            "controller_solve_ms_p99": float(np.percentile(list(self.solve_ms), 99)) if self.solve_ms else 0.0,
             "counters": self.counters,
             "cameras": self.cameras,
             "link": self.link,
@@ -362,7 +362,7 @@ def run_station(
     feed = cams.publish_state if isinstance(cams, CameraProcess) else None
     pacer = Pacer(cfg.period_ns)
     n_ticks = None if duration_s is None else int(round(duration_s * cfg.rate_hz))
-    solve_ms: list[float] = []
+    solve_ms: deque[float] = deque(maxlen=WINDOW)
     stop_event = stop_event or threading.Event()
     bar = None
     if progress and n_ticks:
