@@ -37,6 +37,7 @@ from typing import Any, Literal, Mapping, Sequence
 
 import zenoh
 from cryptography import x509
+from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives import serialization
 from cryptography.x509.oid import NameOID
 
@@ -152,7 +153,7 @@ class SecureDeployment:
         cert = _load_cert(self.cert_file)
         try:
             cert.verify_directly_issued_by(ca)
-        except (ValueError, TypeError, Exception) as e:  # InvalidSignature has no common base with ValueError
+        except (InvalidSignature, ValueError, TypeError) as e:
             raise ConfigError(
                 f"{self.cert_file} was not issued by {self.ca_file} ({e.__class__.__name__}): every hop needs the "
                 "files of one `teleop certs` run; copy this host's folder again"

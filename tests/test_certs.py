@@ -17,7 +17,7 @@ from cryptography import x509
 from cryptography.hazmat.primitives import serialization
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from shared.certs import CertsConfig, build_deployment, main, write_deployment
+from shared.certs import CertsConfig, main
 from shared.command_auth import SigningKey
 from shared.errors import ConfigError
 from shared.secure_transport import SecureDeployment, access_control_block, secure_transport
