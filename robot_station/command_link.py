@@ -35,7 +35,7 @@ import zenoh
 
 from shared.channels import validate_command_vector
 from shared.clock import Clock
-from shared.clock_sync import ClockFit, ClockSyncConfig, OffsetEstimator, sample_from_timestamps
+from shared.clock_sync import ClockFit, ClockSample, ClockSyncConfig, OffsetEstimator, sample_from_timestamps
 from shared.errors import ClockError, ConfigError, DecodeError, ValidationError
 from shared.keys import Keys
 from shared.link_stats import RejectionCounter, WindowStats
@@ -172,6 +172,7 @@ class RobotLink:
         self._verify = verify
         self._verify_estop = verify_estop
         self._on_estop = on_estop
+        self._on_clock_sample = on_clock_sample
         self._lock = threading.Lock()
         self._closed = threading.Event()
 
@@ -181,6 +182,7 @@ class RobotLink:
         self._seen_order: deque[int] = deque()
         self._newest_seq = -1
         self._newest_t_operator_ns: int | None = None
+        self._max_t_operator_ns: int | None = None  # latest send time accepted in this operator run
         self._n_received = 0
         self._n_duplicates = 0
         self._n_out_of_order = 0
@@ -289,6 +291,15 @@ class RobotLink:
         values.setflags(write=False)
         with self._lock:
             seq = msg.seq
+            if 0 <= seq <= self._newest_seq and self._max_t_operator_ns is not None and msg.t_operator_ns > self._max_t_operator_ns:
+                # an old sequence number sent later than every accepted command: within one run the operator's
+                # send times grow with seq, so this is a restarted operator counting from 0 again (without this,
+                # its first commands would be dropped as duplicates of the previous run)
+                self._n_operator_restarts += 1
+                self._seen.clear()
+                self._seen_order.clear()
+                self._newest_seq = -1
+                self._max_t_operator_ns = None
             if seq in self._seen:
                 self._n_duplicates += 1
                 return
@@ -300,6 +311,7 @@ class RobotLink:
                     self._seen.clear()
                     self._seen_order.clear()
                     self._newest_seq = -1
+                    self._max_t_operator_ns = None
                 else:
                     self._rejected.reject("too_old", f"seq {seq} far behind newest {self._newest_seq}")
                     return
@@ -313,6 +325,8 @@ class RobotLink:
             else:
                 self._newest_seq = seq
                 self._newest_t_operator_ns = msg.t_operator_ns
+            if self._max_t_operator_ns is None or msg.t_operator_ns > self._max_t_operator_ns:
+                self._max_t_operator_ns = msg.t_operator_ns
             self._n_received += 1
             if len(self._queue) >= self.config.queue_len:
                 self._queue.popleft()
@@ -383,6 +397,11 @@ class RobotLink:
             with self._lock:
                 self._n_clock_steps += 1
             log.warning("clock step detected: the offset estimate restarted")
+        if self._on_clock_sample is not None:
+            try:
+                self._on_clock_sample(s, stepped)
+            except Exception as e:
+                log.error("clock sample callback failed: %r", e)
         self._rtt_ms.add(s.round_trip_ns * 1e-6)
 
     def clock_estimate(self) -> ClockState:

@@ -419,3 +419,31 @@ def test_an_operator_the_acl_does_not_list_is_told_what_to_check(deployments, ro
     wait_line(op, "but nothing from the robot station", timeout_s=60)
     assert "the router's access control lists 'intruder'" in op.tail(50)
     assert link.stats()["commands_received"] == 0 and link.stats()["commands_rejected_total"] == 0
+
+
+def test_a_restarted_operator_is_executed_and_its_earlier_run_cannot_be_replayed(deployments, robot) -> None:  # type: ignore[no-untyped-def]
+    """A new operator run counts from seq 0 again with later (signed) times: executed at once; a command captured
+    from the earlier run and replayed afterwards is refused."""
+    ep, _, link, verifier = robot
+    dep_op = _dep(deployments, "operator")
+    captured: list[Command] = []
+    for run in range(2):
+        with _client(dep_op, ep) as s, OperatorLink(s, KEYS, MonotonicClock(), sign=dep_op.signer()) as op:
+            before = link.stats()["commands_received"]
+            _until_routed(lambda: captured.append(op.send_command(VALUES)), lambda: link.stats()["commands_received"] > before)
+            for _ in range(30):
+                captured.append(op.send_command(VALUES))
+                time.sleep(0.005)
+            assert _wait(lambda: link.stats()["commands_received"] >= before + 31), link.stats()
+        if run == 0:
+            first_run = list(captured)
+    executed = link.poll()
+    assert len(executed) >= 60 and link.stats()["operator_restarts"] == 1
+    assert verifier.stats()["operator_restarts"] == 1 and link.stats()["commands_rejected_total"] == 0
+    with _client(dep_op, ep) as s:
+        pub = s.declare_publisher(KEYS.command)
+        assert _matched(pub)
+        for c in first_run[-3:]:
+            pub.put(c.encode())
+        assert _wait(lambda: link.stats()["commands_rejected_total"] >= 3)
+    assert link.poll() == [] and link.stats()["commands_rejected"] == {"stale_run": 3}
