@@ -57,6 +57,10 @@ class DemoConfig:
         policies: the runs, in order: (run name, robot policy).
         live_view: the operator's live view ("auto": a window where there is a display, else a local web page).
         startup_timeout_s: longest wait for a station to come up [s].
+        watchdog_ms: the robot's command watchdog timeout [ms]. Its expected arrival uses the minimum recent
+            delay, so the timeout must exceed the forward jitter's spread: with the paper's Normal(750, 100) ms
+            the newest command held lags the fastest recent one by 200 to 400 ms, and the station's default
+            200 ms made about 120 controlled stops a minute.
     """
 
     seed: int = 0
@@ -69,6 +73,7 @@ class DemoConfig:
     policies: tuple[tuple[str, str], ...] = (("compensated", "prescient"), ("uncompensated", "delayed"))
     live_view: str = "auto"
     startup_timeout_s: float = 90.0
+    watchdog_ms: float = 600.0
 
     def __post_init__(self) -> None:
         if not self.tasks or self.motions_per_task < 1:
@@ -117,8 +122,15 @@ def dataset_hash(dataset_dir: Path) -> str:
 
 
 def prepare_model(out: Path, dataset_dir: Path, log: Callable[[str], None]) -> Path:
-    """The library trained on the dataset's train split, cached by dataset hash."""
-    from robot_station.prediction.train import train
+    """The library trained on the dataset's train split, cached by dataset hash.
+
+    Each training demo is cut where the robot's own onset rule puts the motion's start
+    (:func:`robot_station.experiments.compensation.train_library`), the time origin the robot finds online on
+    the received stream, so the phase of the prediction and the operator's motion start together.
+    """
+    from robot_station.experiments.compensation import train_library
+    from robot_station.prescient_policy import PrescientPolicyConfig
+    from shared.dataset import load_dataset
 
     path = out / "models" / f"model-{dataset_hash(dataset_dir)}.npz"
     if path.exists():
@@ -126,8 +138,9 @@ def prepare_model(out: Path, dataset_dir: Path, log: Callable[[str], None]) -> P
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     log("model: training task ProMPs on the train split")
+    lib = train_library(load_dataset(dataset_dir, with_human=False).train, PrescientPolicyConfig())
     tmp = path.with_name(path.stem + ".partial.npz")
-    train(str(dataset_dir), str(tmp), progress=False)
+    lib.save(str(tmp))
     tmp.replace(path)
     return path
 
@@ -191,7 +204,8 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
     ep_op = f"tcp/127.0.0.1:{free_tcp_port()}"
     rec = run_dir / "operator.mcap"
     t0 = time.monotonic()
-    robot_args = ["--listen", ep_robot, "--policy", policy, "--stats-json", str(run_dir / "robot.json")]
+    robot_args = ["--listen", ep_robot, "--policy", policy, "--watchdog-ms", f"{cfg.watchdog_ms:g}",
+                  "--stats-json", str(run_dir / "robot.json")]
     if policy == "prescient":
         robot_args += ["--library", str(model)]
     netem_args = ["--operator-listen", ep_op, "--robot-connect", ep_robot, "--profile", cfg.profile,
@@ -254,7 +268,8 @@ def _process_summary(r: RunResult) -> dict[str, Any]:
             "watchdog_trips": counters.get("watchdog_trips"),
             "late_tick_fraction": robot.get("late_tick_fraction"),
             "tick_ms_p99": robot.get("tick_ms_p99"),
-            "link_rejected": (robot.get("link") or {}).get("rejected"),
+            "link_rejected": (robot.get("link") or {}).get("commands_rejected"),
+            "link_rejected_other": (robot.get("link") or {}).get("other_rejected"),
         },
         "operator": {
             "commands_sent": op.get("commands_sent"),
