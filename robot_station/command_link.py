@@ -152,6 +152,8 @@ class RobotLink:
         verify_estop: optional check of a decoded emergency stop (e.g. its signature, so that a relay cannot
             forge a reset); raise :class:`shared.errors.ValidationError` to reject it (counted as
             ``estop_<reason>``).
+        on_clock_sample: optional callback run for every completed clock exchange with whether it completed
+            a detected step (for recordings and benchmarks).
     """
 
     def __init__(
@@ -164,6 +166,7 @@ class RobotLink:
         verify: Callable[[Command], None] | None = None,
         on_estop: Callable[[EmergencyStop, int], None] | None = None,
         verify_estop: Callable[[EmergencyStop], None] | None = None,
+        on_clock_sample: Callable[[ClockSample, bool], None] | None = None,
     ) -> None:
         self.config = config or RobotLinkConfig()
         self.keys = keys

@@ -107,8 +107,14 @@ def _probe(argv: list[str]) -> int:
     sys.setswitchinterval(2e-4)
     clock = MonotonicClock()  # robot clock = the machine's monotonic clock
     rows: list[tuple[int, int, int, bool]] = []
+    samples: list[tuple[int, float, int, bool]] = []  # t_robot_ns, offset_ns, round_trip_ns, step
+
+    def on_sample(cs, stepped: bool) -> None:  # type: ignore[no-untyped-def]
+        samples.append((cs.t_robot_ns, cs.offset_ns, cs.round_trip_ns, stepped))
+
     with open_session(TransportConfig(connect=tuple(args.connect))) as s:
-        with RobotLink(s, Keys(args.robot_id), clock, config=RobotLinkConfig(ping_rate_hz=args.ping_rate_hz)) as link:
+        with RobotLink(s, Keys(args.robot_id), clock, config=RobotLinkConfig(ping_rate_hz=args.ping_rate_hz),
+                       on_clock_sample=on_sample) as link:
             t0 = time.monotonic_ns()
             print("probe: running", flush=True)
             while not stop.is_set() and time.monotonic_ns() - t0 < args.duration_s * 1e9:
@@ -116,7 +122,7 @@ def _probe(argv: list[str]) -> int:
                 rows.append((c.t_robot_ns, c.theta_ns, c.theta_std_ns, c.converged))
                 stop.wait(0.1)
             stats = link.stats()
-    Path(args.out).write_text(json.dumps({"t0_ns": t0, "rows": rows, "stats": stats}, default=str))
+    Path(args.out).write_text(json.dumps({"t0_ns": t0, "rows": rows, "samples": samples, "stats": stats}, default=str))
     return 0
 
 
