@@ -12,6 +12,7 @@ the event for the view thread); a sink's exception stops nothing, it is counted.
 from __future__ import annotations
 
 import logging
+import os
 import threading
 from typing import Callable, Sequence
 
@@ -36,6 +37,9 @@ class DisplayLoop:
         sinks: called in order for each event, outside the lock.
         cond: condition variable guarding ``buffer`` (shared with whoever pushes frames).
         max_wait_s: longest single wait [s] (so a stop is noticed even if nobody notifies).
+        realtime_priority: run the display thread with SCHED_FIFO at this priority, 1..99 (Linux; needs root
+            or CAP_SYS_NICE); None: normal scheduling. On a saturated machine this keeps the wake-up from
+            waiting for a CPU; it cannot help while another thread of the process holds the GIL.
     """
 
     def __init__(
@@ -46,9 +50,14 @@ class DisplayLoop:
         cond: threading.Condition,
         *,
         max_wait_s: float = 0.5,
+        realtime_priority: int | None = None,
     ) -> None:
         if not 0.001 <= max_wait_s <= 10.0:
             raise ConfigError(f"max_wait_s={max_wait_s!r} must be in [0.001, 10] s")
+        if realtime_priority is not None and not 1 <= realtime_priority <= 99:
+            raise ConfigError(f"realtime_priority={realtime_priority!r} must be in [1, 99] (or None)")
+        self._priority = realtime_priority
+        self.realtime_error: str | None = None
         self._buffer = buffer
         self._clock = clock
         self._sinks = list(sinks)
@@ -84,7 +93,21 @@ class DisplayLoop:
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
+    def _set_realtime(self) -> None:
+        assert self._priority is not None
+        try:  # pid 0 = the calling thread on Linux
+            os.sched_setscheduler(0, os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0),
+                                  os.sched_param(self._priority))
+        except (AttributeError, PermissionError, OSError) as e:
+            self.realtime_error = (
+                f"cannot run the display thread with SCHED_FIFO priority {self._priority}: {e}; run as root or "
+                "grant CAP_SYS_NICE, or leave the priority off"
+            )
+            log.warning(self.realtime_error)
+
     def _run(self) -> None:
+        if self._priority is not None:
+            self._set_realtime()
         buf, clock, cond = self._buffer, self._clock, self._cond
         while True:
             with cond:

@@ -27,6 +27,7 @@ import contextlib
 import heapq
 import json
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -73,6 +74,9 @@ class VideoBenchConfig:
         web_port: live page port on 127.0.0.1 (None: no live view; 0: any free port).
         compose: run the view thread (decode, compose, record, web).
         gil_switch_interval_s: the pipeline's thread switch interval [s] (None: the interpreter's default).
+        display_realtime_priority: SCHED_FIFO priority of the display thread (None: normal scheduling).
+        link_realtime_priority: SCHED_FIFO priority of the emulated link's release thread (None: normal), so
+            that on a saturated machine the emulated network, not the CPU, sets the delays.
         transport: "inproc" (the delay line calls the pipeline directly) or "zenoh" (the delay line publishes
             on a real Zenoh session, TCP on 127.0.0.1, and the operator link's subscriber callback feeds the
             pipeline, as in the operator station).
@@ -102,6 +106,8 @@ class VideoBenchConfig:
     compose: bool = True
     transport: str = "inproc"
     gil_switch_interval_s: float | None = None
+    display_realtime_priority: int | None = None
+    link_realtime_priority: int | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -196,6 +202,7 @@ class _SourceReport:
     overrun: int = 0
     t_last_capture_ns: int = 0
     release_error_ms: list[float] = field(default_factory=list)
+    link_priority_error: str | None = None
 
 
 def _robot_source(
@@ -221,6 +228,11 @@ def _robot_source(
     rep = _SourceReport(t_last_capture_ns=robot_clock.now_ns())
 
     def deliver() -> None:
+        if cfg.link_realtime_priority is not None:
+            try:  # pid 0 = the calling thread on Linux
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.link_realtime_priority))
+            except (AttributeError, PermissionError, OSError) as e:
+                rep.link_priority_error = repr(e)
         while True:
             with cond:
                 while True:
@@ -354,6 +366,7 @@ def run(
             record_path=cfg.record_path, record_fps=cfg.fps,
             live_view="none" if cfg.web_port is None or not cfg.compose else "web", web_port=cfg.web_port or 0,
             gil_switch_interval_s=cfg.gil_switch_interval_s,
+            display_realtime_priority=cfg.display_realtime_priority,
         ),
     )
     stop = threading.Event()
@@ -499,6 +512,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--switch-interval-ms", type=float, default=0.0,
                    help="Python thread switch interval while the pipeline runs [ms] (default 0: leave the "
                    "interpreter's 5 ms)")
+    p.add_argument("--display-priority", type=int, default=None, metavar="N",
+                   help="run the display thread with SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE)")
+    p.add_argument("--link-priority", type=int, default=None, metavar="N",
+                   help="run the emulated link's release thread with SCHED_FIFO priority N (1-99)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     a = p.parse_args(argv)
     lat = PlayoutLatencyConfig() if a.latency_ms is None else PlayoutLatencyConfig(fixed_latency_ns=int(a.latency_ms * 1e6))
@@ -507,6 +524,7 @@ def main(argv: list[str] | None = None) -> int:
         duplicate=a.duplicate, latency=lat, compensation=not a.no_compensation, record_path=a.record,
         web_port=a.web_port, compose=not a.no_view, seed=a.seed, tau_f_ms=a.delay_ms, transport=a.transport,
         gil_switch_interval_s=None if a.switch_interval_ms <= 0 else a.switch_interval_ms / 1e3,
+        display_realtime_priority=a.display_priority, link_realtime_priority=a.link_priority,
     )
     result = run(cfg, progress=True)
     print(json.dumps(_finite(summary(result)), indent=1, default=str))

@@ -47,6 +47,9 @@ def add_video_arguments(parser: argparse.ArgumentParser) -> None:
                    "local web page (auto, default), or force one, or none")
     g.add_argument("--web-port", type=int, default=8080, metavar="PORT",
                    help="port of the live page on 127.0.0.1 (default 8080; 0 picks a free one)")
+    g.add_argument("--display-priority", type=int, default=None, metavar="N",
+                   help="run the display thread with SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE): "
+                   "keeps the display-time error low on a loaded host (default off)")
 
 
 def video_config_from_args(args: argparse.Namespace) -> VideoPipelineConfig:
@@ -73,4 +76,5 @@ def video_config_from_args(args: argparse.Namespace) -> VideoPipelineConfig:
         record_fps=float(args.record_fps),
         live_view=str(args.live_view),
         web_port=int(args.web_port),
+        display_realtime_priority=args.display_priority,
     )

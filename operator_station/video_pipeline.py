@@ -84,6 +84,8 @@ class VideoPipelineConfig:
         web_port: port of the live web page on 127.0.0.1 (0: any free port).
         web_jpeg_quality: JPEG quality of the live stream, 1..100.
         command_history: operator commands kept for the sync error (100 Hz: 512 = about 5 s).
+        display_realtime_priority: SCHED_FIFO priority of the display thread, 1..99 (needs root or
+            CAP_SYS_NICE; a failure is logged and counted, the thread then runs normally); None: off.
         gil_switch_interval_s: while running, the interpreter's thread switch interval (sys.setswitchinterval)
             [s]: a woken display thread may wait for the GIL up to this long when another thread is busy in
             Python. None (default) leaves the interpreter's 5 ms: on the shared 2-core test machine 0.5 ms made
@@ -106,6 +108,7 @@ class VideoPipelineConfig:
     web_port: int = 0
     web_jpeg_quality: int = 80
     command_history: int = 512
+    display_realtime_priority: int | None = None
     gil_switch_interval_s: float | None = None
 
     def __post_init__(self) -> None:
@@ -119,6 +122,8 @@ class VideoPipelineConfig:
             raise ConfigError(f"record_fps={self.record_fps!r} must be in [1, 240] Hz")
         if not 1 <= self.web_jpeg_quality <= 100:
             raise ConfigError(f"web_jpeg_quality={self.web_jpeg_quality!r} must be in [1, 100]")
+        if self.display_realtime_priority is not None and not 1 <= self.display_realtime_priority <= 99:
+            raise ConfigError(f"display_realtime_priority={self.display_realtime_priority!r} must be in [1, 99] or None")
         if self.gil_switch_interval_s is not None and not 1e-5 <= self.gil_switch_interval_s <= 0.1:
             raise ConfigError(f"gil_switch_interval_s={self.gil_switch_interval_s!r} must be in [1e-5, 0.1] s or None")
         if self.change_lead_frames < 0:
@@ -240,7 +245,8 @@ class OperatorVideoPipeline:
         self._selector = PlayoutLatencySelector(self.cfg.latency)
         self._effective_seq: int | None = None
         self._latency_requested = False  # an explicit request overrides the automatic first choice
-        self._display = DisplayLoop(self._buffer, clock, [self._on_display], self._cond)
+        self._display = DisplayLoop(self._buffer, clock, [self._on_display], self._cond,
+                                    realtime_priority=self.cfg.display_realtime_priority)
         self._info_lock = threading.Lock()
         self._commands = CommandHistory(self.cfg.command_history)
         self._sync = SyncErrorTracker()

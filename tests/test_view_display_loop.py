@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 
 import numpy as np
+import pytest
 
 from operator_station.display_loop import DisplayLoop
 from operator_station.jitter_buffer import FrameMeta, JitterBuffer, JitterBufferConfig
 from shared.clock import MonotonicClock
+from shared.errors import ConfigError
 
 MS = 1_000_000
 
@@ -69,3 +72,31 @@ def test_a_sink_failure_does_not_stop_playout():
         loop.stop()
     assert seen[:3] == [0, 1, 2]
     assert loop.sink_errors >= 3
+
+
+def test_realtime_priority_is_applied_to_the_display_thread_or_the_failure_says_how_to_fix():
+    clock = MonotonicClock()
+    buf = JitterBuffer(JitterBufferConfig(cameras=("head",)), latency_ns=2 * MS)
+    cond = threading.Condition()
+    policies: list[int] = []
+    reset_flag = getattr(os, "SCHED_RESET_ON_FORK", 0)
+    loop = DisplayLoop(buf, clock, [lambda ev, t: policies.append(os.sched_getscheduler(0) & ~reset_flag)], cond,
+                       realtime_priority=5)
+    loop.start()
+    try:
+        with cond:
+            buf.push(FrameMeta("head", 0, clock.now_ns(), 0), clock.now_ns())
+        loop.notify()
+        deadline = time.monotonic() + 2
+        while not policies and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        loop.stop()
+    assert policies, "the sink never ran"
+    if loop.realtime_error is None:
+        assert policies[0] == os.SCHED_FIFO
+        assert os.sched_getscheduler(0) & ~reset_flag != os.SCHED_FIFO, "only the display thread may change"
+    else:
+        assert "CAP_SYS_NICE" in loop.realtime_error and policies[0] != os.SCHED_FIFO
+    with pytest.raises(ConfigError):
+        DisplayLoop(buf, clock, [], cond, realtime_priority=0)
