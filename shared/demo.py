@@ -61,6 +61,9 @@ class DemoConfig:
             delay, so the timeout must exceed the forward jitter's spread: with the paper's Normal(750, 100) ms
             the newest command held lags the fastest recent one by 200 to 400 ms, and the station's default
             200 ms made about 120 controlled stops a minute.
+        secure: run every hop on TLS with mutual authentication and access control, and sign every command
+            (certificates and keys made once in ``<out>/secure`` with ``teleop certs``' functions;
+            docs/security.md).
     """
 
     seed: int = 0
@@ -74,6 +77,7 @@ class DemoConfig:
     live_view: str = "auto"
     startup_timeout_s: float = 90.0
     watchdog_ms: float = 600.0
+    secure: bool = False
 
     def __post_init__(self) -> None:
         if not self.tasks or self.motions_per_task < 1:
@@ -200,8 +204,9 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
 
     run_dir = out / "runs" / name
     run_dir.mkdir(parents=True, exist_ok=True)
-    ep_robot = f"tcp/127.0.0.1:{free_tcp_port()}"
-    ep_op = f"tcp/127.0.0.1:{free_tcp_port()}"
+    scheme = "tls" if cfg.secure else "tcp"
+    ep_robot = f"{scheme}/127.0.0.1:{free_tcp_port()}"
+    ep_op = f"{scheme}/127.0.0.1:{free_tcp_port()}"
     rec = run_dir / "operator.mcap"
     t0 = time.monotonic()
     robot_args = ["--listen", ep_robot, "--policy", policy, "--watchdog-ms", f"{cfg.watchdog_ms:g}",
@@ -216,6 +221,11 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
                "--rest-s", str(cfg.rest_s), "--lead-in-s", str(cfg.lead_in_s), "--clock-offset-s", str(cfg.theta_true_s),
                "--record-session", str(rec), "--record", str(video), "--live-view", cfg.live_view, "--web-port", "0",
                "--meta", json.dumps(meta), "--stats-json", str(run_dir / "operator.json")]  # fmt: skip
+    if cfg.secure:
+        sec = _secure_deployment(out, log)
+        robot_args += ["--secure", str(sec / "robot")]
+        netem_args += ["--secure", str(sec / "emulator")]
+        op_args += ["--secure", str(sec / "operator")]
     codes: dict[str, int | None] = {}
     with ProcessGroup(run_dir / "logs") as group:
         log(f"{name} run: starting the robot station (--policy {policy})")
@@ -247,6 +257,19 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
     log(f"{name} run: done in {time.monotonic() - t0:.0f} s, exit codes {codes}")
     stats = {k: _read_json(run_dir / f"{k}.json") for k in ("robot", "netem", "operator")}
     return RunResult(name, policy, codes, rec, video, stats, time.monotonic() - t0)
+
+
+def _secure_deployment(out: Path, log: Callable[[str], None]) -> Path:
+    """``out/secure``: a CA, the three hops' certificates and the operator's signing key (made once, reused)."""
+    import datetime as dt
+
+    from shared.certs import CertsConfig, build_deployment, write_deployment
+
+    sec = out / "secure"
+    if not (sec / "ca" / "ca.pem").is_file():
+        log("secure mode: creating a CA, certificates and the operator's signing key in secure/")
+        write_deployment(build_deployment(CertsConfig(), now=dt.datetime.now(dt.timezone.utc)), sec)
+    return sec
 
 
 def _session_length_s(dataset_dir: Path, motions: Sequence[str], cfg: DemoConfig) -> float:
@@ -327,10 +350,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--profile", default=d.profile, help="delay profile name or JSON file (default: the paper's)")
     p.add_argument("--live-view", choices=("auto", "web", "window", "none"), default=d.live_view,
                    help="the operator's live view: a window if there is a display, else a web page on 127.0.0.1 (auto)")
+    p.add_argument("--secure", action="store_true",
+                   help="every hop on TLS with mutual authentication and access control, every command signed "
+                   "(certificates made in DIR/secure; default: plain)")
     a = p.parse_args(argv)
     try:
         cfg = DemoConfig(seed=a.seed, tasks=tuple(t for t in a.tasks.split(",") if t), motions_per_task=a.motions_per_task,
-                         theta_true_s=a.theta_true_s, profile=a.profile, live_view=a.live_view)  # fmt: skip
+                         theta_true_s=a.theta_true_s, profile=a.profile, live_view=a.live_view, secure=a.secure)  # fmt: skip
         report = run_demo(a.out, cfg, model=a.model)
     except PrescientError as e:
         print(f"teleop demo: {e}", file=sys.stderr)

@@ -105,8 +105,11 @@ class _RecordingPipeline(OperatorVideoPipeline):
 
 def run_recorded(cfg: OperatorStationConfig, source: InputSource, video: VideoPipelineConfig,
                  record_session: str | Path, *, meta: dict[str, Any] | None = None, duration_s: float | None = None,
-                 stop: threading.Event | None = None) -> dict[str, Any]:  # fmt: skip
+                 stop: threading.Event | None = None, secure_dir: str | None = None) -> dict[str, Any]:  # fmt: skip
     """Run the operator station with the video pipeline and the session recording (module docstring).
+
+    ``secure_dir``: the operator's folder of a secure deployment (TLS with mutual authentication, signed
+    commands; see :func:`operator_station.station.run`).
 
     Returns:
         The station's statistics with ``"video"`` (the pipeline's flat statistics) and ``"recorded"`` (messages
@@ -154,7 +157,7 @@ def run_recorded(cfg: OperatorStationConfig, source: InputSource, video: VideoPi
         try:
             stats = run(cfg, _StartRecorded(source, rec), duration_s=duration_s, stop=stop, frame_sink=on_frame,
                         clock=clock, on_command=on_command, on_telemetry=on_telemetry,
-                        playout_latency=playout_latency)  # fmt: skip
+                        playout_latency=playout_latency, secure_dir=secure_dir)  # fmt: skip
         finally:
             vstats = pipeline.stop()
         stats["video"] = vstats.as_dict()
@@ -188,6 +191,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--record-session", required=True, metavar="FILE.mcap", help="the session recording")
     p.add_argument("--meta", default="{}", help="JSON object stored in the recording's /session message")
     p.add_argument("--stats-json", default=None, metavar="PATH", help="write the final statistics here")
+    p.add_argument("--secure", metavar="DIR", default=None,
+                   help="secure mode with the operator folder written by `teleop certs`: TLS with mutual "
+                   "authentication (endpoints tls/HOST:PORT), every command signed (default: plain)")
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p
 
@@ -219,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     try:
         stats = run_recorded(cfg, ReplaySource(session, loop=False), video, args.record_session, meta=meta,
-                             duration_s=duration, stop=stop)  # fmt: skip
+                             duration_s=duration, stop=stop, secure_dir=args.secure)  # fmt: skip
     except PrescientError as e:
         print(f"operator: {e}", file=sys.stderr)
         return 1
