@@ -447,3 +447,31 @@ def test_a_restarted_operator_is_executed_and_its_earlier_run_cannot_be_replayed
             pub.put(c.encode())
         assert _wait(lambda: link.stats()["commands_rejected_total"] >= 3)
     assert link.poll() == [] and link.stats()["commands_rejected"] == {"stale_run": 3}
+
+
+@pytest.mark.slow
+def test_the_demo_runs_in_secure_mode(tmp_path: Path) -> None:
+    """One short run of ``teleop demo --secure`` (prescient policy, paper profile, video pipeline and recording):
+    certificates are made in DIR/secure, every process exits cleanly, and the robot executed the operator's
+    signed commands and refused none."""
+    pytest.importorskip("placo")
+    pytest.importorskip("mujoco")
+    from operator_station.inputs.presets import generate_dataset
+    from shared.dataset import save_dataset
+    from shared.demo import DemoConfig, pick_motions, prepare_model, run_once
+
+    ds_dir = tmp_path / "dataset"
+    save_dataset(generate_dataset("multiple-tasks", 0, tasks=("PickBoxMid",)), ds_dir)
+    logs: list[str] = []
+    model = prepare_model(tmp_path, ds_dir, logs.append)
+    cfg = DemoConfig(tasks=("PickBoxMid",), lead_in_s=6.0, live_view="none", policies=(("compensated", "prescient"),),
+                     secure=True)  # fmt: skip
+    r = run_once(cfg, "compensated", "prescient", out=tmp_path, dataset_dir=ds_dir, model=model,
+                 motions=pick_motions(ds_dir, ("PickBoxMid",), 1), video=tmp_path / "view.mp4", log=logs.append)  # fmt: skip
+    assert (tmp_path / "secure" / "ca" / "ca.pem").is_file()
+    assert all(code == 0 for code in r.exit_codes.values()), (r.exit_codes, logs)
+    link = r.stats["robot"]["link"]
+    sent = r.stats["operator"]["commands_sent"]
+    assert sent > 300 and link["commands_received"] >= 0.95 * sent
+    assert link["command_auth"]["accepted"] == link["commands_received"] and link["commands_rejected"] == {}
+    assert r.stats["operator"]["frames_received"] > 0
