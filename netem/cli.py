@@ -249,6 +249,9 @@ def _main_switch(argv: list[str]) -> int:
     p.add_argument("--profile", required=True, help="profile name or JSON file")
     p.add_argument("--seed", type=int, default=None, help="reseed the emulator's random generator")
     p.add_argument("--robot-id", default="icub", help="robot id (default icub)")
+    p.add_argument("--secure", metavar="DIR", default=None,
+                   help="secure mode with the operator folder written by `teleop certs` (the emulator's access "
+                   "control lets only the operator switch it); --connect must then be tls/HOST:PORT")
     args = p.parse_args(argv)
     try:
         prof = load_profile(args.profile)
@@ -256,7 +259,14 @@ def _main_switch(argv: list[str]) -> int:
         if args.seed is not None:
             payload["seed"] = args.seed
         keys = Keys(args.robot_id)
-        with open_session(TransportConfig(connect=tuple(args.connect))) as s:
+        if args.secure is not None:
+            from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
+
+            dep = SecureDeployment.load(args.secure)
+            session = open_secure_session(dep, secure_transport(dep, TransportConfig(connect=tuple(args.connect)), side="operator"))
+        else:
+            session = open_session(TransportConfig(connect=tuple(args.connect)))
+        with session as s:
             time.sleep(0.5)  # let the declaration reach the emulator
             s.put(keys.netem_control, json.dumps(payload).encode())
             time.sleep(0.2)

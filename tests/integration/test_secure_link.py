@@ -475,3 +475,28 @@ def test_the_demo_runs_in_secure_mode(tmp_path: Path) -> None:
     assert sent > 300 and link["commands_received"] >= 0.95 * sent
     assert link["command_auth"]["accepted"] == link["commands_received"] and link["commands_rejected"] == {}
     assert r.stats["operator"]["frames_received"] > 0
+
+
+def test_only_the_operator_may_switch_the_emulators_profile(deployments) -> None:  # type: ignore[no-untyped-def]
+    from netem.cli import main as netem_main
+
+    dep_emu = _dep(deployments, "emulator")
+    ep_emu, ep_rb = _tls_ep(), _tls_ep()
+    op_cfg = secure_transport(dep_emu, TransportConfig(listen=(ep_emu,)), side="emulator_operator_side")
+    rb_cfg = secure_transport(dep_emu, TransportConfig(listen=(ep_rb,)), side="emulator_robot_side")
+    with open_secure_session(dep_emu, op_cfg) as op_s, open_secure_session(dep_emu, rb_cfg) as rb_s, \
+            NetemLink(op_s, rb_s, KEYS, _emulator_profile(), seed=1, stats_period_s=0) as emu:  # fmt: skip
+        intruder = deployments["main"] / "intruder_switch"
+        shutil.copytree(deployments["main"] / "intruder", intruder, dirs_exist_ok=True)
+        m = json.loads((intruder / "deployment.json").read_text())
+        (intruder / "deployment.json").write_text(json.dumps({**m, "role": "operator"}))
+        args = ["switch", "--connect", ep_emu, "--robot-id", ROBOT_ID, "--profile", "none"]
+        assert netem_main([*args, "--secure", str(intruder)]) == 0  # connects, but the ACL drops the request
+        time.sleep(0.3)
+        assert emu.profile.name == "secure_itest"
+        assert netem_main([*args, "--secure", str(deployments["main"] / "operator")]) == 0
+        assert _wait(lambda: emu.profile.name == "none")
+        # plain TCP (a peer does not fail when its connection is refused): the switch never arrives
+        netem_main(["switch", "--connect", ep_emu.replace("tls/", "tcp/"), "--robot-id", ROBOT_ID, "--profile", "paper"])
+        time.sleep(0.3)
+        assert emu.profile.name == "none"
