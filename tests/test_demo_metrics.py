@@ -159,3 +159,54 @@ def test_figures_do_not_depend_on_the_clock_offset(theta_s: float, lag_ms: int) 
                       theta_est_ns=(theta, theta), playout_latency_ns=L)  # fmt: skip
     assert m.compensation_cm["compensated"]["after_transition"] == pytest.approx(0.0, abs=1e-6)
     assert m.compensation_cm["uncompensated"]["after_transition"] == pytest.approx(100 * V * lag_ms / 1000, abs=1e-6)
+
+
+def _record(path, *, shift_ns: int, beta_at_s: float | None, latency_ns: int | None) -> None:
+    """A recording as the operator station writes it, for the hand-made case above."""
+    from shared.session_recorder import SessionRecorder
+
+    cmd = commands()
+    ex = executed(shift_ns, beta_at_s=beta_at_s)
+    with SessionRecorder(path) as rec:
+        seg = SEG[0]
+        rec.write("/session", T0, {"theta_true_ns": THETA, "motions": ["m0"], "segments": [
+            {"name": seg.name, "task": seg.task, "t_start_s": seg.t_start_s, "t_end_s": seg.t_end_s,
+             "motion_start_s": seg.t_motion_start_s, "motion_end_s": seg.t_motion_end_s}]})  # fmt: skip
+        rec.write("/source_start", T0, {"t0_operator_ns": T0})
+        rec.write("/announce", T0, {"playout_latency_ns": latency_ns, "playout_effective_seq": 0})
+        rec.write("/clock", T0, {"theta_ns": THETA + 2_000_000, "theta_std_ns": 1, "converged": True, "t_robot_ns": 0})
+        for i, (t, v) in enumerate(zip(cmd.t_operator_ns, cmd.values)):
+            rec.write("/command", int(t), {"seq": i, "t_operator_ns": int(t), "values": v})
+        for i, (t, r, b) in enumerate(zip(ex.t_robot_ns, ex.reference, ex.blend_weight)):
+            rec.write("/telemetry", int(t) + THETA + 750_000_000, {"seq": i, "t_robot_ns": int(t),
+                      "t_arrival_ns": int(t) + THETA + 750_000_000, "reference": r, "info": {"blend_weight": float(b)}})  # fmt: skip
+        # frames show the executed reference exactly, at capture + L (operator clock)
+        for t, r in list(zip(ex.t_robot_ns, ex.reference))[::3]:
+            t_disp = int(t) + THETA + (latency_ns or L)
+            rec.write("/display", t_disp, {"t_display_ns": t_disp, "camera": "head", "kind": "frame",
+                                           "latency_ns": latency_ns or L, "state": {
+                                               "l_hand": r[[CHANNEL_INDEX[n] for n in LEFT_HAND]],
+                                               "r_hand": r[[CHANNEL_INDEX[n] for n in RIGHT_HAND]]}})  # fmt: skip
+
+
+def test_report_from_recordings_matches_the_analytic_case(tmp_path) -> None:
+    """Recording -> load_run -> build_report gives the same figures as the analytic case: a perfect lead of L
+    scores 0 in both figures; a lag of 800 ms scores V * 0.8 s in the compensation error."""
+    from shared.report import build_report, load_run
+    from shared.session_recorder import read_session
+
+    _record(tmp_path / "c.mcap", shift_ns=L, beta_at_s=2.5, latency_ns=L)
+    _record(tmp_path / "u.mcap", shift_ns=-800_000_000, beta_at_s=None, latency_ns=L)
+    comp = load_run("compensated", read_session(tmp_path / "c.mcap"))
+    uncomp = load_run("uncompensated", read_session(tmp_path / "u.mcap"))
+    assert comp.playout_latency_ns == L and comp.theta_est_ns - comp.theta_true_ns == 2_000_000
+    rep = build_report(comp, uncomp)
+    ce, se = rep["compensation_error_cm"], rep["sync_error_cm"]
+    assert ce["compensated"]["after_transition"] == pytest.approx(0.0, abs=1e-9)
+    assert ce["uncompensated"]["after_transition"] == pytest.approx(4.0, rel=1e-9)
+    # shown at capture + L: the compensated frames show the operator's present (up to the 10 ms command step)
+    assert se["compensated"]["after_transition"] < 100 * V * 0.0101
+    # the uncompensated frames show the command of L + 0.8 s ago
+    assert se["uncompensated"]["after_transition"] == pytest.approx(100 * V * (0.8 + L * 1e-9), abs=100 * V * 0.0101)
+    assert rep["runs"]["compensated"]["clock"]["error_final_ms"] == pytest.approx(2.0)
+    assert rep["targets"]["compensation_after_le_1cm"] and rep["targets"]["compensation_ratio"] is None
