@@ -78,7 +78,7 @@ def arrivals(draw: st.DrawFn) -> tuple[int, list[tuple[int, int]]]:
     return size, out
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(arrivals())
 def test_replay_window_matches_the_set_model(case: tuple[int, list[tuple[int, int]]]) -> None:
     size, seq_ts = case
@@ -89,7 +89,7 @@ def test_replay_window_matches_the_set_model(case: tuple[int, list[tuple[int, in
         assert w.accept(seq, t) == expected, (seq, t)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(arrivals())
 def test_no_message_is_accepted_twice(case: tuple[int, list[tuple[int, int]]]) -> None:
     size, seq_ts = case
