@@ -237,12 +237,17 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
             f"(clock offset {cfg.theta_true_s:+.1f} s), motions {', '.join(motions)}")  # fmt: skip
         op = group.start("operator", "shared.operator_session", op_args)
         _wait_line(op, "operator: running", cfg.startup_timeout_s)
+        url = next((ln.split(" at ", 1)[1] for ln in op.tail(50).splitlines() if "operator: live view at" in ln), None)
+        if url:
+            log(f"{name} run: the operator's live view is at {url}")
         if on_running is not None:
             on_running(group)
         session_s = _session_length_s(dataset_dir, motions, cfg)
         bar = tqdm(total=round(session_s), unit="s", desc=f"{name} run", file=sys.stderr, mininterval=1.0,
-                   bar_format="{desc}: {n:.0f}/{total:.0f} s session time |{bar}| {elapsed}")  # fmt: skip
+                   bar_format="{desc}: {n:.0f}/{total:.0f} s session time |{bar}| {elapsed}",
+                   disable=not sys.stderr.isatty())  # fmt: skip
         t_run = time.monotonic()
+        next_note = 10
         try:
             while op.running and time.monotonic() - t_run < session_s + 60:
                 if not robot.running:
@@ -250,6 +255,9 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
                 time.sleep(0.5)
                 bar.n = min(bar.total, round(time.monotonic() - t_run))
                 bar.refresh()
+                if bar.disable and bar.n >= next_note:  # no terminal: a line every 10 s instead of the bar
+                    log(f"{name} run: {bar.n:.0f} of {session_s:.0f} s of the session played")
+                    next_note += 10
         finally:
             bar.close()
         codes["operator"] = group.wait_for(op, 30.0)

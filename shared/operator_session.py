@@ -154,6 +154,8 @@ def run_recorded(cfg: OperatorStationConfig, source: InputSource, video: VideoPi
             return now
 
         pipeline.start()
+        if pipeline.web_url is not None:
+            print(f"operator: live view at {pipeline.web_url}", flush=True)
         try:
             stats = run(cfg, _StartRecorded(source, rec), duration_s=duration_s, stop=stop, frame_sink=on_frame,
                         clock=clock, on_command=on_command, on_telemetry=on_telemetry,
