@@ -308,7 +308,11 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
 
 def _assemble(cfg, per_motion, f5, seeds_seen, mannwhitneyu) -> dict[str, Any]:
     res: dict[str, Any] = {
-        "config": {k: (asdict(v) if hasattr(v, "__dataclass_fields__") else v) for k, v in cfg.__dict__.items()},
+        # directories by their last component only: results files travel between machines
+        "config": {
+            k: (asdict(v) if hasattr(v, "__dataclass_fields__") else (os.path.basename(os.path.normpath(v)) if k.endswith("_dir") and v else v))
+            for k, v in cfg.__dict__.items()
+        },
         "main_variant": cfg.main_variant,
         "seeds": seeds_seen,
         "hand_rms_cm": {},
