@@ -3,9 +3,10 @@
 :class:`OperatorVideoPipeline` is what the operator station drives:
 
 * ``on_frame(VideoFrame, t_arrival_ns)`` from the Zenoh callback thread (with the operator link:
-  ``OperatorLink(..., on_frame=lambda rf: pipeline.on_frame(rf.frame, rf.t_arrival_ns))``): measures the capture-to-arrival delay (once the
-  robot's clock estimate has converged), chooses L once (:mod:`operator_station.playout_latency`), and pushes
-  the frame into the fixed-latency :class:`~operator_station.jitter_buffer.JitterBuffer`;
+  ``OperatorLink(..., on_frame=lambda rf: pipeline.on_frame(rf.frame, rf.t_arrival_ns))``): measures the
+  capture-to-arrival delay (once the robot's clock estimate has converged), chooses L once
+  (:mod:`operator_station.playout_latency`), and pushes the frame into the fixed-latency
+  :class:`~operator_station.jitter_buffer.JitterBuffer`;
 * ``record_command(t_operator_ns, values)`` for every command the operator sends, so the sync error can be
   computed against "the operator's hand command at that moment" (:mod:`operator_station.sync_error`);
 * ``on_telemetry(Telemetry)`` for the overlay (task, blend weight, round trip);
