@@ -286,6 +286,34 @@ def _session_length_s(dataset_dir: Path, motions: Sequence[str], cfg: DemoConfig
     return cfg.lead_in_s + sum(dur[m] for m in motions) + cfg.rest_s * (len(motions) - 1) + 0.5
 
 
+def fast_mode_cross_check(dataset_dir: Path, model: Path, motions: Sequence[str], cfg: DemoConfig) -> dict[str, Any]:
+    """The same motions and library through the one-process simulation of the compensation experiment
+    (:func:`robot_station.experiments.compensation.run_condition`: the policy stepped at 100 Hz on sampled
+    forward delays, no processes, no timing noise), scored the same way. When the demo's figures agree with
+    these, what is left is the policy's (prediction, recognition, blending), not the processes' or the network's.
+    """
+    import numpy as np
+
+    from robot_station.experiments.compensation import CompensationExperimentConfig, run_condition
+    from robot_station.experiments.scoring import summarise
+    from robot_station.experiments.session import build_session
+    from robot_station.prediction.task_library import TaskLibrary
+    from shared.dataset import load_dataset
+
+    test = {t.name: t for t in load_dataset(dataset_dir, with_human=False).test}
+    xcfg = CompensationExperimentConfig(seeds=(cfg.seed,), theta_true_s=cfg.theta_true_s, rest_s=cfg.rest_s)
+    session = build_session([test[m] for m in motions], rest_s=cfg.rest_s, bridge_s=cfg.rest_s / 2,
+                            lead_in_s=cfg.lead_in_s)  # fmt: skip
+    comp, uncomp, _, latency_ns, _ = run_condition(TaskLibrary.load(str(model)), session, 1.5,
+                                                   np.random.default_rng(cfg.seed), xcfg)  # fmt: skip
+    from robot_station.experiments.scoring import score_motions
+
+    s = summarise(score_motions(session, comp, uncomp, playout_latency_ns=latency_ns))
+    return {"round_trip_s": 1.5, "playout_latency_ms": latency_ns / 1e6,
+            "compensation_error_cm": s["compensation_error_cm"],
+            "never_reached_transition": s["never_reached_transition"]}  # fmt: skip
+
+
 def _process_summary(r: RunResult) -> dict[str, Any]:
     robot, netem, op = (r.stats.get(k) or {} for k in ("robot", "netem", "operator"))
     counters = robot.get("counters", {})
@@ -313,7 +341,8 @@ def _process_summary(r: RunResult) -> dict[str, Any]:
     }
 
 
-def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), *, model: Path | None = None) -> dict[str, Any]:
+def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), *, model: Path | None = None,
+             cross_check: bool = True) -> dict[str, Any]:
     """The whole demo (module docstring); returns the report."""
     from shared.report import regenerate
 
@@ -330,6 +359,9 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), *, model: Path | None = 
         (out / "processes.json").write_text(json.dumps(processes, indent=2, default=str) + "\n")
     log("report: scoring the recordings, writing report.json and plots/")
     report = regenerate(out)
+    if cross_check:
+        log("cross-check: the same motions in the one-process simulation of the compensation experiment")
+        report["fast_mode_same_motions"] = fast_mode_cross_check(ds, lib, motions, cfg)
     report["wall_time_s"] = time.monotonic() - log.t0
     report["model"] = str(lib.relative_to(out)) if lib.is_relative_to(out) else str(lib)
     (out / "report.json").write_text(json.dumps(report, indent=2, default=str) + "\n")
@@ -356,6 +388,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--theta-true-s", type=float, default=d.theta_true_s,
                    help=f"offset of the operator's clock from the robot's [s] (default {d.theta_true_s})")
     p.add_argument("--profile", default=d.profile, help="delay profile name or JSON file (default: the paper's)")
+    p.add_argument("--cross-check", action=argparse.BooleanOptionalAction, default=True,
+                   help="also score the same motions in the one-process simulation of the compensation experiment "
+                   "(a few seconds; L = the profile's 750 ms backward delay): when the figures agree, what remains "
+                   "is the policy's, not the processes' (default on)")
     p.add_argument("--live-view", choices=("auto", "web", "window", "none"), default=d.live_view,
                    help="the operator's live view: a window if there is a display, else a web page on 127.0.0.1 (auto)")
     p.add_argument("--secure", action="store_true",
@@ -365,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = DemoConfig(seed=a.seed, tasks=tuple(t for t in a.tasks.split(",") if t), motions_per_task=a.motions_per_task,
                          theta_true_s=a.theta_true_s, profile=a.profile, live_view=a.live_view, secure=a.secure)  # fmt: skip
-        report = run_demo(a.out, cfg, model=a.model)
+        report = run_demo(a.out, cfg, model=a.model, cross_check=a.cross_check)
     except PrescientError as e:
         print(f"teleop demo: {e}", file=sys.stderr)
         return 1

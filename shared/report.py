@@ -349,6 +349,13 @@ def summary_lines(report: Mapping[str, Any]) -> list[str]:
     lines.append(f"clock: theta_true {cl['theta_true_s']:+.3f} s, estimate error at the end {cl['error_final_ms']:+.1f} ms")
     if report.get("never_reached_transition"):
         lines.append(f"never reached blend weight 0.95: {', '.join(report['never_reached_transition'])}")
+    fm = report.get("fast_mode_same_motions")
+    if fm:
+        c = fm["compensation_error_cm"]
+        lines.append(f"one-process simulation, same motions: compensation error after/including the transition "
+                     f"{f(c['compensated']['after_transition'])} / {f(c['compensated']['including_transition'])} cm "
+                     f"compensated, {f(c['uncompensated']['after_transition'])} / "
+                     f"{f(c['uncompensated']['including_transition'])} cm uncompensated")  # fmt: skip
     t = report["targets"]
     lines.append("targets: " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in t.items() if isinstance(v, bool)))
     return lines
