@@ -94,6 +94,7 @@ def _probe(argv: list[str]) -> int:
     p.add_argument("--ping-rate-hz", type=float, default=20.0)
     p.add_argument("--out", required=True)
     p.add_argument("--robot-id", default="icub")
+    p.add_argument("--realtime", action="store_true", help="SCHED_FIFO scheduling if permitted")
     args = p.parse_args(argv)
 
     from robot_station.command_link import RobotLink, RobotLinkConfig
@@ -105,6 +106,10 @@ def _probe(argv: list[str]) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     sys.setswitchinterval(2e-4)
+    if args.realtime:
+        from shared.realtime import try_realtime
+
+        try_realtime(10)  # before the session opens, so Zenoh's threads inherit it
     clock = MonotonicClock()  # robot clock = the machine's monotonic clock
     rows: list[tuple[int, int, int, bool]] = []
     samples: list[tuple[int, float, int, bool]] = []  # t_robot_ns, offset_ns, round_trip_ns, step
@@ -130,6 +135,7 @@ def _probe(argv: list[str]) -> int:
 def run_profile(
     profile: str, *, duration_s: float, offset_s: float, drift_ppm: float, ping_rate_hz: float,
     steady_after_s: float, step: tuple[float, float] | None = None, log_dir: Path | None = None, seed: int = 0,
+    realtime: bool = True,
 ) -> dict[str, Any]:
     """Run emulator + operator station + robot probe with ``profile``; return the figures."""
     from shared.process_group import ProcessGroup
@@ -143,7 +149,8 @@ def run_profile(
         ea, eb = f"tcp/127.0.0.1:{free_tcp_port()}", f"tcp/127.0.0.1:{free_tcp_port()}"
         with ProcessGroup(work) as pg:
             em = pg.start("netem", "netem", ["--operator-listen", ea, "--robot-listen", eb, "--profile", profile,
-                                             "--seed", str(seed), "--stats-period-s", "0"])
+                                             "--seed", str(seed), "--stats-period-s", "0",
+                                             "--realtime" if realtime else "--no-realtime"])
             deadline = time.monotonic() + 20
             while "netem: ready" not in em.tail(50):
                 if time.monotonic() > deadline or not em.running:
@@ -153,6 +160,8 @@ def run_profile(
                        "--playout-latency-ms", "900", "--motions", "1", "--stats-json", str(work / "operator.json")]
             if step is not None:
                 op_args += ["--clock-step", f"{step[0]}:{step[1]}"]
+            if realtime:
+                op_args.append("--realtime")
             op = pg.start("operator", "operator_station", op_args)
             deadline = time.monotonic() + 60
             while "operator: running" not in op.tail(50):
@@ -160,7 +169,8 @@ def run_profile(
                     raise RuntimeError(f"the operator station did not start:\n{op.tail()}")
                 time.sleep(0.05)
             probe = pg.start("probe", "shared.bench_clock", ["--probe", "--connect", eb, "--duration-s", str(duration_s),
-                                                             "--ping-rate-hz", str(ping_rate_hz), "--out", str(work / "probe.json")])
+                                                             "--ping-rate-hz", str(ping_rate_hz), "--out", str(work / "probe.json"),
+                                                             *(["--realtime"] if realtime else [])])
             code = pg.wait_for(probe, duration_s + 30)
             if code != 0:
                 raise RuntimeError(f"the robot probe failed ({code}):\n{probe.tail()}")
@@ -184,6 +194,7 @@ def run_profile(
     fig.update(
         profile=profile,
         seed=seed,
+        realtime=realtime,
         duration_s=duration_s,
         ping_rate_hz=ping_rate_hz,
         first_estimate_after_s=float(t_s[0]) if t_s.size else float("nan"),
@@ -217,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--step", default=None, metavar="AT_S:DELTA_S",
                    help="also step the operator clock by DELTA_S seconds AT_S seconds after its start")
     p.add_argument("--seed", type=int, default=0, help="emulator seed (default 0)")
+    p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
+                   help="run the emulator, the operator station and the probe under SCHED_FIFO when permitted "
+                   "(default on: on a loaded machine, late timestamps of a starved process bias the offset)")
     p.add_argument("--log-dir", default=None, help="keep the processes' logs here")
     args = p.parse_args(argv if argv is None else args_list)
     step = tuple(float(x) for x in args.step.split(":")) if args.step else None
@@ -229,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
             fig = run_profile(name, duration_s=args.duration_s, offset_s=args.offset_s, drift_ppm=args.drift_ppm,
                               ping_rate_hz=args.ping_rate_hz, steady_after_s=args.steady_after_s,
                               step=step, log_dir=Path(args.log_dir) if args.log_dir else None,  # type: ignore[arg-type]
-                              seed=args.seed)
+                              seed=args.seed, realtime=args.realtime)
             figures["profiles"][_LABEL.get(name, name)] = fig
             line = (f"{_LABEL.get(name, name):<9} offset_error_ms_mean {fig['offset_error_ms_mean']:+.3f}  "
                     f"offset_error_ms_p95 {fig['offset_error_ms_p95']:.3f} (target {fig['target_p95_ms']:g})  "

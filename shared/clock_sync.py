@@ -36,9 +36,13 @@ The estimator (:class:`OffsetEstimator`):
 1. keeps a sliding window of samples (``window_s`` long, at most ``max_samples``),
 2. gives no weight to exchanges whose round trip is a spike (beyond the window's median by ``rtt_gate_mads``
    robust standard deviations: held up by a scheduling stall or a queue, rarely symmetrically),
-3. fits ``theta(t) = a + b (t - t_ref)`` by iteratively reweighted least squares with Huber weights (scale
-   from the median absolute deviation) and a zero-mean Gaussian prior on the drift b, so drift is tracked
-   (b is the operator clock's rate error) and rare offset outliers barely move the estimate,
+3. takes the drift (the operator clock's rate error) from the two one-way series t2 - t1 = b_i + theta(t)
+   and t4 - t3 = f_i - theta(t): a slope does not care about the directions' constant means, and each series
+   carries the jitter of one direction only, so on the paper's profile (constant backward direction) the
+   drift comes out almost exactly; the two slopes are combined by inverse variance (Huber fits),
+   then fits the offset at the window's end as the Huber mean of the drift-corrected offset samples. Until
+   the window spans ``drift_min_span_s``, a joint fit of offset and drift with a zero-mean Gaussian prior on
+   the drift instead,
 4. reports ``theta_std_ns``, the standard error of the fit at the query time (it does not include the
    unobservable mean asymmetry),
 5. detects a step of either clock (an NTP step on a real host): when the last ``step_window`` residuals
@@ -93,11 +97,15 @@ class ClockSample:
         t_robot_ns: robot clock at which the sample is dated: the midpoint (t1 + t4) / 2 [ns].
         offset_ns: the exchange's offset sample (theta + half the asymmetry) [ns].
         round_trip_ns: the exchange's round trip, operator processing excluded [ns].
+        backward_ns: t2 - t1 = backward delay + theta [ns] (NaN when unknown).
+        forward_ns: t4 - t3 = forward delay - theta [ns] (NaN when unknown).
     """
 
     t_robot_ns: int
     offset_ns: float
     round_trip_ns: int
+    backward_ns: float = math.nan
+    forward_ns: float = math.nan
 
 
 def sample_from_timestamps(t1_ns: int, t2_ns: int, t3_ns: int, t4_ns: int) -> ClockSample:
@@ -114,7 +122,13 @@ def sample_from_timestamps(t1_ns: int, t2_ns: int, t3_ns: int, t4_ns: int) -> Cl
             f"negative round trip {rtt} ns: the operator's answer time (t3 - t2 = {t3_ns - t2_ns} ns) exceeds "
             f"the robot's (t4 - t1 = {t4_ns - t1_ns} ns); one of the clocks jumped during the exchange"
         )
-    return ClockSample(t_robot_ns=(t1_ns + t4_ns) // 2, offset_ns=offset, round_trip_ns=rtt)
+    return ClockSample(
+        t_robot_ns=(t1_ns + t4_ns) // 2,
+        offset_ns=offset,
+        round_trip_ns=rtt,
+        backward_ns=float(t2_ns - t1_ns),
+        forward_ns=float(t4_ns - t3_ns),
+    )
 
 
 @dataclass(frozen=True)
@@ -132,6 +146,10 @@ class ClockSyncConfig:
         scale_floor_ns: smallest noise scale assumed [ns] (keeps weights sane when samples are nearly equal).
         drift_prior_ppm: standard deviation of the zero-mean prior on the drift [ppm] (quartz oscillators are
             within about 50 ppm; the prior only matters while the window holds little information).
+        drift_min_span_s: the drift is taken from the one-way series once the window spans this long [s]
+            (before, from the offset samples with the prior).
+        drift_refit_every: the drift is refitted every this many samples (it moves slowly; each refit costs
+            about as much as two offset fits).
         rtt_gate_mads: a sample whose round trip exceeds the window's median by more than this many robust
             standard deviations (from the median absolute deviation) gets no weight: it was held up somewhere
             (a scheduling stall of either station, a queue), and such holds are rarely symmetric. Like NTP's
@@ -154,6 +172,8 @@ class ClockSyncConfig:
     irls_iterations: int = 4
     scale_floor_ns: float = 2e3
     drift_prior_ppm: float = 100.0
+    drift_min_span_s: float = 5.0
+    drift_refit_every: int = 10
     rtt_gate_mads: float = 5.0
     rtt_gate_floor_ns: float = 2e5
     step_window: int = 30
@@ -172,6 +192,8 @@ class ClockSyncConfig:
             raise ConfigError("converged_min_samples must be >= min_samples")
         if not self.converged_std_ns > 0 or not self.scale_floor_ns > 0:
             raise ConfigError("converged_std_ns and scale_floor_ns must be > 0 ns")
+        if self.drift_refit_every < 1 or self.drift_min_span_s < 0:
+            raise ConfigError("drift_refit_every must be >= 1 and drift_min_span_s >= 0 s")
         if not self.rtt_gate_mads > 0 or self.rtt_gate_floor_ns < 0:
             raise ConfigError("rtt_gate_mads must be > 0 and rtt_gate_floor_ns >= 0 ns")
         if not self.drift_prior_ppm > 0:
@@ -264,6 +286,7 @@ class OffsetEstimator:
         self._steps = 0
         self._added = 0
         self._gated = np.ones(0, dtype=bool)
+        self._drift_cache: tuple[int, tuple[float, float] | None] | None = None
 
     # ------------------------------------------------------------------ samples
     @property
@@ -278,6 +301,7 @@ class OffsetEstimator:
         """Forget every sample (for example after the operator restarted)."""
         self._samples.clear()
         self._fit = None
+        self._drift_cache = None
 
     def add(self, sample: ClockSample) -> bool:
         """Add one exchange; refits. Returns True when this sample completed a detected clock step."""
@@ -297,6 +321,7 @@ class OffsetEstimator:
             self._steps += 1
             recent = list(self._samples)[-cfg.step_window :]
             self._samples = deque(recent, maxlen=cfg.max_samples)
+            self._drift_cache = None
             self._refit()
             return True
         return False
@@ -334,13 +359,32 @@ class OffsetEstimator:
         t_s, y, t_ref, y0 = self._arrays()
         gate = self._gate()
         self._gated = gate
+        g = gate.astype(np.float64)
+        # the drift moves slowly: refit it every drift_refit_every samples (the intercept is refitted each time)
+        if self._drift_cache is None or self._added - self._drift_cache[0] >= cfg.drift_refit_every:
+            self._drift_cache = (self._added, self._one_way_drift(t_s, gate))
+        one_way = self._drift_cache[1]
+        if one_way is not None:
+            # the drift from the one-way series (see _one_way_drift), then the offset's robust mean with the
+            # drift removed: the drift costs no precision on the offset (the paper's constant backward
+            # direction gives it almost exactly), and the prior's shrinkage bias disappears
+            b, var_b = one_way
+            z = y - b * t_s
+            loc, var_loc, scale, w = _huber_location(z, g, cfg.huber_k, cfg.scale_floor_ns, cfg.irls_iterations)
+            tbar = float(np.sum(w * t_s) / max(float(np.sum(w)), 1e-12))
+            # loc estimates a + b * tbar - b_hat * tbar; express it at t_ref (t_s = 0)
+            a = loc
+            var_a = var_loc + tbar * tbar * var_b
+            cov = np.array([[var_a, -tbar * var_b], [-tbar * var_b, var_b]])
+            self._fit = (float(t_ref), a + y0, b, scale, cov)
+            return
         X = np.column_stack([np.ones(n), t_s])
         prior_b_ns_per_s = cfg.drift_prior_ppm * 1e3  # 1 ppm = 1e-6 s/s = 1e3 ns/s
-        g = gate.astype(np.float64)
         # start from the median so the first weights are sane even with large outliers
         r = y - np.median(y[gate])
         scale = max(1.4826 * float(np.median(np.abs(r[gate]))), cfg.scale_floor_ns)
         w = g
+        beta = np.zeros(2)
         for _ in range(cfg.irls_iterations):
             u = np.abs(r) / (cfg.huber_k * scale)
             w = g * np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-12))
@@ -354,6 +398,32 @@ class OffsetEstimator:
         A[1, 1] += (scale / prior_b_ns_per_s) ** 2
         cov = scale**2 * np.linalg.inv(A)
         self._fit = (float(t_ref), float(beta[0]) + y0, float(beta[1]), scale, cov)
+
+    def _one_way_drift(self, t_s: np.ndarray, gate: np.ndarray) -> tuple[float, float] | None:
+        """The drift [ns/s] and its variance from the two one-way series, or None when unavailable.
+
+        ``t2 - t1 = b_i + theta(t)`` and ``-(t4 - t3) = theta(t) - f_i``: each series' slope is the drift,
+        with the noise of one direction only (their constant means, which make the offset's mean asymmetry
+        unobservable, do not matter for a slope). The two slopes are combined with inverse-variance weights;
+        a zero-mean prior of ``drift_prior_ppm`` applies to each. Needs a window of ``drift_min_span_s``.
+        """
+        cfg = self.config
+        n = len(self._samples)
+        if n < 8 or float(t_s[-1] - t_s[0]) < cfg.drift_min_span_s:
+            return None
+        back = np.fromiter((s.backward_ns for s in self._samples), dtype=np.float64, count=n)
+        fwd = np.fromiter((s.forward_ns for s in self._samples), dtype=np.float64, count=n)
+        if not (np.all(np.isfinite(back[gate])) and np.all(np.isfinite(fwd[gate]))):
+            return None
+        g = gate.astype(np.float64)
+        prior_var = (cfg.drift_prior_ppm * 1e3) ** 2
+        num = 0.0
+        den = 1.0 / prior_var
+        for series in (back - back[-1], -(fwd - fwd[-1])):
+            slope, var = _huber_slope(t_s, series, g, cfg.huber_k, cfg.scale_floor_ns, cfg.irls_iterations)
+            num += slope / var
+            den += 1.0 / var
+        return num / den, 1.0 / den
 
     def _residuals_recent(self) -> np.ndarray:
         """Residuals of the newest ``step_window`` samples that pass the round-trip gate."""
@@ -414,3 +484,44 @@ class OffsetEstimator:
                 "(is the other station answering clock pings?)"
             )
         return fit.at(t_robot_ns)
+
+
+def _huber_location(
+    z: np.ndarray, g: np.ndarray, k: float, floor: float, iterations: int
+) -> tuple[float, float, float, np.ndarray]:
+    """Huber M-estimate of location of ``z`` over the samples with ``g`` = 1: (location, its variance,
+    robust scale, final weights)."""
+    keep = g > 0
+    loc = float(np.median(z[keep]))
+    scale = max(1.4826 * float(np.median(np.abs(z[keep] - loc))), floor)
+    w = g
+    for _ in range(iterations):
+        u = np.abs(z - loc) / (k * scale)
+        w = g * np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-12))
+        loc = float(np.sum(w * z) / np.sum(w))
+        r = z[keep] - loc
+        scale = max(1.4826 * float(np.median(np.abs(r - np.median(r)))), floor)
+    return loc, scale * scale / float(np.sum(w)), scale, w
+
+
+def _huber_slope(
+    t: np.ndarray, v: np.ndarray, g: np.ndarray, k: float, floor: float, iterations: int
+) -> tuple[float, float]:
+    """Huber M-estimate of the slope of ``v`` against ``t`` over the samples with ``g`` = 1: (slope, its
+    variance)."""
+    X = np.column_stack([np.ones_like(t), t])
+    keep = g > 0
+    r = v - np.median(v[keep])
+    scale = max(1.4826 * float(np.median(np.abs(r[keep]))), floor)
+    w = g
+    for _ in range(iterations):
+        u = np.abs(r) / (k * scale)
+        w = g * np.where(u <= 1.0, 1.0, 1.0 / np.maximum(u, 1e-12))
+        A = X.T @ (X * w[:, None])
+        beta = np.linalg.solve(A + np.diag([0.0, 1e-12]), X.T @ (w * v))
+        r = v - X @ beta
+        rk = r[keep]
+        scale = max(1.4826 * float(np.median(np.abs(rk - np.median(rk)))), floor)
+    A = X.T @ (X * w[:, None])
+    cov = scale * scale * np.linalg.inv(A + np.diag([0.0, 1e-12]))
+    return float(beta[1]), float(max(cov[1, 1], 1e-30))

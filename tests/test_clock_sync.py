@@ -255,3 +255,21 @@ def test_scheduling_stalls_are_neither_steps_nor_errors(profile: tuple[Draw, Dra
     t, err, est = simulate(_stalling(backward, 1), forward, seed=4, duration_s=60.0)
     assert est.steps_detected == 0
     assert np.percentile(np.abs(err[t >= 15.0]), 95) / MS < p95_ms
+
+
+def test_drift_comes_from_the_quiet_direction() -> None:
+    """On the paper's profile the backward direction is constant: its one-way series gives the drift almost
+    exactly (a fit of the offset samples alone would carry the forward jitter's 50 ms noise)."""
+    _, _, est = simulate(*PAPER, seed=0, duration_s=60.0)
+    assert est.estimate().drift_ppm == pytest.approx(50.0, abs=0.5)
+    _, _, est = simulate(*PAPER, seed=0, duration_s=60.0, drift_ppm=-30.0)
+    assert est.estimate().drift_ppm == pytest.approx(-30.0, abs=0.5)
+
+
+def test_samples_without_one_way_times_still_fit_drift() -> None:
+    est = OffsetEstimator()
+    rng = np.random.default_rng(1)
+    for k in range(1200):  # 60 s at 20 Hz, 50 ppm, 0.1 ms noise, no one-way information
+        t = k * 50_000_000
+        est.add(ClockSample(t, 1e9 + 50e-6 * t + rng.normal(0, 1e5), 1_000_000))
+    assert est.estimate().drift_ppm == pytest.approx(50.0, abs=2.0)
