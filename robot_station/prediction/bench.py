@@ -1,7 +1,8 @@
 """``teleop bench predictor --json PATH``: per-tick cost of the online predictor as the robot station runs it.
 
-Per 100 Hz tick after recognition: add one received sample (one Kalman update, eq. 9) and query the prediction
-one round trip ahead. Separately: one (re-)recognition over all tasks and speeds (eq. 8) on the received prefix.
+Per 100 Hz tick after recognition: add one received sample (one Kalman update per speed of the mixture, eq. 9)
+and query the prediction one round trip ahead. Separately: one recognition over all tasks and speeds (eq. 8) on
+the received prefix, and the online re-recognition, which also rebuilds the posteriors from the prior.
 Both the default per-channel filter and the correlated one are measured. Figures are wall-clock medians and
 99th percentiles on whatever machine runs it (shared machines give noisy tails), plus the process CPU time
 (``*_cpu_*``, less sensitive to other processes) and the load average at the end.
@@ -21,6 +22,7 @@ from robot_station.prediction.blas_threads import rerun_single_threaded
 from robot_station.prediction.config import OnlineConfig, PrompConfig
 from robot_station.prediction.motions import motion_segment
 from robot_station.prediction.online import OnlinePredictor
+from robot_station.prediction.recognition import recognize
 from robot_station.prediction.task_library import TaskLibrary, group_by_task
 
 __all__ = ["bench", "main"]
@@ -45,23 +47,29 @@ def bench(lib: TaskLibrary, motions, *, lookahead_s: float = 1.5, n_motions: int
     out: dict = {}
     variants = (("", False), ("correlated_", True)) if with_correlated else (("", False),)
     for label, correlated in variants:
-        tick, rec_ms, tick_cpu, rec_cpu = [], [], [], []
+        tick, rec_ms, tick_cpu, rec_cpu, rebuild_ms = [], [], [], [], []
+
+        def timed_recognition(op: OnlinePredictor, t_s: np.ndarray, values: np.ndarray) -> None:
+            # eq. 8 alone (what the station pays to recognise), then the online re-recognition that also
+            # rebuilds the posteriors of the speed mixture from the prior on every received sample
+            c0, t0 = time.process_time(), time.perf_counter()
+            recognize(lib.tasks, lib.channel_scale, lib.config, lib.calibration, t_s, values)
+            rec_ms.append((time.perf_counter() - t0) * 1e3)
+            rec_cpu.append((time.process_time() - c0) * 1e3)
+            t0 = time.perf_counter()
+            op.recognize()
+            rebuild_ms.append((time.perf_counter() - t0) * 1e3)
+
         for tr in motions[:n_motions]:
             op = OnlinePredictor(lib, OnlineConfig(correlated=correlated), auto_recognize=False)
             op.reset(t_onset_s=0.0)
             n_rec = max(2, int(0.1 * tr.n_samples))
             for i in range(n_rec):
                 op.add_sample(float(tr.t_s[i]), tr.values[i])
-            c0, t0 = time.process_time(), time.perf_counter()
-            op.recognize()
-            rec_ms.append((time.perf_counter() - t0) * 1e3)
-            rec_cpu.append((time.process_time() - c0) * 1e3)
+            timed_recognition(op, tr.t_s[:n_rec], tr.values[:n_rec])
             for i in range(n_rec, tr.n_samples):
                 if i % 50 == 0:  # a re-recognition every 0.5 s, timed apart from the ticks
-                    c0, t0 = time.process_time(), time.perf_counter()
-                    op.recognize()
-                    rec_ms.append((time.perf_counter() - t0) * 1e3)
-                    rec_cpu.append((time.process_time() - c0) * 1e3)
+                    timed_recognition(op, tr.t_s[:i], tr.values[:i])
                 c0, t0 = time.process_time(), time.perf_counter()
                 op.add_sample(float(tr.t_s[i]), tr.values[i])
                 op.predict(float(tr.t_s[i]) + lookahead_s)
@@ -75,6 +83,8 @@ def bench(lib: TaskLibrary, motions, *, lookahead_s: float = 1.5, n_motions: int
             out["recognize_ms_p50"] = float(np.percentile(rec_ms, 50))
             out["recognize_ms_p99"] = float(np.percentile(rec_ms, 99))
             out["recognize_cpu_ms_p50"] = float(np.percentile(rec_cpu, 50))
+            out["rerecognize_and_rebuild_ms_p50"] = float(np.percentile(rebuild_ms, 50))
+            out["rerecognize_and_rebuild_ms_p99"] = float(np.percentile(rebuild_ms, 99))
             out["n_recognitions"] = len(rec_ms)
     out["configuration"] = {
         "tasks": len(lib.tasks),
