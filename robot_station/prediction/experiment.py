@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from robot_station.prediction.baselines.constant_velocity import ConstantVelocity
+from robot_station.prediction.baselines.hold_last import HoldLast
 from robot_station.prediction.blas_threads import rerun_single_threaded
 from robot_station.prediction.config import OnlineConfig, PrompConfig
 from robot_station.prediction.metrics import hand_rms_cm, posture_rms_deg
@@ -174,14 +175,11 @@ def fig5_promp(lib: TaskLibrary, tr: Trajectory, cfg: ExperimentConfig, online: 
 def fig5_baseline(tr: Trajectory, cfg: ExperimentConfig, horizon_s: float, method: str) -> np.ndarray:
     """Mean absolute error per hand coordinate (6,) [cm] of "delayed" or "constant_velocity"."""
     hand = [tr.channels.index(c) for c in HAND_CHANNELS]
-    cv = ConstantVelocity()
+    model = HoldLast() if method == "delayed" else ConstantVelocity()
     errs = []
     for te in _eval_times(tr, cfg, horizon_s):
         k = int(np.searchsorted(tr.t_s, te + 1e-9, side="right"))
-        if method == "delayed":
-            y = tr.values[k - 1, hand]
-        else:
-            y = cv.predict(tr.t_s[:k], tr.values[:k, hand], np.array([te + horizon_s]))[0]
+        y = model.predict(tr.t_s[:k], tr.values[:k, hand], np.array([te + horizon_s]))[0]
         errs.append(np.abs(y - tr.at(te + horizon_s)[hand]))
     return 100.0 * np.mean(errs, axis=0)
 
