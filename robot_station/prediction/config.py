@@ -91,6 +91,8 @@ class OnlineConfig:
             recognition (0 disables re-recognition: the paper's plain method). A changed task or speed restarts
             the conditioning from the prior on every received sample.
         min_confidence: below this recognition confidence, :meth:`Prediction.usable` is False.
+        novelty_fallback: a novel motion (novelty >= 1) makes :meth:`Prediction.usable` False (Goals-like
+            motions toward unseen targets are often flagged early, although the prediction still beats delay).
         speed_spread: the prediction averages ``n_speeds`` posteriors at speeds alpha x exp(u), u evenly spaced
             in [-speed_spread, +speed_spread] (0: the single estimated speed, the paper's method) [-].
         n_speeds: number of speeds of that mixture (1 when ``speed_spread`` is 0).
@@ -100,6 +102,7 @@ class OnlineConfig:
     recognize_after_s: float = 1.0
     rerecognize_every_s: float = 0.5
     min_confidence: float = 0.6
+    novelty_fallback: bool = True
     speed_spread: float = 0.1
     n_speeds: int = 5
 

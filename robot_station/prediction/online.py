@@ -54,7 +54,8 @@ class Prediction:
         phase: phase of the query under (task, alpha), in [0, 1] (``nan`` before).
         confidence: calibrated probability the task is right (0 before recognition).
         novelty: exp(prefix NLL under the task - calibrated threshold) (>= 1: the motion fits no task; ``nan`` before).
-        usable: recognised, confidence >= ``min_confidence`` and not novel: the station may execute it;
+        usable: recognised, confidence >= ``min_confidence`` and not novel (unless ``novelty_fallback`` is
+            off): the station may execute it;
             otherwise it should fall back to the delayed command.
     """
 
@@ -218,7 +219,7 @@ class OnlinePredictor:
         psi = rbf_basis(phase(float(t_query_s) - self.t_onset_s, tp.duration_s, self._alphas), tp.n_basis)
         means, stds = zip(*(f.mean_std(p[None, :]) for f, p in zip(self._filters, psi)))
         mean, std = mixture_mean_std(np.concatenate(means), np.concatenate(stds))
-        usable = rec.confidence >= self.config.min_confidence and not rec.is_novel
+        usable = rec.confidence >= self.config.min_confidence and not (self.config.novelty_fallback and rec.is_novel)
         return Prediction(
             float(t_query_s), mean, std, True, rec.task, rec.alpha, rec.duration_s, z, rec.confidence, rec.novelty, usable
         )
