@@ -53,3 +53,18 @@ def test_calibration_is_recorded(setup):
     assert cal is not None and cal.n_heldout == 24
     assert all(t > 0 for t in cal.temperatures) and all(np.isfinite(th) for th in cal.thresholds)
     assert list(cal.phases) == sorted(cal.phases)
+
+
+def test_a_novel_motion_is_not_usable_unless_the_station_opts_out(setup):
+    from robot_station.prediction import OnlineConfig, OnlinePredictor
+
+    _, lib = setup
+    other = SyntheticTasks(n_tasks=1, n_channels=4, duration_s=3.0, seed=99, goal_spread=0.6)
+    d = other.demo(0, np.random.default_rng(31))
+    for fallback in (True, False):
+        op = OnlinePredictor(lib, OnlineConfig(recognize_after_s=1.5, novelty_fallback=fallback, min_confidence=0.0))
+        for i in range(160):
+            op.add_sample(d.t_s[i], d.values[i])
+        p = op.predict(d.t_s[159] + 1.0)
+        assert p.is_recognized and p.novelty >= 1.0
+        assert p.usable is (not fallback)
