@@ -207,7 +207,11 @@ class CameraProcess:
             args=(self.variant, self.mesh_reduction, self.cameras, self.buffer.name, self.buffer.nq,
                   self.buffer.nmocap, self._child_conn, self._stop_evt, self.nice),
         )  # fmt: skip
-        self._proc.start()
+        try:
+            self._proc.start()
+        except RuntimeError as e:  # e.g. spawn from a script without an `if __name__ == "__main__":` guard
+            self.buffer.close()
+            raise RenderError(f"cannot start the render process: {e}") from e
         self._rx = threading.Thread(target=self._receive, name="camera-frames", daemon=True)
         self._rx.start()
         if not self._ready.wait(timeout_s) or self.error is not None:
@@ -225,6 +229,9 @@ class CameraProcess:
             try:
                 if not conn.poll(0.2):
                     if self._proc is not None and not self._proc.is_alive():
+                        if not self._ready.is_set():
+                            self.error = RenderError(f"the render process exited with code {self._proc.exitcode}")
+                            self._ready.set()
                         break
                     continue
                 kind, payload = conn.recv()
@@ -258,7 +265,7 @@ class CameraProcess:
 
     def stop(self) -> None:
         self._stop_evt.set()
-        if self._proc is not None:
+        if self._proc is not None and self._proc.pid is not None:  # (None: it never started)
             self._done.wait(10.0)
             self._proc.join(timeout=10.0)
             if self._proc.is_alive():
