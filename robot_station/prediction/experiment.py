@@ -461,11 +461,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cov-reg", type=float, default=PrompConfig().cov_reg, help="weight covariance regularisation [unit^2]")
     ap.add_argument("--n-basis", type=int, default=PrompConfig().n_basis, help="RBFs per channel")
     ap.add_argument("--rerecognize-every-s", type=float, default=OnlineConfig().rerecognize_every_s, help="online re-recognition period [s] (0: paper's single recognition)")
+    ap.add_argument("--bound", action="store_true", help="instead of the experiments, measure the predictability bound of "
+                    "the generator (robot_station.prediction.predictability): each test motion regenerated with the draws its "
+                    "observed part reveals kept and the rest fresh; hand RMS spread [cm] of the remainder and of the point "
+                    "h s after the half; writes bound.json")
+    ap.add_argument("--replays", type=int, default=24, help="--bound: regenerations per motion and cut")
+    ap.add_argument("--bound-noise", action="store_true", help="--bound: keep the measurement noise (fresh after the cut)")
+    ap.add_argument("--started-margin-s", type=float, default=None, help="--bound: a phase starting before cut + this [s] "
+                    "is kept whole (default: its largest gaze/posture lead, 0.65 s, the strict bound; 0: hands started)")
     ap.add_argument("--speed-spread", type=float, default=OnlineConfig().speed_spread, help="half-width of the speed mixture in log-speed [-] (0: single speed)")
     args = ap.parse_args(argv)
     code = rerun_single_threaded("robot_station.prediction.experiment", argv)  # one BLAS thread, as the robot station runs
     if code is not None:
         return code
+    if args.bound:
+        from robot_station.prediction.predictability import BoundConfig, run_bound
+
+        bcfg = BoundConfig(n_replays=args.replays, noise=args.bound_noise, started_margin_s=args.started_margin_s)
+        res_b = run_bound([p for p in args.presets.split(",") if p], [int(s) for s in args.seeds.split(",") if s], bcfg)
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "bound.json"), "w", encoding="utf-8") as fh:
+            json.dump(res_b, fh, indent=1)
+        for preset, d in res_b["hand_rms_cm"].items():
+            print(preset, "bound, hand RMS over the remainder [cm] mean:", {f: round(v["mean"], 2) for f, v in d.items()},
+                  "| point after the half, median [cm]:", {h: round(v["median"], 2) for h, v in res_b["horizon_cm"][preset].items()})
+        print(f"results in {os.path.join(args.out, 'bound.json')}")
+        return 0
     cfg = ExperimentConfig(
         out_dir=args.out,
         dataset_dir=args.dataset,
