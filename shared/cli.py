@@ -49,7 +49,8 @@ _HELP = {
     "train": "train a ProMP model from a dataset",
     "report": "regenerate a report from session recordings",
     "certs": "create a CA, certificates and keys for a secure deployment",
-    "bench": "benchmarks that print their figures (netem, clock, robot, predictor, faults, soak)",
+    # the list is read from the table so that a new benchmark cannot be left out of the help
+    "bench": f"benchmarks that print their figures ({', '.join(COMMANDS['bench'])})",
     "experiment": "the paper's experiments (prediction: Fig. 4/5, compensation: Table S2, Fig. 6/7)",
 }
 
