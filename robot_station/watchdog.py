@@ -1,12 +1,26 @@
 """Command watchdog and the controlled stop (pure: times come in as arguments).
 
-**When is a command late?** Commands are sampled by the operator every ``period`` (operator clock) and reach
-the robot after a delay made of a constant part and jitter. For every arrival the watchdog records
-``d = t_arrival (robot clock) - t_operator (operator clock)``, which is the one-way delay plus the (unknown)
-clock offset; the minimum of ``d`` over a recent window is the constant part of the delay plus the offset, so no
-clock synchronisation is needed. The command following the newest one held (sampled at
-``t_newest + period``) is expected at ``t_newest + period + min(d)``; the watchdog fires when that expected arrival is
-more than ``timeout_ms`` in the past. A long but steady delay is therefore never a fault; only a gap is.
+**When have commands stopped?** Judged on the robot's own clock from the arrival stream alone, so neither the
+delay's constant part nor any clock offset between the stations (nor a step in the operator's clock) matters.
+The watchdog keeps ``t_last``, the robot-clock arrival time of the newest arrival of a valid command it has not
+seen before (commands are told apart by their operator timestamp; repeats of one already seen are ignored, so a
+replayed or duplicated command does not keep the robot going). Commands are sent every ``period`` (measured as
+the median spacing of recent operator timestamps), so their mean inter-arrival time is ``period`` whatever the
+jitter; the watchdog fires when::
+
+    now - t_last > period + timeout_ms
+
+Why the arrival gap and not the expected arrival of the *next* command: with the paper's forward jitter
+(Normal(750 ms, 100 ms) at 100 Hz) the newest command held is usually one that had a short delay, so "newest +
+period + minimum delay" is too early and a 200 ms timeout tripped about 100 times a minute. Arrivals of jittered
+periodic commands with a jitter far above the period are close to a Poisson stream of rate 1 / period, so the
+chance that a gap exceeds ``period + timeout`` is about ``exp(-(timeout + period) / period)``: for 10 ms and
+200 ms, ~1e-9 per arrival, i.e. of the order of one spurious trip in a thousand hours (the longest gap in one
+hour of seeded paper-profile delays is under 180 ms). In an outage the watchdog fires exactly
+``period + timeout_ms`` after the last arrival (plus up to one control tick, when :meth:`check` is called).
+Loss thins the stream: with a fraction ``p`` lost the mean gap is ``period / (1 - p)``, still far below the
+timeout for the loss rates of :mod:`shared.delay_profiles`' lossy profiles; a burst longer than the timeout is a
+stop, as it should be.
 
 **Controlled stop (stop category 2, IEC 60204-1):** the robot decelerates with bounded deceleration and then
 holds its posture with the actuators powered. :class:`StopRamp` does this on the reference: from the last executed
@@ -36,9 +50,9 @@ class WatchdogConfig:
     """Watchdog and stop settings.
 
     Attributes:
-        timeout_ms: how long past a command's expected arrival before stopping [ms].
+        timeout_ms: how long the gap since the last new command may exceed the command period before stopping [ms].
         default_period_ms: command period assumed until it can be measured [ms].
-        window: arrivals kept for the minimum-delay estimate and the period estimate.
+        window: operator timestamps kept for the period estimate and to recognise repeats (bounded memory).
         max_linear_decel_m_s2: deceleration bound of position channels (hands, CoM, waist) [m/s^2].
         max_angular_decel_rad_s2: deceleration bound of joint channels [rad/s^2].
         max_linear_speed_m_s: velocity clip of position channels when the stop starts [m/s].
@@ -71,37 +85,56 @@ class WatchdogConfig:
 
 
 class CommandWatchdog:
-    """Decides whether commands are overdue (see the module docstring)."""
+    """Decides whether commands have stopped arriving (see the module docstring). Memory: O(``window``)."""
 
     def __init__(self, config: WatchdogConfig | None = None) -> None:
         self.config = config or WatchdogConfig()
-        self._d_ns: deque[int] = deque(maxlen=self.config.window)
-        self._t_op: deque[int] = deque(maxlen=self.config.window)
+        self._seen: deque[int] = deque(maxlen=self.config.window)  # recent operator stamps (period, repeats)
+        self._period_ns: int | None = None  # cached estimate, recomputed after new arrivals
+        self._seen_set: set[int] = set()
         self._newest_t_operator_ns: int | None = None
+        self._t_last_arrival_ns: int | None = None
         self.trips = 0
         self._tripped = False
 
     def on_arrival(self, t_operator_ns: int, t_arrival_ns: int) -> None:
-        """Record one command arrival (operator sample time, robot arrival time) [ns]."""
-        self._d_ns.append(int(t_arrival_ns) - int(t_operator_ns))
-        if self._newest_t_operator_ns is None or t_operator_ns > self._newest_t_operator_ns:
-            self._t_op.append(int(t_operator_ns))
-            self._newest_t_operator_ns = int(t_operator_ns)
+        """Record one valid command arrival (operator sample time, robot-clock arrival time) [ns]."""
+        t_op, t_arr = int(t_operator_ns), int(t_arrival_ns)
+        if t_op in self._seen_set:
+            return  # a repeat of a command already seen: not a sign of life
+        if len(self._seen) == self._seen.maxlen:
+            self._seen_set.discard(self._seen[0])
+        self._seen.append(t_op)
+        self._seen_set.add(t_op)
+        if self._t_last_arrival_ns is None or t_arr > self._t_last_arrival_ns:
+            self._t_last_arrival_ns = t_arr
+        if self._newest_t_operator_ns is None or t_op > self._newest_t_operator_ns:
+            self._newest_t_operator_ns = t_op
+        self._period_ns = None
+
+    @property
+    def last_arrival_ns(self) -> int | None:
+        """Robot-clock arrival of the newest arrival of a new command, or None before any [ns]."""
+        return self._t_last_arrival_ns
 
     def period_ns(self) -> int:
-        """Command period: median spacing of the recent operator timestamps, or the configured default [ns]."""
-        if len(self._t_op) >= 3:
-            diffs = np.diff(np.asarray(self._t_op, dtype=np.int64))
-            diffs = diffs[diffs > 0]
-            if diffs.size:
-                return int(np.median(diffs))
-        return int(self.config.default_period_ms * 1e6)
+        """Command period: median spacing of the recent operator timestamps once sorted (arrivals reorder), or
+        the configured default [ns]."""
+        if self._period_ns is None:
+            self._period_ns = int(self.config.default_period_ms * 1e6)
+            if len(self._seen) >= 3:
+                diffs = np.diff(np.sort(np.asarray(self._seen, dtype=np.int64)))
+                diffs = diffs[diffs > 0]
+                if diffs.size:
+                    self._period_ns = int(np.median(diffs))
+        return self._period_ns
 
     def expected_next_arrival_ns(self) -> int | None:
-        """Robot-clock time the next command is expected, or None before any command [ns]."""
-        if self._newest_t_operator_ns is None:
+        """Robot-clock time by which another new command is expected on average (last arrival + period), or
+        None before any command [ns]."""
+        if self._t_last_arrival_ns is None:
             return None
-        return self._newest_t_operator_ns + self.period_ns() + min(self._d_ns)
+        return self._t_last_arrival_ns + self.period_ns()
 
     def overdue_ms(self, now_ns: int) -> float:
         """How far past the expected next arrival ``now_ns`` is [ms] (<= 0: not overdue; 0 before any command)."""

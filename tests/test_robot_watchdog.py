@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from robot_station.watchdog import CommandWatchdog, ResumeBlend, StopRamp, WatchdogConfig, channel_groups
 from shared.channels import CHANNEL_INDEX, N_CHANNELS
+from shared.delay_profiles import load_profile
 from shared.errors import ConfigError
 
 MS = 1_000_000
@@ -34,21 +35,94 @@ def test_a_long_steady_delay_never_trips_the_watchdog(delay_ms, offset_ms, jitte
     assert not any(now_checks) and wd.trips == 0
 
 
-def test_a_gap_trips_the_watchdog_timeout_after_the_expected_arrival():
+def _paper_stream(seed: int, duration_s: float, *, offset_ms: float = 0.0, outage: tuple[float, float] | None = None):
+    """(t_operator_ns, t_arrival_ns) of 100 Hz commands through the paper profile's forward delays (seeded),
+    sorted by arrival; commands sent during ``outage`` = (start_s, end_s) are lost."""
+    prof = load_profile("paper")
+    rng = np.random.default_rng(seed)
+    n = int(duration_s * 100)
+    t_op = 10**12 + np.arange(n, dtype=np.int64) * 10 * MS
+    d_ms = prof.forward.delay.sample_ms(rng, n)
+    t_arr = t_op + ((d_ms + offset_ms) * MS).astype(np.int64)
+    keep = np.ones(n, bool)
+    if outage is not None:
+        s = (t_op - t_op[0]) * 1e-9
+        keep = ~((s >= outage[0]) & (s < outage[1]))
+    order = np.argsort(t_arr[keep], kind="stable")
+    return t_op[keep][order], t_arr[keep][order]
+
+
+def _run(wd: CommandWatchdog, t_op, t_arr, t_end_ns: int, tick_ns: int = 10 * MS) -> list[int]:
+    """Feed arrivals into the watchdog as a 100 Hz loop would (all arrivals up to each tick, then check);
+    returns the tick times at which it fired."""
+    fired, i = [], 0
+    for now in range(int(t_arr[0]), t_end_ns, tick_ns):
+        while i < len(t_arr) and t_arr[i] <= now:
+            wd.on_arrival(int(t_op[i]), int(t_arr[i]))
+            i += 1
+        if wd.check(now):
+            fired.append(now)
+    return fired
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_paper_profile_jitter_never_trips_the_default_timeout(seed):
+    """Ten minutes of the paper's Normal(750, 100) ms forward delays (reordering, any clock offset): no trip with
+    the default 200 ms timeout (the earlier minimum-delay rule tripped ~100 times a minute here)."""
+    t_op, t_arr = _paper_stream(seed, 600.0, offset_ms=-3.7e6)
+    wd = CommandWatchdog(WatchdogConfig())
+    assert _run(wd, t_op, t_arr, int(t_arr[-1])) == [] and wd.trips == 0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_an_outage_trips_within_timeout_plus_period_of_the_last_arrival(seed):
+    """Commands sent between 20 s and 22 s are lost: the watchdog fires between ``period + timeout`` and
+    ``period + timeout + one tick`` after the last arrival before the gap, exactly once, and clears with the
+    first new arrival."""
+    t_op, t_arr = _paper_stream(seed, 30.0, outage=(20.0, 22.0))
+    cfg = WatchdogConfig(timeout_ms=200.0)
+    wd = CommandWatchdog(cfg)
+    fired = _run(wd, t_op, t_arr, int(t_arr[-1]))
+    assert wd.trips == 1 and fired
+    gaps = np.diff(t_arr)
+    k = int(np.argmax(gaps))  # the outage's gap: the last arrival before it is t_arr[k]
+    assert gaps[k] > 1.5e9
+    delay = fired[0] - t_arr[k]
+    assert 210 * MS < delay <= 220 * MS, delay / MS
+    assert fired[-1] < t_arr[k + 1]  # clears at the first arrival after the gap
+
+
+def test_the_rule_is_last_new_arrival_plus_period_plus_timeout():
+    """Analytic case: constant delay, then silence; out-of-order and repeated arrivals."""
     wd = CommandWatchdog(WatchdogConfig(timeout_ms=200.0))
-    d = 750 * MS  # constant part of the delay
+    d = 750 * MS  # constant part of the delay: irrelevant to the rule
     for k in range(100):
         wd.on_arrival(k * 10 * MS, k * 10 * MS + d)
-    expected = 100 * 10 * MS + d  # the next command (k = 100) is due then
-    assert wd.expected_next_arrival_ns() == expected
-    assert not wd.check(expected + 199 * MS)
-    assert wd.check(expected + 201 * MS)
+    last = 99 * 10 * MS + d
+    assert wd.last_arrival_ns == last and wd.period_ns() == 10 * MS
+    assert wd.expected_next_arrival_ns() == last + 10 * MS
+    assert not wd.check(last + 209 * MS)
+    assert wd.check(last + 211 * MS)
     assert wd.trips == 1
-    assert wd.check(expected + 500 * MS) and wd.trips == 1  # one trip, counted once
-    # the stream comes back: the operator kept sampling, so the command arriving now was sampled d ago
-    t_back = expected + 600 * MS
-    wd.on_arrival(t_back - d, t_back)
-    assert not wd.check(t_back + 1 * MS)
+    assert wd.check(last + 500 * MS) and wd.trips == 1  # one trip, counted once
+    # a repeat of a command already seen (a duplicate or a replay) is not a sign of life
+    wd.on_arrival(50 * 10 * MS, last + 600 * MS)
+    assert wd.check(last + 601 * MS)
+    # an old but new-to-us command is: the link is alive (whatever its delay)
+    wd.on_arrival(-5 * 10 * MS, last + 700 * MS)
+    assert not wd.check(last + 701 * MS)
+
+
+def test_a_step_in_the_operator_clock_is_not_a_fault():
+    """The operator's clock jumps ~3 s back: timestamps now precede those already held, arrivals go on (the step
+    is not a whole number of periods, as on a real host, so no new stamp equals an old one)."""
+    wd = CommandWatchdog(WatchdogConfig(timeout_ms=200.0))
+    for k in range(400):
+        t_op = k * 10 * MS - (3000 * MS + 123_457 if k >= 200 else 0)
+        t_arr = k * 10 * MS + 750 * MS
+        wd.on_arrival(t_op, t_arr)
+        assert not wd.check(t_arr + 5 * MS)
+    assert wd.trips == 0
 
 
 def test_no_command_yet_is_not_a_fault():
