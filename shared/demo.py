@@ -57,10 +57,9 @@ class DemoConfig:
         policies: the runs, in order: (run name, robot policy).
         live_view: the operator's live view ("auto": a window where there is a display, else a local web page).
         startup_timeout_s: longest wait for a station to come up [s].
-        watchdog_ms: the robot's command watchdog timeout [ms]. Its expected arrival uses the minimum recent
-            delay, so the timeout must exceed the forward jitter's spread: with the paper's Normal(750, 100) ms
-            the newest command held lags the fastest recent one by 200 to 400 ms, and the station's default
-            200 ms made about 120 controlled stops a minute.
+        watchdog_ms: the robot's command watchdog timeout [ms]: how far the gap since the last new command's
+            arrival may exceed the command period (robot clock; the station's default, which the paper's jitter
+            does not trip: robot_station/watchdog.py).
         secure: run every hop on TLS with mutual authentication and access control, and sign every command
             (certificates and keys made once in ``<out>/secure`` with ``teleop certs``' functions;
             docs/security.md).
@@ -76,7 +75,7 @@ class DemoConfig:
     policies: tuple[tuple[str, str], ...] = (("compensated", "prescient"), ("uncompensated", "delayed"))
     live_view: str = "auto"
     startup_timeout_s: float = 90.0
-    watchdog_ms: float = 600.0
+    watchdog_ms: float = 200.0
     secure: bool = False
 
     def __post_init__(self) -> None:
