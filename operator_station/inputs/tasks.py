@@ -1,9 +1,9 @@
 """The paper's tasks as sequences of phases, with goals in the robot's scene.
 
 The operator sees the robot's cameras, so a goal is where the *robot's* hand must go: the object positions
-below are in the robot frame (x forward, y left, z up, origin on the floor between the feet) and match the
-robot station's scene: a table top at :data:`TABLE_TOP_Z_M` whose front edge is :data:`TABLE_FRONT_X_M` in
-front of the robot. The operator model turns them into human hand positions through the inverse retargeting,
+are in the robot frame (x forward, y left, z up, origin on the floor between the feet) and defined once, in
+:mod:`shared.task_objects`, which the robot station's scene reads too: a table top at :data:`TABLE_TOP_Z_M`
+whose front edge is :data:`TABLE_FRONT_X_M` in front of the robot. The operator model turns them into human hand positions through the inverse retargeting,
 as a person does when they move until the robot's hand touches the object.
 
 Each builder returns a :class:`TaskPlan`: a start state and a list of :class:`Phase` (one movement each, then
@@ -20,6 +20,22 @@ from typing import Callable, Mapping, Sequence, Union
 import numpy as np
 
 from shared.errors import ConfigError
+# the object positions of every task are defined once, and read by the robot's scene as well (re-exported)
+from shared.task_objects import (
+    BOTTLE_BOX_M,
+    BOTTLE_TABLE_M,
+    BOX_CARRY_M,
+    BOX_DOWN_M,
+    BOX_FAR_TABLE_M,
+    BOX_HIGH_M,
+    BOX_LOW_M,
+    BOX_MID_M,
+    BOX_SIDE_M,
+    BOX_TABLE_M,
+    GRASP_TO_BOTTLE_M,
+    TABLE_FRONT_X_M,
+    TABLE_TOP_Z_M,
+)
 
 __all__ = [
     "TABLE_TOP_Z_M",
@@ -38,32 +54,9 @@ __all__ = [
     "build_task",
 ]
 
-#: height of the table top in the robot scene [m]
-TABLE_TOP_Z_M = 0.50
-#: distance of the table's front edge in front of the robot [m]
-TABLE_FRONT_X_M = 0.20
-#: half the width of the box (0.20 m wide) plus the hand's half thickness: each hand's lateral distance from
-#: the box centre [m]
+#: half the width of the box plus the hand's half thickness: each hand's lateral distance from the box
+#: centre [m]
 BOX_HALF_WIDTH_M = 0.115
-#: hand grasp point at the bottle standing on the table (robot frame): the bottle (0.20 m tall, 0.03 m radius)
-#: stands at (0.30, -0.10) as in the robot station's scene; the hand closes on its near side at mid-height [m]
-BOTTLE_TABLE_M = (0.27, -0.11, 0.60)
-#: from a bottle grasp point to the bottle's axis (the hand closes on the near side) [m]
-GRASP_TO_BOTTLE_M = (0.03, 0.01)
-#: hand grasp point at the bottle standing on the box (0.12 m high) on the table [m]
-BOTTLE_BOX_M = (0.27, -0.11, 0.72)
-#: box centre positions (box 0.12 m high) for picking / placing [m]: on a low stand (top 0.36 m), on a mid
-#: stand (top 0.43 m), on the table, put down on a low stand in front, further on the table, on the table to
-#: the right, on a shelf (top 0.64 m)
-BOX_LOW_M = (0.27, 0.0, 0.42)
-BOX_MID_M = (0.27, 0.0, 0.49)
-BOX_TABLE_M = (0.27, 0.0, 0.56)
-BOX_DOWN_M = (0.24, 0.0, 0.42)
-BOX_FAR_TABLE_M = (0.34, 0.0, 0.56)
-BOX_SIDE_M = (0.22, -0.20, 0.56)
-BOX_HIGH_M = (0.32, 0.0, 0.70)
-#: where a held box is carried, in front of the chest [m]
-BOX_CARRY_M = (0.17, 0.0, 0.64)
 
 #: trial-to-trial scatter of where an object stands and where it is grasped, per axis (1 sd) [m]
 OBJECT_SCATTER_M = 0.010
