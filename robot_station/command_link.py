@@ -7,7 +7,8 @@
   check), drops duplicates by sequence number, stamps the arrival on the robot clock and queues them for
   :meth:`RobotLink.poll` (bounded; the oldest are dropped and counted if nobody polls);
 - runs the clock-synchronisation pinger (robot -> operator pings, at most 20 Hz) and owns the offset
-  estimate (:mod:`shared.clock_sync`; theta = operator clock - robot clock), which it shares with the operator
+  estimate (:mod:`shared.clock_sync`; theta = operator clock - robot clock; every valid command also serves
+  as a one-way forward sample), which it shares with the operator
   in every video frame and robot announcement so both sides convert times with the same number;
 - receives the operator's announcements (its fixed playout latency L, which the robot uses as tau_b_hat)
   and emergency stops;
@@ -335,6 +336,8 @@ class RobotLink:
                 self._queue.popleft()
                 self._n_queue_overflow += 1
             self._queue.append(ReceivedCommand(seq, msg.t_operator_ns, values, t_arrival_ns, out_of_order))
+        # every command is also a one-way forward sample for the clock estimate (f - theta)
+        self._estimator.add_forward_one_way(t_arrival_ns, t_arrival_ns - msg.t_operator_ns)
         fit = self._clock_fit
         theta = fit.at(t_arrival_ns).theta_ns if fit is not None else None
         if theta is not None:

@@ -53,6 +53,7 @@ The estimator (:class:`OffsetEstimator`):
 from __future__ import annotations
 
 import math
+import threading
 from collections import deque
 from dataclasses import dataclass
 
@@ -148,6 +149,12 @@ class ClockSyncConfig:
             within about 50 ppm; the prior only matters while the window holds little information).
         drift_min_span_s: the drift is taken from the one-way series once the window spans this long [s]
             (before, from the offset samples with the prior).
+        use_forward_one_way: use the extra forward one-way samples given to
+            :meth:`OffsetEstimator.add_forward_one_way` (operator commands) once the drift is known.
+        max_forward_one_way: most extra forward samples kept (4000: 40 s of 100 Hz commands).
+        min_forward_one_way: extra forward samples needed before they are used.
+        step_flush_s: after a detected step, extra forward samples arriving within this time are ignored
+            (messages sent before the step are still in flight) [s].
         drift_refit_every: the drift is refitted every this many samples (it moves slowly; each refit costs
             about as much as two offset fits).
         rtt_gate_mads: a sample whose round trip exceeds the window's median by more than this many robust
@@ -174,6 +181,10 @@ class ClockSyncConfig:
     drift_prior_ppm: float = 100.0
     drift_min_span_s: float = 5.0
     drift_refit_every: int = 10
+    use_forward_one_way: bool = True
+    max_forward_one_way: int = 4000
+    min_forward_one_way: int = 20
+    step_flush_s: float = 5.0
     rtt_gate_mads: float = 5.0
     rtt_gate_floor_ns: float = 2e5
     step_window: int = 30
@@ -276,7 +287,7 @@ class ClockFit:
 class OffsetEstimator:
     """Robust sliding-window linear fit of theta(t) (see the module docstring).
 
-    Not thread-safe: callers serialise :meth:`add` and :meth:`estimate` (the links hold a lock).
+    Not thread-safe except :meth:`add_forward_one_way`: callers serialise :meth:`add` and :meth:`estimate`.
     """
 
     def __init__(self, config: ClockSyncConfig | None = None) -> None:
@@ -287,6 +298,9 @@ class OffsetEstimator:
         self._added = 0
         self._gated = np.ones(0, dtype=bool)
         self._drift_cache: tuple[int, tuple[float, float] | None] | None = None
+        self._extra: deque[tuple[int, float]] = deque(maxlen=self.config.max_forward_one_way)
+        self._extra_lock = threading.Lock()
+        self._extra_ignore_before_ns = -(2**62)
 
     # ------------------------------------------------------------------ samples
     @property
@@ -302,6 +316,8 @@ class OffsetEstimator:
         self._samples.clear()
         self._fit = None
         self._drift_cache = None
+        with self._extra_lock:
+            self._extra.clear()
 
     def add(self, sample: ClockSample) -> bool:
         """Add one exchange; refits. Returns True when this sample completed a detected clock step."""
@@ -322,6 +338,9 @@ class OffsetEstimator:
             recent = list(self._samples)[-cfg.step_window :]
             self._samples = deque(recent, maxlen=cfg.max_samples)
             self._drift_cache = None
+            with self._extra_lock:  # sent before the step: on the old clock (and some still in flight)
+                self._extra.clear()
+                self._extra_ignore_before_ns = sample.t_robot_ns + int(cfg.step_flush_s * 1e9)
             self._refit()
             return True
         return False
@@ -369,6 +388,10 @@ class OffsetEstimator:
             # drift removed: the drift costs no precision on the offset (the paper's constant backward
             # direction gives it almost exactly), and the prior's shrinkage bias disappears
             b, var_b = one_way
+            extra = self._forward_extra_arrays(t_ref)
+            if extra is not None:
+                self._fit = self._fit_one_way_means(t_s, gate, t_ref, b, var_b, extra)
+                return
             z = y - b * t_s
             loc, var_loc, scale, w = _huber_location(z, g, cfg.huber_k, cfg.scale_floor_ns, cfg.irls_iterations)
             tbar = float(np.sum(w * t_s) / max(float(np.sum(w)), 1e-12))
@@ -398,6 +421,64 @@ class OffsetEstimator:
         A[1, 1] += (scale / prior_b_ns_per_s) ** 2
         cov = scale**2 * np.linalg.inv(A)
         self._fit = (float(t_ref), float(beta[0]) + y0, float(beta[1]), scale, cov)
+
+    # ------------------------------------------------------------------ extra forward one-way samples
+    def add_forward_one_way(self, t_robot_ns: int, forward_ns: float) -> None:
+        """Add a one-way forward sample from a message other than a pong (an operator command): its robot
+        arrival time minus its operator send time, ``forward_ns = f - theta`` [ns]. Thread-safe and cheap (no
+        refit: the next exchange refits).
+
+        Each such sample is as informative about theta as a pong's forward half, given the same forward delay
+        distribution (same path, same profile). With them the offset is estimated as
+        (mean of t2 - t1 - mean of all forward one-way values) / 2, both drift-corrected: the same
+        quantity as the mean of the exchanges' offsets (the mean delay asymmetry stays unobservable), with the
+        forward jitter averaged over 100 Hz of commands instead of 20 Hz of pongs.
+        """
+        with self._extra_lock:
+            if t_robot_ns >= self._extra_ignore_before_ns:
+                self._extra.append((int(t_robot_ns), float(forward_ns)))
+
+    def _forward_extra_arrays(self, t_ref: int) -> tuple[np.ndarray, np.ndarray] | None:
+        cfg = self.config
+        if not cfg.use_forward_one_way:
+            return None
+        with self._extra_lock:
+            horizon = t_ref - int(cfg.window_s * 1e9)
+            while self._extra and self._extra[0][0] < horizon:
+                self._extra.popleft()
+            items = list(self._extra)
+        if len(items) < cfg.min_forward_one_way:
+            return None
+        a = np.array(items, dtype=np.float64)
+        return (a[:, 0] - t_ref) * 1e-9, a[:, 1]
+
+    def _fit_one_way_means(
+        self, t_s: np.ndarray, gate: np.ndarray, t_ref: int, b: float, var_b: float,
+        extra: tuple[np.ndarray, np.ndarray],
+    ) -> tuple[float, float, float, float, np.ndarray]:
+        """theta(t_ref) = (location of drift-corrected t2 - t1 - location of drift-corrected forward values) / 2."""
+        cfg = self.config
+        n = len(self._samples)
+        back = np.fromiter((s.backward_ns for s in self._samples), dtype=np.float64, count=n)
+        fwd = np.fromiter((s.forward_ns for s in self._samples), dtype=np.float64, count=n)
+        g = gate.astype(np.float64)
+        ref = float(back[-1])  # keep the numbers small
+        zb = back - ref - b * t_s
+        lb, var_lb, scale_b, wb = _huber_location(zb, g, cfg.huber_k, cfg.scale_floor_ns, cfg.irls_iterations)
+        te, fe = extra
+        tf = np.concatenate([t_s[gate], te])
+        zf = np.concatenate([fwd[gate], fe]) - float(fwd[-1]) + b * tf
+        lf, var_lf, scale_f, wf = _huber_location(
+            zf, np.ones_like(zf), cfg.huber_k, cfg.scale_floor_ns, cfg.irls_iterations
+        )
+        theta = 0.5 * ((lb + ref) - (lf + float(fwd[-1])))
+        tb = float(np.sum(wb * t_s) / max(float(np.sum(wb)), 1e-12))
+        tfb = float(np.sum(wf * tf) / max(float(np.sum(wf)), 1e-12))
+        tbar = 0.5 * (tb + tfb)
+        var_a = 0.25 * (var_lb + var_lf) + tbar * tbar * var_b
+        cov = np.array([[var_a, -tbar * var_b], [-tbar * var_b, var_b]])
+        scale = 0.5 * math.hypot(scale_b, scale_f)
+        return (float(t_ref), theta, b, scale, cov)
 
     def _one_way_drift(self, t_s: np.ndarray, gate: np.ndarray) -> tuple[float, float] | None:
         """The drift [ns/s] and its variance from the two one-way series, or None when unavailable.

@@ -33,10 +33,12 @@ def simulate(
     drift_ppm: float = 50.0,
     step: tuple[float, float] | None = None,
     config: ClockSyncConfig | None = None,
+    commands_hz: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, OffsetEstimator]:
     """Exchanges between a robot clock (= true time) and an operator clock theta(t) ahead of it.
 
     The ping travels robot -> operator (``backward`` delay [ns]), the pong operator -> robot (``forward``).
+    With ``commands_hz`` > 0, operator commands (forward delays too) also feed the estimator's one-way path.
     Returns (t_s, error_ns) of the estimate evaluated at each pong's arrival, and the estimator.
     """
     rng = np.random.default_rng(seed)
@@ -49,8 +51,13 @@ def simulate(
         return v
 
     ts, errs = [], []
+    next_cmd = 0.0
     for k in range(int(duration_s * rate_hz)):
         t1 = k / rate_hz * 1e9
+        while commands_hz > 0 and next_cmd <= t1:
+            t_arr = next_cmd + forward(rng)
+            est.add_forward_one_way(int(t_arr), t_arr - (next_cmd + theta(next_cmd)))
+            next_cmd += 1e9 / commands_hz
         t2_true = t1 + backward(rng)
         t3_true = t2_true + 30_000.0  # operator answers in 30 us
         t4 = t3_true + forward(rng)
@@ -273,3 +280,21 @@ def test_samples_without_one_way_times_still_fit_drift() -> None:
         t = k * 50_000_000
         est.add(ClockSample(t, 1e9 + 50e-6 * t + rng.normal(0, 1e5), 1_000_000))
     assert est.estimate().drift_ppm == pytest.approx(50.0, abs=2.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 3])
+def test_commands_as_forward_samples_tighten_the_paper_profile(seed: int) -> None:
+    """100 Hz commands carry the forward jitter too: averaging it over them instead of the 20 Hz pongs
+    leaves the paper profile's offset error well inside the 2 ms target."""
+    t, err, est = simulate(*PAPER, seed=seed, duration_s=60.0, commands_hz=100.0)
+    e = err[t >= 15.0] / MS
+    assert abs(e.mean()) < 1.5 and np.percentile(np.abs(e), 95) < 4.0
+    assert est.steps_detected == 0
+
+
+def test_step_with_commands_in_flight_reconverges() -> None:
+    t, err, est = simulate(*PAPER, seed=11, duration_s=60.0, step=(30.0, 0.5), commands_hz=100.0)
+    assert est.steps_detected == 1
+    after = t >= 30.0
+    assert converged_after(t[after], err[after] / MS, 20.0) - 30.0 < 10.0
+    assert np.all(np.abs(err[-100:]) / MS < 10.0)  # commands sent before the step do not linger
