@@ -33,6 +33,21 @@ def test_split_stream_switches_after_n_kept():
         s.bit_generator  # noqa: B018
 
 
+@pytest.mark.parametrize("preset", ["goals", "obstacles"])
+def test_own_stream_reproduces_the_dataset_motion(preset):
+    """Driven by the motion's own seed stream alone, the regeneration is the dataset's test motion bit for bit
+    (the generator's output, computed independently by generate_dataset)."""
+    from robot_station.prediction.predictability import _one_trial
+
+    ds = generate_dataset(preset, 1)
+    for i in (0, 2):
+        tr = ds.test[i]
+        s = SplitStream(np.random.default_rng(np.random.SeedSequence(1, spawn_key=tuple(tr.meta["spawn_key"]))),
+                        np.random.default_rng(0), 1 << 62)
+        r, _, _ = _one_trial(preset, 1, tr.meta, i, s, True)
+        assert np.array_equal(r.values, tr.values) and np.array_equal(r.t_s, tr.t_s)
+
+
 def test_keeping_every_draw_reproduces_the_dataset_motion(goals):
     """With the cut after the motion's end every draw of the motion is kept; with the noise kept too, the
     replay is the dataset's own test motion bit for bit (the generator's output, computed independently)."""

@@ -141,7 +141,7 @@ def _one_trial(preset: str, seed: int, meta: dict, i_split: int, stream: SplitSt
     lo, hi = cfg.speed_range
     speed = _speed(stream, "test", i_split, lo, hi)  # type: ignore[arg-type]
     if preset == "obstacles":
-        opt = TaskOptions(style=OBSTACLE_STYLES_TEST[i % len(OBSTACLE_STYLES_TEST)])
+        opt = TaskOptions(style=list(OBSTACLE_STYLES_TEST)[i % len(OBSTACLE_STYLES_TEST)])
     elif preset == "goals":
         opt = TaskOptions(goal_m=goal_positions(int(seed), *TABLE_I["goals"]["BottleTable"])[1][i], object_scatter_m=0.0)
     else:
