@@ -11,15 +11,19 @@ One tick:
 1. every newly received command is checked again (:func:`shared.channels.validate_command_vector`: NaN/inf,
    wrong channel count, absurd values) and rejected with a counted reason; valid ones go to the watchdog and
    to the :class:`robot_station.policy.ReferencePolicy` (the plug point of the predictor);
-2. the watchdog (:mod:`robot_station.watchdog`) decides whether commands are overdue; if so the robot makes a
-   category-2 stop (decelerates the reference to zero velocity, holds it, actuators powered) and resumes
-   smoothly once fresh commands arrive;
+2. the watchdog (:mod:`robot_station.watchdog`) decides whether commands are overdue; if so the deadman
+   (:mod:`robot_station.deadman`) keeps executing the policy's output (the predicted motion) for at most 0.5 s,
+   then the robot makes a category-2 stop (decelerates the reference to zero velocity, holds it, actuators
+   powered) and resumes smoothly once fresh commands arrive. An operator emergency stop
+   (:mod:`robot_station.estop`) takes precedence over all of this: a category-1 stop (the same controlled stop,
+   then the simulated actuators are disabled) until an explicit reset;
 3. the reference (policy output, or the held one) goes to the controller (PlaCo) and its joint solution to the
    physics (MuJoCo);
 4. the state is published for the cameras (:class:`robot_station.cameras.CaptureState`) and as telemetry.
 
 Modes (reported as ``mode`` in telemetry and frames): ``idle`` (no command yet: holding the initial posture),
-``running``, ``stopping``, ``stopped``, ``resuming``.
+``running``, ``continuing`` (commands overdue, the policy's output still executed), ``stopping``, ``stopped``,
+``resuming``, ``estop`` (emergency stop decelerating), ``disabled`` (emergency stop complete, actuators off).
 """
 
 from __future__ import annotations
@@ -34,6 +38,8 @@ import numpy as np
 
 from robot_station.cameras import DEFAULT_CAMERAS, CameraConfig, CaptureState, Frame
 from robot_station.controller import ControllerConfig, ControllerOutput, WholeBodyController
+from robot_station.deadman import Deadman, DeadmanConfig
+from robot_station.estop import EStop
 from robot_station.model import JOINT_NAMES
 from robot_station.pacing import WINDOW, Pacer
 from robot_station.policy import IncomingCommand, make_policy, source_label
@@ -63,6 +69,7 @@ class StationConfig:
         controller: whole-body controller settings.
         simulation: physics settings.
         watchdog: watchdog and stop settings.
+        deadman: how long the policy's output is continued once the watchdog fires (at most 0.5 s).
         cameras: camera streams (empty: no rendering).
         camera_mode: ``"process"`` renders in a child process at a lower CPU priority (the control loop never
             waits for it); ``"thread"`` renders in a thread of the station process.
@@ -78,6 +85,7 @@ class StationConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
+    deadman: DeadmanConfig = field(default_factory=DeadmanConfig)
     cameras: tuple[CameraConfig, ...] = DEFAULT_CAMERAS
     camera_mode: str = "process"
     render_nice: int = 10
@@ -146,6 +154,9 @@ class RobotStation:
                               T_world_base0=self.controller.robot.get_T_world_fbase().copy())  # fmt: skip
         self.policy = make_policy(cfg.policy, **dict(cfg.policy_options))
         self.watchdog = CommandWatchdog(cfg.watchdog)
+        self.deadman = Deadman(cfg.deadman)
+        self.estop = EStop()
+        self._resume_before_continue: ResumeBlend | None = None
         self.mode = "idle"
         self.rejected: Counter[str] = Counter()
         self.accepted = 0
@@ -182,7 +193,7 @@ class RobotStation:
     # -- one tick --------------------------------------------------------------------------------------------
     def tick(self, now_ns: int, commands: Sequence[IncomingCommand] = (), *, theta_ns: int | None = None,
              theta_converged: bool = False, playout_latency_ns: int | None = None,
-             clock: Callable[[], int] | None = None) -> TickResult:  # fmt: skip
+             clock: Callable[[], int] | None = None, estops: Sequence[tuple[int, bool]] = ()) -> TickResult:  # fmt: skip
         """Run one control tick at robot time ``now_ns``.
 
         Args:
@@ -192,24 +203,54 @@ class RobotStation:
             theta_converged: whether theta may be used.
             playout_latency_ns: the operator's fixed playout latency L [ns], or None until announced.
             clock: robot clock read after physics to stamp the captured state (defaults to ``now_ns``).
+            estops: emergency stop messages received since the previous tick, as (seq, engage), in arrival order.
         """
         n_rej0 = sum(self.rejected.values())
         valid, fresh = self._accept(commands)
         overdue = self.watchdog.check(now_ns)
         info: dict[str, float | int | str] = {}
 
-        if self.mode in ("running", "resuming") and overdue:
-            self._ramp = StopRamp(self._last_ref, self._last_ref_velocity, self.config.watchdog)
-            self._resume = None
-            self.mode = "stopping"
-            self.stops += 1
-            log.warning("commands overdue by %.0f ms: controlled stop", self.watchdog.overdue_ms(now_ns))
+        for seq, engage in estops:  # the emergency stop comes first (category 1), whatever the mode
+            if not self.estop.on_message(seq, engage, now_ns):
+                continue
+            if engage:
+                if self._ramp is None:
+                    self._ramp = StopRamp(self._last_ref, self._last_ref_velocity, self.config.watchdog)
+                self._resume = self._resume_before_continue = None
+                self.mode = "estop"
+                log.warning("emergency stop (seq %d): category-1 stop", seq)
+            else:
+                assert self._ramp is not None
+                self._set_actuators(True)
+                self.mode = "stopped"  # held, actuators powered; resumes on fresh commands
+                self.deadman.rearm()
+                log.warning("emergency stop reset (seq %d): actuators on, holding until fresh commands", seq)
+        if self.estop.engaged:
+            pass
+        elif self.mode in ("running", "resuming", "continuing"):
+            dm = self.deadman.update(now_ns, overdue)
+            if dm == "continuing" and self.mode != "continuing":
+                self._resume_before_continue = self._resume if self.mode == "resuming" else None
+                self.mode = "continuing"
+                log.warning("commands overdue by %.0f ms: continuing the policy's output for at most %.1f s",
+                            self.watchdog.overdue_ms(now_ns), self.config.deadman.continue_s)  # fmt: skip
+            elif dm == "live" and self.mode == "continuing":
+                self._resume = self._resume_before_continue
+                self.mode = "resuming" if self._resume is not None else "running"
+                self._resume_before_continue = None
+            elif dm == "stop":
+                self._ramp = StopRamp(self._last_ref, self._last_ref_velocity, self.config.watchdog)
+                self._resume = self._resume_before_continue = None
+                self.mode = "stopping"
+                self.stops += 1
+                log.warning("commands overdue by %.0f ms: controlled stop", self.watchdog.overdue_ms(now_ns))
         elif self.mode in ("stopping", "stopped") and not overdue and fresh > 0:
             assert self._ramp is not None
             self._resume = ResumeBlend(self._ramp.reference, now_ns, self.config.watchdog.resume_s)
             self._ramp = None
             self.mode = "resuming"
             self.resumes += 1
+            self.deadman.rearm()
             log.info("fresh commands: resuming")
 
         out = self.policy.step(now_ns, valid, theta_ns=theta_ns, theta_converged=theta_converged,
@@ -233,12 +274,20 @@ class RobotStation:
         if self.mode == "idle" and live is not None:
             self.mode = "resuming"  # blend from the initial posture to the first command
             self._resume = ResumeBlend(self._hold, now_ns, self.config.watchdog.resume_s)
-        if self.mode in ("stopping", "stopped"):
+        if self.mode in ("stopping", "stopped", "estop", "disabled"):
             assert self._ramp is not None
             ref = self._ramp.step(self._dt_s)
-            if self._ramp.stopped:
+            if self._ramp.stopped and self.mode == "stopping":
                 self.mode = "stopped"
-            source = "stop"
+            elif self._ramp.stopped and self.mode == "estop" and self.estop.on_standstill(now_ns):
+                self._set_actuators(False)
+                self.mode = "disabled"
+                log.warning("emergency stop complete: actuators disabled until reset")
+            source = "estop" if self.estop.engaged else "stop"
+        elif self.mode == "continuing" and live is not None:
+            r = self._resume_before_continue
+            ref = r.apply(live, now_ns) if r is not None else live
+            source = "continue"
         elif self.mode == "resuming" and live is not None:
             assert self._resume is not None
             ref = self._resume.apply(live, now_ns)
@@ -255,7 +304,8 @@ class RobotStation:
         executed = control.reference
         self._last_ref_velocity = (executed - self._last_ref) / self._dt_s
         self._last_ref = executed
-        self.sim.step(control.q, control.qd, control.T_world_base)
+        self.sim.step(control.q, control.qd if self.estop.actuators_enabled else np.zeros_like(control.qd),
+                      control.T_world_base)  # fmt: skip
         l_hand, r_hand = self.sim.hand_positions()
         com = self.sim.com()
         t_state_ns = clock() if clock is not None else now_ns
@@ -270,9 +320,21 @@ class RobotStation:
             l_hand_ik_error_mm=control.error("l_hand").value,
             r_hand_ik_error_mm=control.error("r_hand").value,
             grasped=int(self.sim.grasped),
+            deadman=self.deadman.state,
+            estop=self.estop.state,
+            estop_ack_seq=self.estop.ack_seq,
         )
         return TickResult(now_ns, self.mode, executed, source, seq, control, self.sim.joint_positions(), l_hand,
                           r_hand, com, sum(self.rejected.values()) - n_rej0, info)  # fmt: skip
+
+    def _set_actuators(self, enabled: bool) -> None:
+        """Power the simulated actuators on or off (MuJoCo's actuation disable flag: no actuator force at all;
+        gravity compensation and joint damping remain, so the arms settle slowly instead of falling)."""
+        import mujoco
+
+        bit = int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
+        opt = self.sim.model.opt
+        opt.disableflags = (opt.disableflags & ~bit) if enabled else (opt.disableflags | bit)
 
     def latest_capture(self) -> CaptureState | None:
         """The newest state for the cameras (thread-safe)."""
@@ -286,6 +348,10 @@ class RobotStation:
             "watchdog_trips": self.watchdog.trips,
             "stops": self.stops,
             "resumes": self.resumes,
+            "deadman_continuations": self.deadman.continuations,
+            "estops": self.estop.engaged_count,
+            "estop_resets": self.estop.resets,
+            "estop_resets_refused": self.estop.resets_refused,
         }
 
 
@@ -384,7 +450,10 @@ def run_station(
             now = clock()
             commands = source.poll() if source is not None else []
             incoming = [IncomingCommand(c.seq, c.t_operator_ns, c.values, c.t_arrival_ns) for c in commands]
-            res = station.tick(now, incoming, clock=clock, **(context(now) if context is not None else {}))
+            poll_estops = getattr(source, "poll_estops", None)
+            estops = [(m.seq, m.engage) for m, _t in poll_estops()] if poll_estops is not None else []
+            res = station.tick(now, incoming, clock=clock, estops=estops,
+                               **(context(now) if context is not None else {}))  # fmt: skip
             if feed is not None:
                 feed(station.latest_capture())
             solve_ms.append(res.control.solve_ms)

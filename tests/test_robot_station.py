@@ -109,7 +109,10 @@ class ExtrapolatingPolicy:
 
 @pytest.mark.parametrize("policy", ["delayed", "extrapolating"])
 def test_watchdog_stops_holds_the_posture_and_resumes_smoothly(policy):
-    d = Driver(delay_ms=750.0)  # a long constant delay is not a fault
+    from robot_station.deadman import DeadmanConfig
+
+    # a long constant delay is not a fault; no deadman continuation here (tests/test_deadman_station.py has it)
+    d = Driver(delay_ms=750.0, deadman=DeadmanConfig(continue_s=0.0))
     if policy == "extrapolating":
         d.station.policy = ExtrapolatingPolicy()
     ref = d.station.controller.current_reference()
@@ -124,7 +127,7 @@ def test_watchdog_stops_holds_the_posture_and_resumes_smoothly(policy):
         d.tick(ref)
     moving = d.results[-1]
     assert np.linalg.norm(d.results[-1].reference[RH] - d.results[-2].reference[RH]) > 1e-3
-    # commands stop: 200 ms after the next command's expected arrival the station stops, then holds
+    # commands stop: period + 200 ms after the last arrival the station stops, then holds
     modes = [d.tick().mode for _ in range(100)]
     first_stop = next(i for i, m in enumerate(modes) if m in ("stopping", "stopped"))
     assert 19 <= first_stop <= 21
