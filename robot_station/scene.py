@@ -2,7 +2,10 @@
 
 All positions are in the robot frame (x forward, y left, z up, origin on the floor midway between the feet),
 which is also MuJoCo's world frame. A scene *variant* fixes where things are for one of the paper's tasks;
-variants are registered by name (:data:`SCENE_VARIANTS`) or loaded from a JSON file holding the same fields as
+the objects stand where the operator's task plans aim (one definition, :mod:`shared.task_objects`), so that a
+motion of a task reaches its object (:func:`scene_for_task`, :func:`scene_for_trajectory` for a generated
+trajectory's own goal, e.g. a Goals dataset bottle). Variants are registered by name (:data:`SCENE_VARIANTS`),
+built for a task and goal (``"Task@x,y,z"``) or loaded from a JSON file holding the same fields as
 :class:`SceneVariant` (see ``deploy/scenes/``).
 
 Collision classes: the robot (contype 2, conaffinity 0) touches only the movable objects (contype 1,
@@ -23,6 +26,17 @@ import numpy as np
 
 from robot_station.model import JOINT_NAMES, mujoco_urdf_text
 from shared.errors import ConfigError, SimulationError
+from shared.task_objects import (
+    BOTTLE_HEIGHT_M,
+    BOTTLE_RADIUS_M,
+    BOX_SIZE_M,
+    TABLE_FRONT_X_M,
+    TABLE_TOP_Z_M,
+    TASK_GOALS_M,
+    bottle_xy_from_grasp,
+    task_goal_m,
+    task_kind,
+)
 
 __all__ = [
     "Obstacle",
@@ -30,6 +44,9 @@ __all__ = [
     "SCENE_VARIANTS",
     "scene_variant",
     "load_scene_variant",
+    "scene_for_task",
+    "scene_for_trajectory",
+    "TASK_SCENES",
     "build_scene_spec",
     "ROBOT_PREFIX",
     "HEAD_CAMERA",
@@ -43,12 +60,15 @@ ROBOT_PREFIX = "icub/"
 HEAD_CAMERA = "head"
 EXTERNAL_CAMERA = "external"
 
-#: box full extents (x depth, y width between the hands, z height) [m]
-BOX_SIZE_M: tuple[float, float, float] = (0.12, 0.20, 0.12)
 BOX_MASS_KG = 0.3
-BOTTLE_RADIUS_M = 0.03
-BOTTLE_HEIGHT_M = 0.20
 BOTTLE_MASS_KG = 0.3
+#: low stand, mid stand and shelf top heights follow from the goals; their footprint (x, y) [m]
+STAND_FOOTPRINT_M = (0.16, 0.26)
+#: the box under a bottle is this far from the bottle's axis (x, y) [m]: the bottle's foot stays on the box
+#: top, and the box's right edge clears the right hand at rest (0.246, -0.149, 0.638) m
+BOX_UNDER_BOTTLE_OFFSET_M = (0.02, 0.06)
+#: where the table's front edge goes when a stand in front of it holds the object [m]
+TABLE_FRONT_BEHIND_STAND_X_M = 0.50
 
 _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 2, 0
 _OBJECT_CONTYPE, _OBJECT_CONAFFINITY = 1, 3
@@ -93,8 +113,8 @@ class SceneVariant:
 
     name: str
     description: str = ""
-    table_front_x_m: float = 0.20
-    table_height_m: float = 0.50
+    table_front_x_m: float = TABLE_FRONT_X_M
+    table_height_m: float = TABLE_TOP_Z_M
     table_size_m: tuple[float, float] = (0.50, 0.90)
     bottle_xy_m: tuple[float, float] | None = None
     bottle_on_box: bool = False
@@ -136,57 +156,99 @@ class SceneVariant:
         return asdict(self)
 
 
-def _goal_variants() -> dict[str, SceneVariant]:
-    """``goals_<k>``: the bottle at ten positions on the table (the paper's Goals dataset)."""
-    # clear of the hands' rest positions (|y| about 0.15 m), in view of the head camera
-    xs = (0.29, 0.35)
-    ys = (-0.08, -0.04, 0.0, 0.04, 0.08)
-    out = {}
-    for k, (x, y) in enumerate((x, y) for x in xs for y in ys):
-        out[f"goals_{k}"] = SceneVariant(
-            name=f"goals_{k}", description=f"reach the bottle at ({x:.2f}, {y:.2f}) m on the table", bottle_xy_m=(x, y)
-        )
-    return out
+#: task -> name of its registered scene variant
+TASK_SCENES: Mapping[str, str] = {
+    "BottleTable": "bottle_table",
+    "BottleBox": "bottle_box",
+    "PickBoxLow": "box_low",
+    "PickBoxMid": "box_mid",
+    "PickBoxTable": "box_table",
+    "PlaceBoxDown": "place_down",
+    "PlaceBoxTable": "place_table",
+    "PlaceBoxSide": "place_side",
+    "PlaceBoxHigh": "place_high",
+}
+
+_TASK_DESCRIPTIONS = {
+    "BottleTable": "reach the bottle standing on the table",
+    "BottleBox": "reach the bottle standing on a box on the table",
+    "PickBoxLow": "pick the box from a low stand in front of the table",
+    "PickBoxMid": "pick the box from a stand lower than the table",
+    "PickBoxTable": "pick the box from the table",
+    "PlaceBoxDown": "put the box down on a low stand in front of the table",
+    "PlaceBoxTable": "put the box down further on the table",
+    "PlaceBoxSide": "put the box down on the table, to the robot's right",
+    "PlaceBoxHigh": "put the box on a shelf above the table",
+}
 
 
-#: scene variants by name (the paper's tasks, METHOD.md "Datasets")
+def scene_for_task(task: str, goal_m: Sequence[float] | None = None, *, name: str | None = None) -> SceneVariant:
+    """The scene in which a motion of ``task`` aimed at ``goal_m`` reaches its object.
+
+    The goal is what the operator's task plan aims at (:mod:`shared.task_objects`): a bottle grasp point, or
+    the centre of the box picked up or put down; a trajectory records its own in ``meta["goal_m"]``. A box
+    or place target below the table top stands on a stand in front of the table, which then moves back to
+    :data:`TABLE_FRONT_BEHIND_STAND_X_M`; above it, on a stand on the table. Placing motions start with the
+    box already held (at :data:`shared.task_objects.BOX_CARRY_M`), which the simulation cannot start with, so
+    their scene has the place target (a stand and a marker) and no box.
+
+    Args:
+        task: task name (Table I).
+        goal_m: (x, y, z) goal in the robot frame [m]; default the task's nominal one.
+        name: variant name; default the task's registered variant name.
+    """
+    kind = task_kind(task)
+    g = tuple(float(v) for v in (task_goal_m(task) if goal_m is None else goal_m))
+    if len(g) != 3:
+        raise ConfigError(f"a goal is an (x, y, z) position [m], got {goal_m!r}")
+    label = name or TASK_SCENES[task]
+    desc = f"{task}: {_TASK_DESCRIPTIONS[task]} (goal at ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) m)"
+    if kind == "bottle":
+        return SceneVariant(label, desc, bottle_xy_m=bottle_xy_from_grasp(g))
+    if kind == "bottle_on_box":
+        xy = bottle_xy_from_grasp(g)
+        # the bottle's mid-height is the grasp height; the box under it stands on the table
+        support_z = g[2] - BOTTLE_HEIGHT_M / 2 - BOX_SIZE_M[2]
+        box_xy = (xy[0] + BOX_UNDER_BOTTLE_OFFSET_M[0], xy[1] + BOX_UNDER_BOTTLE_OFFSET_M[1])
+        return SceneVariant(label, desc, bottle_xy_m=xy, box_xy_m=box_xy, bottle_on_box=True,
+                            box_support_height_m=_support_or_table(support_z))  # fmt: skip
+    support_z = g[2] - BOX_SIZE_M[2] / 2
+    front = TABLE_FRONT_BEHIND_STAND_X_M if support_z < TABLE_TOP_Z_M - 1e-9 else TABLE_FRONT_X_M
+    if kind == "pick":
+        return SceneVariant(label, desc, table_front_x_m=front, box_xy_m=(g[0], g[1]),
+                            box_support_height_m=_support_or_table(support_z))  # fmt: skip
+    return SceneVariant(label, desc, table_front_x_m=front, place_xy_m=(g[0], g[1]),
+                        place_height_m=_support_or_table(support_z))  # fmt: skip
+
+
+def _support_or_table(z: float) -> float | None:
+    """``None`` (the table top) when ``z`` is the table's height within 1 mm, else ``z`` [m]."""
+    return None if abs(z - TABLE_TOP_Z_M) < 1e-3 else round(float(z), 6)
+
+
+def scene_for_trajectory(task: str, meta: Mapping[str, Any], *, name: str | None = None) -> SceneVariant:
+    """:func:`scene_for_task` at the goal a generated trajectory recorded (``meta["goal_m"]``).
+
+    A Goals dataset trajectory puts the bottle where its manifest's ``bottle_xy_m`` says; a Multiple Tasks
+    one puts the object where that trial's scatter put it.
+    """
+    if "goal_m" not in meta:
+        raise ConfigError(f"trajectory of {task!r} has no goal_m in its meta; it was not generated by the operator model")
+    return scene_for_task(task, meta["goal_m"], name=name)
+
+
+#: scene variants by name (the paper's tasks, METHOD.md "Datasets"): one per task at its nominal goal
 SCENE_VARIANTS: Mapping[str, SceneVariant] = {
     v.name: v
     for v in (
         SceneVariant("table_only", "the table alone: free reaching (benchmarks)"),
-        SceneVariant("bottle_table", "BottleTable: reach the bottle standing on the table", bottle_xy_m=(0.30, -0.10)),
-        SceneVariant(
-            "bottle_box", "BottleBox: reach the bottle standing on a box on the table",
-            bottle_xy_m=(0.34, -0.02), box_xy_m=(0.34, -0.02), bottle_on_box=True,
-        ),
-        SceneVariant(
-            "box_low", "PickBoxLow: pick the box from a low stand in front of the table",
-            table_front_x_m=0.50, box_xy_m=(0.27, 0.0), box_support_height_m=0.36,
-        ),
-        SceneVariant(
-            "box_mid", "PickBoxMid: pick the box from a stand lower than the table",
-            table_front_x_m=0.50, box_xy_m=(0.27, 0.0), box_support_height_m=0.43,
-        ),
-        SceneVariant("box_table", "PickBoxTable: pick the box from the table", box_xy_m=(0.27, 0.0)),
-        SceneVariant(
-            "place_down", "PlaceBoxDown: put the box down on a low stand",
-            box_xy_m=(0.27, 0.0), place_xy_m=(0.20, -0.34), place_height_m=0.36,
-        ),
-        SceneVariant("place_table", "PlaceBoxTable: put the box down further on the table",
-                     box_xy_m=(0.27, 0.0), place_xy_m=(0.36, 0.0)),
-        SceneVariant("place_side", "PlaceBoxSide: put the box down on the table, to the robot's right",
-                     box_xy_m=(0.27, 0.0), place_xy_m=(0.27, -0.26)),
-        SceneVariant(
-            "place_high", "PlaceBoxHigh: put the box on a shelf above the table",
-            box_xy_m=(0.27, 0.0), place_xy_m=(0.43, 0.0), place_height_m=0.64,
-        ),
+        *(scene_for_task(task) for task in TASK_GOALS_M),
         SceneVariant(
             "obstacles", "Obstacles: reach the bottle on the table around obstacles between the robot and it",
-            bottle_xy_m=(0.32, -0.08),
+            bottle_xy_m=bottle_xy_from_grasp(TASK_GOALS_M["BottleTable"]),
             obstacles=(Obstacle((0.24, -0.02, 0.56), (0.04, 0.08, 0.12)),
                        Obstacle((0.24, -0.20, 0.54), (0.04, 0.06, 0.08))),
         ),
-        *_goal_variants().values(),
     )
 }  # fmt: skip
 
@@ -200,10 +262,23 @@ def scene_variant(name: str) -> SceneVariant:
 
 
 def load_scene_variant(name_or_path: str | os.PathLike[str]) -> SceneVariant:
-    """A registered variant by name, or one read from a JSON file (fields of :class:`SceneVariant`)."""
+    """A registered variant by name, a task's scene, or one read from a JSON file (fields of :class:`SceneVariant`).
+
+    ``"PickBoxMid"`` is the task's scene at its nominal goal; ``"BottleTable@0.25,-0.20,0.60"`` the task's scene
+    at that goal (x, y, z in the robot frame [m]; a trajectory's ``meta["goal_m"]``, see :func:`scene_for_task`).
+    """
     s = str(name_or_path)
     if s in SCENE_VARIANTS:
         return SCENE_VARIANTS[s]
+    task, sep, goal = s.partition("@")
+    if task in TASK_GOALS_M:
+        if not sep:
+            return scene_for_task(task)
+        try:
+            g = tuple(float(v) for v in goal.split(","))
+        except ValueError:
+            raise ConfigError(f"scene {s!r}: the goal after '@' is x,y,z in metres, e.g. {task}@0.27,-0.11,0.60") from None
+        return scene_for_task(task, g, name=f"{TASK_SCENES[task]}_at_goal")
     p = Path(s)
     if p.suffix == ".json" or p.exists():
         try:

@@ -1,4 +1,5 @@
-"""Every registered scene variant builds, puts its objects where its task expects them, and they stay there."""
+"""Every registered scene variant builds, puts its objects where its task expects them, and they stay there;
+the robot replaying a generated motion of a task reaches the object of the scene built for that motion."""
 
 from __future__ import annotations
 
@@ -16,10 +17,14 @@ pytest.importorskip("placo")
 from robot_station.controller import WholeBodyController  # noqa: E402
 from robot_station.scene import (  # noqa: E402
     BOTTLE_HEIGHT_M,
+    BOTTLE_RADIUS_M,
     BOX_SIZE_M,
     SCENE_VARIANTS,
+    TASK_SCENES,
     SceneVariant,
     load_scene_variant,
+    scene_for_task,
+    scene_for_trajectory,
     scene_variant,
 )
 from robot_station.simulation import Simulation  # noqa: E402
@@ -80,3 +85,80 @@ def test_unknown_names_and_fields_are_rejected_with_the_valid_ones(tmp_path):
         load_scene_variant(str(bad))
     with pytest.raises(ConfigError, match="table_front_x_m"):
         SceneVariant("too_close", table_front_x_m=0.05)
+
+
+def _generated_motion(task: str, seed: int, goal_m=None):
+    """One motion of ``task`` from the operator model (as the dataset generator makes it), retargeted."""
+    from dataclasses import replace
+
+    from operator_station.inputs.operator_model import OperatorConfig, generate_motion
+    from operator_station.inputs.tasks import TaskOptions, build_task
+    from operator_station.retargeting import Retargeting, RetargetingConfig
+
+    cfg = OperatorConfig()
+    rt = Retargeting(replace(RetargetingConfig(), human=cfg.body))
+    rng = np.random.default_rng(seed)
+    opt = TaskOptions() if goal_m is None else TaskOptions(goal_m=goal_m, object_scatter_m=0.0)
+    plan = build_task(task, rng, opt)
+    return rt.retarget(generate_motion(plan, rng, speed_factor=1.0, config=cfg, retargeting=rt)), plan
+
+
+def _closest_approach_m(sim: Simulation, task: str, traj, controller_cls) -> float:
+    """Closest distance over the motion between the controller's hand(s) and the scene's object [m]:
+    the right hand to the bottle's surface at mid-height, or the hands' midpoint to the box centre (for a
+    placing task: the centre of a box standing on the place marker)."""
+    c = controller_cls()
+    if task.startswith("Bottle"):
+        axis = sim.object_position("bottle")
+    elif task.startswith("Pick"):
+        axis = sim.object_position("box")
+    else:
+        axis = sim.data.site("place_marker").xpos + np.array([0.0, 0.0, BOX_SIZE_M[2] / 2])
+    best = np.inf
+    for v in traj.values:
+        out = c.step(v)
+        if task.startswith("Bottle"):
+            d = np.linalg.norm(out.r_hand[:2] - axis[:2]) - BOTTLE_RADIUS_M
+            d = np.hypot(max(d, 0.0), out.r_hand[2] - axis[2])
+        else:
+            d = np.linalg.norm(0.5 * (out.l_hand + out.r_hand) - axis)
+        best = min(best, float(d))
+    return best
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", list(TASK_SCENES))
+def test_the_robot_replaying_a_generated_motion_reaches_the_object_of_its_scene(task, controller):
+    # a trial with its own scatter: the scene is built from the goal the trajectory records
+    traj, plan = _generated_motion(task, seed=3)
+    v = scene_for_trajectory(task, {"goal_m": list(plan.goal_m)})
+    # where the scene puts the objects (no physics: a scattered bottle may stand where the resting hand is)
+    sim = Simulation(v, q0=controller.joint_positions(), T_world_base0=controller.robot.get_T_world_fbase())
+    # the hand closes on the bottle's surface / the hands hold the box's centre, within 15 mm
+    assert _closest_approach_m(sim, task, traj, WholeBodyController) < 0.015
+
+
+@pytest.mark.slow
+def test_a_goals_dataset_bottle_is_where_its_manifest_says_and_is_reached(controller):
+    from operator_station.inputs.presets import goal_positions
+
+    _, test_goals = goal_positions(0, 7, 10)
+    g = test_goals[0]
+    traj, plan = _generated_motion("BottleTable", seed=1, goal_m=tuple(g))
+    v = scene_for_trajectory("BottleTable", {"goal_m": list(plan.goal_m)})
+    sim = Simulation(v, q0=controller.joint_positions(), T_world_base0=controller.robot.get_T_world_fbase())
+    # the manifest's bottle_xy_m for this goal (operator_station.inputs.presets) is where the bottle stands
+    np.testing.assert_allclose(sim.object_position("bottle")[:2], [g[0] + 0.03, g[1] + 0.01], atol=1e-9)
+    assert _closest_approach_m(sim, "BottleTable", traj, WholeBodyController) < 0.015
+
+
+def test_task_scenes_are_the_registered_variants_at_the_nominal_goals():
+    for task, name in TASK_SCENES.items():
+        assert scene_for_task(task) == SCENE_VARIANTS[name]
+        assert load_scene_variant(task) == SCENE_VARIANTS[name]
+    v = load_scene_variant("PickBoxMid@0.30,0.02,0.49")
+    assert v.box_xy_m == (0.30, 0.02) and v.box_support_height_m == pytest.approx(0.43)
+    with pytest.raises(ConfigError, match="x,y,z"):
+        load_scene_variant("PickBoxMid@0.3,zero,0.49")
+    with pytest.raises(ConfigError, match="goal_m"):
+        scene_for_trajectory("PickBoxMid", {})
