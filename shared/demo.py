@@ -31,7 +31,8 @@ from shared.errors import ConfigError, PrescientError
 from shared.process_group import ManagedProcess, ProcessGroup
 from shared.transport import free_tcp_port
 
-__all__ = ["DemoConfig", "RunResult", "prepare_dataset", "prepare_model", "pick_motions", "run_once", "run_demo", "main"]
+__all__ = ["DemoConfig", "RunResult", "prepare_dataset", "prepare_model", "pick_motions", "scene_of_motions", "run_once",
+           "run_demo", "main"]
 
 #: one test motion per scenario of Table I's Multiple Tasks dataset: bottle reaching, box picking, box placing
 DEFAULT_TASKS = ("BottleTable", "PickBoxMid", "PlaceBoxTable")
@@ -208,8 +209,9 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
     ep_op = f"{scheme}/127.0.0.1:{free_tcp_port()}"
     rec = run_dir / "operator.mcap"
     t0 = time.monotonic()
+    scene = scene_of_motions(dataset_dir, motions)
     robot_args = ["--listen", ep_robot, "--policy", policy, "--watchdog-ms", f"{cfg.watchdog_ms:g}",
-                  "--stats-json", str(run_dir / "robot.json")]
+                  "--scene", scene, "--stats-json", str(run_dir / "robot.json")]
     if policy == "prescient":
         robot_args += ["--library", str(model)]
     netem_args = ["--operator-listen", ep_op, "--robot-connect", ep_robot, "--profile", cfg.profile,
@@ -227,7 +229,7 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
         op_args += ["--secure", str(sec / "operator")]
     codes: dict[str, int | None] = {}
     with ProcessGroup(run_dir / "logs") as group:
-        log(f"{name} run: starting the robot station (--policy {policy})")
+        log(f"{name} run: starting the robot station (--policy {policy}, --scene {scene}: the first motion's)")
         robot = group.start("robot", "robot_station", robot_args)
         _wait_line(robot, "running: scene", cfg.startup_timeout_s)
         netem = group.start("netem", "netem", netem_args)
@@ -277,6 +279,18 @@ def _secure_deployment(out: Path, log: Callable[[str], None]) -> Path:
         log("secure mode: creating a CA, certificates and the operator's signing key in secure/")
         write_deployment(build_deployment(CertsConfig(), now=dt.datetime.now(dt.timezone.utc)), sec)
     return sec
+
+
+def scene_of_motions(dataset_dir: Path, motions: Sequence[str]) -> str:
+    """The robot's ``--scene`` for a session playing ``motions``: the scene of the first motion's task with its
+    object at the goal that motion aims at (its manifest entry's ``goal_m``, robot frame [m]; see
+    :func:`robot_station.scene.scene_for_task`). One robot process has one scene: motions of other tasks
+    played after the first are played in it."""
+    man = json.loads((dataset_dir / "manifest.json").read_text())
+    entry = {e["name"]: e for e in man["trajectories"]}[motions[0]]
+    if "goal_m" not in entry:
+        return str(entry["task"])
+    return f"{entry['task']}@" + ",".join(f"{float(v):.6f}" for v in entry["goal_m"])
 
 
 def _session_length_s(dataset_dir: Path, motions: Sequence[str], cfg: DemoConfig) -> float:

@@ -162,3 +162,18 @@ def test_task_scenes_are_the_registered_variants_at_the_nominal_goals():
         load_scene_variant("PickBoxMid@0.3,zero,0.49")
     with pytest.raises(ConfigError, match="goal_m"):
         scene_for_trajectory("PickBoxMid", {})
+
+
+def test_the_demo_starts_the_robot_in_the_scene_of_its_first_motion(tmp_path):
+    from shared.demo import scene_of_motions
+
+    goal = [0.2612, -0.1234, 0.5071]
+    (tmp_path / "manifest.json").write_text(json.dumps({"trajectories": [
+        {"name": "PickBoxMid_test_000", "task": "PickBoxMid", "goal_m": goal},
+        {"name": "BottleTable_test_000", "task": "BottleTable", "goal_m": [0.27, -0.11, 0.6]},
+    ]}))  # fmt: skip
+    v = load_scene_variant(scene_of_motions(tmp_path, ["PickBoxMid_test_000", "BottleTable_test_000"]))
+    # the box of that trial, centred on its goal: on a stand whose top is half a box below it
+    assert v.box_xy_m == pytest.approx(goal[:2], abs=1e-6)
+    assert v.box_support_height_m == pytest.approx(goal[2] - BOX_SIZE_M[2] / 2, abs=1e-6)
+    assert v.bottle_xy_m is None
