@@ -33,7 +33,7 @@ import sys
 import threading
 from collections import deque
 from dataclasses import asdict, dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -268,6 +268,7 @@ class OperatorVideoPipeline:
         self._last_mode: str | None = None
         self._started = False
         self._saved_switch_interval: float | None = None
+        self._display_listeners: list[Callable[[DisplayEvent, int], None]] = []
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -432,6 +433,14 @@ class OperatorVideoPipeline:
             return self._effective_seq
 
     # ------------------------------------------------------------------ display side
+    def add_display_listener(self, listener: Callable[[DisplayEvent, int], None]) -> None:
+        """Call ``listener(event, t_display_ns)`` on every display event (a frame shown, or a freeze), on the
+        display thread, after the pipeline's own handling; ``t_display_ns`` is the operator-clock time it was
+        shown [ns]. The listener must be quick (it delays the next display). Add listeners before :meth:`start`."""
+        if self._started:
+            raise ConfigError("add display listeners before the video pipeline starts")
+        self._display_listeners.append(listener)
+
     def _on_display(self, ev: DisplayEvent, t_display_ns: int) -> None:
         """Display sink (display thread): sync error now, then queue the event for the view thread."""
         frame = ev.frame.payload
@@ -445,6 +454,8 @@ class OperatorVideoPipeline:
                     self._sync.add(e)
         if self._view_thread is not None:
             self._view_queue.put(_ViewItem(ev, t_display_ns))
+        for listener in self._display_listeners:
+            listener(ev, t_display_ns)
 
     def overlay(self) -> OverlayInfo:
         """What the overlay shows now: round trip = tau_f_s + tau_b_hat_s of the newest telemetry (or its
