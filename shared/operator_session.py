@@ -2,16 +2,9 @@
 
 ``python -m shared.operator_session --connect EP --dataset DIR --motions NAME,NAME --record-session FILE.mcap
 --record FILE.mp4``: plays the named test motions of a dataset one after another with rests (the operator's
-session), runs :func:`operator_station.station.run` with
-
-* the :class:`~operator_station.video_pipeline.OperatorVideoPipeline` on every received frame (jitter buffer,
-  the choice of L, display loop, view with overlay, MP4, live page), fed with every command sent (for the sync
-  error) and every telemetry message (overlay);
-* the L chosen by the pipeline announced to the robot (its tau_b_hat), instead of a fixed one;
-* a :class:`~shared.session_recorder.SessionRecorder` logging on the operator clock: the session's segments,
-  the stream's start, every command sent, every telemetry message with its arrival time, every display event
-  with the robot state of the frame on screen, the robot's clock estimate when it changes, the announcements,
-  the JPEGs as received, and the final statistics.
+session), through :func:`operator_station.video_session.run_with_video` (the video pipeline, the L it chooses
+announced to the robot, and the session recorded to an MCAP file), the same wiring as ``teleop operator``; the
+recording also holds the session's segments.
 
 All times are operator-clock nanoseconds; positions in metres in the robot frame (x forward, y left, z up).
 """
@@ -28,18 +21,12 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Sequence
 
-import numpy as np
-
-from operator_station.command_link import ReceivedFrame
 from operator_station.inputs.base import InputSource
 from operator_station.inputs.replay import ReplaySource, Session, build_session
-from operator_station.jitter_buffer import DisplayEvent
-from operator_station.station import OperatorStationConfig, run
-from operator_station.video_pipeline import OperatorVideoPipeline, VideoPipelineConfig
-from shared.clock import MonotonicClock
+from operator_station.station import OperatorStationConfig
+from operator_station.video_pipeline import VideoPipelineConfig
+from operator_station.video_session import run_with_video
 from shared.errors import ConfigError, PrescientError
-from shared.messages import Command, Telemetry, VideoFrame
-from shared.session_recorder import SessionRecorder
 
 __all__ = ["load_session", "run_recorded", "main"]
 
@@ -63,110 +50,18 @@ def load_session(dataset_dir: str | Path, motion_names: Sequence[str], *, rest_s
     return build_session([trajs[n] for n in motion_names], rest_s=rest_s, lead_in_s=lead_in_s)
 
 
-class _StartRecorded(InputSource):
-    """Passes the source through and logs the operator time of its first sample."""
-
-    def __init__(self, inner: InputSource, recorder: SessionRecorder) -> None:
-        self._inner, self._rec = inner, recorder
-
-    def start(self, t0_ns: int) -> None:
-        self._inner.start(t0_ns)
-        self._rec.write("/source_start", t0_ns, {"t0_operator_ns": int(t0_ns)})
-
-    def sample(self, t_ns: int) -> np.ndarray | None:
-        return self._inner.sample(t_ns)
-
-    @property
-    def finished(self) -> bool:
-        return self._inner.finished
-
-
-class _RecordingPipeline(OperatorVideoPipeline):
-    """The video pipeline whose display events are also logged with the robot state of the frame on screen."""
-
-    def __init__(self, clock: MonotonicClock, cfg: VideoPipelineConfig, recorder: SessionRecorder) -> None:
-        super().__init__(clock, cfg)
-        self._rec = recorder
-
-    def _on_display(self, ev: DisplayEvent, t_display_ns: int) -> None:
-        super()._on_display(ev, t_display_ns)
-        frame = ev.frame.payload
-        if isinstance(frame, VideoFrame):
-            s = frame.state
-            self._rec.write("/display", t_display_ns, {
-                "t_display_ns": int(t_display_ns), "camera": ev.camera, "kind": ev.kind, "frame_seq": int(frame.seq),
-                "t_capture_ns": int(frame.t_capture_ns), "scheduled_ns": int(ev.scheduled_ns),
-                "latency_ns": None if ev.latency_ns is None else int(ev.latency_ns),
-                "state": {"t_robot_ns": int(s.t_robot_ns), "l_hand": s.l_hand, "r_hand": s.r_hand,
-                          "l_hand_ref": s.l_hand_ref, "r_hand_ref": s.r_hand_ref, "mode": s.mode,
-                          "reference_seq": int(s.reference_seq)},
-            })  # fmt: skip
-
-
 def run_recorded(cfg: OperatorStationConfig, source: InputSource, video: VideoPipelineConfig,
                  record_session: str | Path, *, meta: dict[str, Any] | None = None, duration_s: float | None = None,
                  stop: threading.Event | None = None, secure_dir: str | None = None) -> dict[str, Any]:  # fmt: skip
-    """Run the operator station with the video pipeline and the session recording (module docstring).
-
-    ``secure_dir``: the operator's folder of a secure deployment (TLS with mutual authentication, signed
-    commands; see :func:`operator_station.station.run`).
+    """Run the operator station with the video pipeline and the session recording: the same wiring as
+    ``teleop operator`` (:func:`operator_station.video_session.run_with_video`), the recording mandatory.
 
     Returns:
         The station's statistics with ``"video"`` (the pipeline's flat statistics) and ``"recorded"`` (messages
         per topic).
     """
-    clock = MonotonicClock(offset_ns=int(round(cfg.clock_offset_s * 1e9)), drift_ppm=cfg.clock_drift_ppm)
-    with SessionRecorder(record_session) as rec:
-        rec.write("/session", clock.now_ns(), {**(meta or {}), "operator_clock_offset_s": cfg.clock_offset_s})
-        pipeline = _RecordingPipeline(clock, video, rec)
-        last_clock: list[tuple[int, int] | None] = [None]
-        last_announce: list[tuple[int | None, int | None] | None] = [None]
-
-        def on_frame(rf: ReceivedFrame) -> None:
-            f = rf.frame
-            rec.write_jpeg(f.camera, rf.t_arrival_ns, f.jpeg, t_capture_ns=f.t_capture_ns, seq=f.seq)
-            c = f.clock
-            key = (c.theta_ns, int(c.converged))
-            if key != last_clock[0]:
-                last_clock[0] = key
-                rec.write("/clock", rf.t_arrival_ns, {"theta_ns": int(c.theta_ns), "theta_std_ns": int(c.theta_std_ns),
-                                                      "converged": bool(c.converged), "t_robot_ns": int(c.t_robot_ns)})  # fmt: skip
-            pipeline.on_frame(f, rf.t_arrival_ns)
-
-        def on_command(cmd: Command) -> None:
-            pipeline.record_command(cmd.t_operator_ns, cmd.values)
-            rec.write("/command", cmd.t_operator_ns, {"seq": cmd.seq, "t_operator_ns": cmd.t_operator_ns,
-                                                      "values": cmd.values})  # fmt: skip
-
-        def on_telemetry(tel: Telemetry, t_arrival_ns: int) -> None:
-            pipeline.on_telemetry(tel)
-            rec.write("/telemetry", t_arrival_ns, {
-                "seq": tel.seq, "t_robot_ns": tel.t_robot_ns, "t_arrival_ns": int(t_arrival_ns),
-                "reference": tel.reference, "l_hand": tel.l_hand, "r_hand": tel.r_hand, "com": tel.com,
-                "reference_source": tel.reference_source, "info": dict(tel.info),
-            })  # fmt: skip
-
-        def playout_latency() -> tuple[int | None, int | None]:
-            now = (pipeline.playout_latency_ns(), pipeline.playout_effective_seq())
-            if now != last_announce[0]:
-                last_announce[0] = now
-                rec.write("/announce", clock.now_ns(), {"playout_latency_ns": now[0], "playout_effective_seq": now[1]})
-            return now
-
-        pipeline.start()
-        if pipeline.web_url is not None:
-            print(f"operator: live view at {pipeline.web_url}", flush=True)
-        try:
-            stats = run(cfg, _StartRecorded(source, rec), duration_s=duration_s, stop=stop, frame_sink=on_frame,
-                        clock=clock, on_command=on_command, on_telemetry=on_telemetry,
-                        playout_latency=playout_latency, secure_dir=secure_dir)  # fmt: skip
-        finally:
-            vstats = pipeline.stop()
-        stats["video"] = vstats.as_dict()
-        stats["video"]["recording"] = None if vstats.recording is None else asdict(vstats.recording)
-        rec.write("/stats", clock.now_ns(), json.loads(json.dumps(stats, default=str)))
-        stats["recorded"] = dict(rec.counts)
-    return stats
+    return run_with_video(cfg, source, video, record_session=record_session, meta=meta, duration_s=duration_s,
+                          stop=stop, secure_dir=secure_dir)  # fmt: skip
 
 
 def _parser() -> argparse.ArgumentParser:
