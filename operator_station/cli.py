@@ -95,7 +95,34 @@ def _parser() -> argparse.ArgumentParser:
                    help="secure mode with the operator folder written by `teleop certs`: TLS with mutual "
                    "authentication (endpoints tls/HOST:PORT) and every command signed with the operator's key "
                    "(default: plain)")
+    p.add_argument("--estop-at", type=float, default=None, metavar="S",
+                   help="send an emergency stop S seconds after start (category 1: the robot stops, then its actuators "
+                   "are disabled until a reset). At any time a person can also type e + Enter (stop) or r + Enter "
+                   "(reset) in this terminal, or send SIGUSR1 (stop) / SIGUSR2 (reset) to this process")
+    p.add_argument("--estop-reset-at", type=float, default=None, metavar="S",
+                   help="send the explicit reset of the emergency stop S seconds after start")
     return p
+
+
+def _estop_keys(requests, stop: threading.Event) -> None:
+    """Typed lines on a terminal: ``e`` = emergency stop, ``r`` = its reset (daemon thread)."""
+    import select
+
+    while not stop.is_set():
+        try:
+            ready, _, _ = select.select([sys.stdin], [], [], 0.2)
+            if not ready:
+                continue
+            line = sys.stdin.readline()
+        except (OSError, ValueError):
+            return
+        if not line:
+            return
+        key = line.strip().lower()
+        if key in ("e", "estop", "stop"):
+            requests.put(True)
+        elif key in ("r", "reset"):
+            requests.put(False)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -117,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
             clock_offset_s=args.clock_offset_s,
             clock_drift_ppm=args.clock_drift_ppm,
             clock_steps=tuple(steps),
+            estop_at_s=args.estop_at,
+            estop_reset_at_s=args.estop_reset_at,
         )
         source = build_source(args.input, task=args.task, seed=args.seed, n_motions=args.motions,
                               dataset=args.dataset, split=args.split, rest_s=args.rest_s)
@@ -131,9 +160,18 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    import queue
+
+    estop_requests: "queue.SimpleQueue[bool]" = queue.SimpleQueue()
+    signal.signal(signal.SIGUSR1, lambda *_: estop_requests.put(True))
+    signal.signal(signal.SIGUSR2, lambda *_: estop_requests.put(False))
+    if sys.stdin is not None and sys.stdin.isatty():
+        threading.Thread(target=_estop_keys, args=(estop_requests, stop), daemon=True, name="estop-keys").start()
+        print("operator: type e + Enter for an emergency stop, r + Enter to reset it", flush=True)
     try:
         with source:
-            stats = run(cfg, source, duration_s=args.duration_s, stop=stop, secure_dir=args.secure)
+            stats = run(cfg, source, duration_s=args.duration_s, stop=stop, secure_dir=args.secure,
+                        estop_requests=estop_requests)
     except PrescientError as e:
         print(f"teleop operator: {e}", file=sys.stderr)
         return 1

@@ -9,13 +9,22 @@ video playout latency L (the robot's tau_b_hat).
 Video frames go to ``frame_sink`` (the jitter buffer and viewer plug in there: they receive every
 :class:`~operator_station.command_link.ReceivedFrame` with its arrival time on the operator clock and the
 robot's clock estimate inside); without a sink they are only counted. Telemetry is drained and counted.
+
+The robot's state is shown (logged on every change, kept in the statistics as ``robot_seen``): its mode and
+emergency-stop state from telemetry, and its presence (:mod:`shared.presence`: liveliness token and
+announcements). An emergency stop (``estop_at_s`` in the config, or :meth:`queue.SimpleQueue.put` of True/False on
+``estop_requests`` -- the CLI maps signals and typed keys there) is sent at once and repeated every
+``estop_resend_s`` until the robot acknowledges it (its telemetry's ``estop_ack_seq`` reaches the message's seq),
+so a lost message does not leave the robot running; the acknowledgement time is in ``estops``.
 """
 
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -58,6 +67,9 @@ class OperatorStationConfig:
         clock_steps: artificial steps of this station's clock while running.
         warmup_s: wait after opening the session before the first command (Zenoh declarations propagate) [s].
         link: the link's settings.
+        estop_at_s: send an emergency stop this long after the start [s] (tests; None: never).
+        estop_reset_at_s: send its explicit reset this long after the start [s] (None: never).
+        estop_resend_s: repeat an unacknowledged stop or reset this often [s].
     """
 
     transport: TransportConfig
@@ -70,8 +82,17 @@ class OperatorStationConfig:
     clock_steps: tuple[ClockStep, ...] = ()
     warmup_s: float = 0.5
     link: OperatorLinkConfig = field(default_factory=OperatorLinkConfig)
+    estop_at_s: float | None = None
+    estop_reset_at_s: float | None = None
+    estop_resend_s: float = 0.2
 
     def __post_init__(self) -> None:
+        for name in ("estop_at_s", "estop_reset_at_s"):
+            v = getattr(self, name)
+            if v is not None and not v >= 0:
+                raise ConfigError(f"{name} = {v!r} must be >= 0 s")
+        if not 0.01 <= self.estop_resend_s <= 10.0:
+            raise ConfigError(f"estop_resend_s = {self.estop_resend_s!r} must be in [0.01, 10] s")
         if not 1.0 <= self.command_rate_hz <= 1000.0:
             raise ConfigError(f"command_rate_hz = {self.command_rate_hz!r} must be in [1, 1000] Hz")
         if self.playout_latency_ms is not None and not 0.0 <= self.playout_latency_ms <= 60_000.0:
@@ -96,6 +117,7 @@ def run(
     on_telemetry: Callable[[Telemetry, int], None] | None = None,
     playout_latency: Callable[[], tuple[int | None, int | None]] | None = None,
     secure_dir: str | None = None,
+    estop_requests: "queue.SimpleQueue[bool] | None" = None,
 ) -> dict[str, Any]:
     """Run the operator station until ``duration_s`` elapses, ``stop`` is set or the source finishes.
 
@@ -145,9 +167,32 @@ def run(
         session_cm = open_secure_session(dep, secure_transport(dep, cfg.transport, side="operator"))
     else:
         session_cm = open_session(cfg.transport)
+    from shared.presence import Presence
+
+    robot_seen: deque[dict[str, Any]] = deque(maxlen=256)  # bounded: the last 256 changes of the robot's state
+    estops: deque[dict[str, Any]] = deque(maxlen=64)
+    seen = {"mode": None, "estop": None, "ack_seq": -1, "presence": None, "announce_t": None}
+    pending: dict[str, Any] | None = None  # the stop or reset not yet acknowledged
+    schedule = sorted([(t, True) for t in (cfg.estop_at_s,) if t is not None]
+                      + [(t, False) for t in (cfg.estop_reset_at_s,) if t is not None])  # fmt: skip
+
+    def send_estop(engage: bool, pend: dict[str, Any] | None) -> dict[str, Any]:
+        m = link.send_estop(engage)
+        if pend is None or pend["engage"] != engage:
+            pend = {"engage": engage, "t_sent_ns": m.t_operator_ns, "sent": 0}
+            log.warning("emergency stop %s sent (seq %d)", "ENGAGE" if engage else "RESET", m.seq)
+        pend.update(seq=m.seq, sent=pend["sent"] + 1, next_mono=time.monotonic_ns() + int(cfg.estop_resend_s * 1e9))
+        return pend
+
+    def on_robot_state(now_op_ns: int, **changes: Any) -> None:
+        seen.update(changes)
+        robot_seen.append({"t_operator_ns": now_op_ns, "mode": seen["mode"], "estop": seen["estop"],
+                           "presence": seen["presence"]})  # fmt: skip
+        log.info("robot: mode %s, e-stop %s, presence %s", seen["mode"], seen["estop"], seen["presence"])
+
     with session_cm as session, OperatorLink(
         session, keys, clock, config=cfg.link, on_frame=frame_sink, sign=sign
-    ) as link:
+    ) as link, Presence(session, keys, "operator", clock.now_ns) as presence:
         announce("starting")
         stop.wait(cfg.warmup_s)
         t_start_mono = time.monotonic_ns()
@@ -204,15 +249,46 @@ def run(
                 if silence_hint is not None and now_mono - t_start_mono > 5e9 and link.robot_announcement() is None:
                     log.warning("%s", silence_hint((now_mono - t_start_mono) * 1e-9))
                     silence_hint = None
+            # emergency stop: scheduled or requested; repeated until acknowledged
+            while schedule and now_mono - t_start_mono >= schedule[0][0] * 1e9:
+                pending = send_estop(schedule.pop(0)[1], None)
+            while estop_requests is not None:
+                try:
+                    pending = send_estop(bool(estop_requests.get_nowait()), None)
+                except queue.Empty:
+                    break
+            if pending is not None and time.monotonic_ns() >= pending["next_mono"]:
+                pending = send_estop(pending["engage"], pending)
             if frame_sink is None:
                 link.poll_frames()
             for tel, t_arrival_ns in link.poll_telemetry():
                 if on_telemetry is not None:
                     on_telemetry(tel, t_arrival_ns)
+                mode, est = tel.info.get("mode"), tel.info.get("estop")
+                ack = tel.info.get("estop_ack_seq")
+                if mode != seen["mode"] or est != seen["estop"]:
+                    on_robot_state(t_arrival_ns, mode=mode, estop=est)
+                if pending is not None and isinstance(ack, int) and ack >= pending["seq"]:
+                    estops.append({"engage": pending["engage"], "t_sent_operator_ns": pending["t_sent_ns"],
+                                   "t_ack_operator_ns": t_arrival_ns, "ack_ms": (t_arrival_ns - pending["t_sent_ns"]) * 1e-6,
+                                   "messages_sent": pending["sent"], "robot_estop": est})  # fmt: skip
+                    log.warning("robot acknowledged the emergency %s after %.0f ms: e-stop %s",
+                                "stop" if pending["engage"] else "reset", estops[-1]["ack_ms"], est)  # fmt: skip
+                    pending = None
+            ra = link.robot_announcement()
+            if ra is not None and ra[1] != seen["announce_t"]:
+                seen["announce_t"] = ra[1]
+                presence.on_announcement(ra[0].status, ra[1])
+            if n_ticks % 10 == 0:
+                p = presence.poll()
+                if p != seen["presence"]:
+                    on_robot_state(now, presence=p)
             if len(lateness_ms) > 100_000:
                 del lateness_ms[:50_000]
         announce("stopping")
         stats = link.stats()
+        stats.update(robot_seen=list(robot_seen), estops=list(estops),
+                     estop_unacknowledged=None if pending is None else {"engage": pending["engage"], "sent": pending["sent"]})  # fmt: skip
     lat = np.asarray(lateness_ms) if lateness_ms else np.zeros(1)
     stats.update(
         ticks=n_ticks,

@@ -110,7 +110,12 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         session_cm = open_secure_session(dep, transport)
     else:
         session_cm = open_session(transport)
-    with session_cm as session, RobotLink(session, keys, clock, verify=verify, verify_estop=verify_estop) as link:
+    from shared.presence import Presence
+
+    with session_cm as session, RobotLink(session, keys, clock, verify=verify, verify_estop=verify_estop) as link, \
+            Presence(session, keys, "robot", clock.now_ns) as presence:  # fmt: skip
+        base_info = {"scene": station.variant.name, "policy": station_config.policy}
+        shown = {"estop": "clear", "operator_t": -1}
 
         def context(now_ns: int) -> dict:
             c = link.clock_estimate()
@@ -119,11 +124,23 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         def publish_telemetry(res, k: int) -> None:
             if station_config.telemetry:
                 link.publish_telemetry(telemetry_message(res, k))
+            # the e-stop is acknowledged at once (announcement with its state and the seq acted upon)
+            e = str(res.info.get("estop", "clear"))
+            if e != shown["estop"]:
+                shown["estop"] = e
+                link.publish_announcement(status="running" if e == "clear" else f"estop_{e}",
+                                          info={**base_info, "estop_ack_seq": int(res.info.get("estop_ack_seq", -1))})  # fmt: skip
+            oa = link.operator_announcement()
+            if oa is not None and oa[1] != shown["operator_t"]:
+                shown["operator_t"] = oa[1]
+                presence.on_announcement(oa[0].status, oa[1])
+            if k % 10 == 0:
+                presence.poll()
 
         def publish_frame(frame) -> None:
             link.publish_frame(video_message(frame))
 
-        link.publish_announcement(status="running", info={"scene": station.variant.name, "policy": station_config.policy})
+        link.publish_announcement(status="running", info=base_info)
         log.info("robot station %r running: scene %s, %d cameras", robot_id, station.variant.name, len(station_config.cameras))
         report = run_station(station, duration_s=duration_s, source=link, clock=clock.now_ns,
                              publish_telemetry=publish_telemetry,
@@ -131,6 +148,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
                              context=context, stop_event=stop_event, realtime_priority=realtime_priority)  # fmt: skip
         link.publish_announcement(status="stopped")
         out = report.as_dict()
+        out["operator_presence"] = [{"t_robot_ns": t, "state": st} for t, st in presence.view.events]
         out["link"] = link.stats()
         if verify is not None:
             out["link"]["command_auth"] = verify.stats()
@@ -154,7 +172,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration-s", type=float, default=None, help="stop after this many seconds [s] (default: run until Ctrl-C)")
     p.add_argument("--rate-hz", type=float, default=100.0, help="control rate [Hz] (default 100)")
     p.add_argument("--watchdog-ms", type=float, default=200.0,
-                   help="controlled stop when the next command is this late beyond its expected arrival [ms] (default 200)")
+                   help="the watchdog fires when no new command has arrived for one command period plus this long "
+                   "(robot clock) [ms] (default 200)")
+    p.add_argument("--deadman-s", type=float, default=0.5,
+                   help="after the watchdog fires, keep executing the policy's output (the prediction) this long, "
+                   "then make a category-2 stop [s], 0 to 0.5 (default 0.5)")
     p.add_argument("--resume-s", type=float, default=0.5, help="blend time back to live commands after a stop [s] (default 0.5)")
     p.add_argument("--head-size", type=_size, default=(320, 240), help="head camera WxH [px], up to 640x480 (default 320x240)")
     p.add_argument("--external-size", type=_size, default=(320, 240), help="external camera WxH [px] (default 320x240)")
@@ -198,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         from robot_station.controller import ControllerConfig
         from robot_station.simulation import SimulationConfig
         from robot_station.station import StationConfig
+        from robot_station.deadman import DeadmanConfig
         from robot_station.watchdog import WatchdogConfig
 
         dt = 1.0 / a.rate_hz
@@ -209,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
             scene=a.scene, rate_hz=a.rate_hz, policy=a.policy,
             policy_options={"library_path": a.library} if a.policy == "prescient" else {}, controller=ControllerConfig(dt_s=dt), simulation=SimulationConfig(tick_s=dt),
             watchdog=WatchdogConfig(timeout_ms=a.watchdog_ms, resume_s=a.resume_s), cameras=cams,
+            deadman=DeadmanConfig(continue_s=a.deadman_s),
             camera_mode=a.camera_mode, render_nice=a.render_nice, telemetry=not a.no_telemetry,
         )  # fmt: skip
         stop = threading.Event()
