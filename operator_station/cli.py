@@ -1,6 +1,10 @@
 """``teleop operator`` (also ``python -m operator_station``): run the operator station.
 
-    teleop operator --connect tcp/127.0.0.1:7447 --input synthetic --task BottleTable --playout-latency-ms 900
+    teleop operator --connect tcp/127.0.0.1:7447 --input synthetic --task BottleTable --web-port 8080 \
+        --record view.mp4 --record-session session.mcap
+
+The station runs the video pipeline (jitter buffer, choice of L, live view, MP4) and, with --record-session,
+the session recording, through :func:`operator_station.video_session.run_with_video` as the demo's operator does.
 """
 
 from __future__ import annotations
@@ -16,7 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from operator_station.inputs.base import InputSource
-from operator_station.station import ClockStep, OperatorStationConfig, run
+from operator_station.station import ClockStep, OperatorStationConfig
+from operator_station.video_options import add_video_arguments, video_config_from_args
+from operator_station.video_session import run_with_video
 from shared.errors import ConfigError, PrescientError
 from shared.realtime import try_realtime
 from shared.transport import add_transport_arguments, transport_from_args
@@ -67,9 +73,17 @@ def _parser() -> argparse.ArgumentParser:
         prog="teleop operator",
         description="The operator station: sends commands (20 channels, metres and radians, robot frame: x forward, "
         "y left, z up, origin on the floor between the feet) at a fixed rate, answers the robot's clock pings, "
-        "receives video and telemetry and announces its video playout latency L (the robot's tau_b_hat).",
+        "receives video into a jitter buffer that shows each frame at its capture time + a playout latency L "
+        "(announced to the robot as its tau_b_hat), with a live view (web page or window; its URL is printed), "
+        "an optional MP4 of the view and an optional MCAP recording of the session.",
     )
     add_transport_arguments(p)
+    # a free port by default (its URL is printed): several stations may run on one host
+    add_video_arguments(p, web_port=0)
+    p.add_argument("--record-session", default=None, metavar="FILE.mcap",
+                   help="record the session (commands, telemetry, display events, clock, JPEGs; operator-clock "
+                   "ns) to this MCAP file (default: none)")
+    p.add_argument("--meta", default="{}", help="JSON object stored in the recording's /session message")
     p.add_argument("--robot-id", default="icub", help="robot to drive (default icub)")
     p.add_argument("--input", choices=("synthetic", "dataset"), default="synthetic", help="command source")
     p.add_argument("--task", default="BottleTable", help="task of the synthetic operator (default BottleTable)")
@@ -79,8 +93,6 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--rest-s", type=float, default=2.0, help="rest between motions [s] (default 2)")
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic operator (default 0)")
     p.add_argument("--rate-hz", type=float, default=100.0, help="command rate [Hz] (default 100)")
-    p.add_argument("--playout-latency-ms", type=float, default=None,
-                   help="fixed video playout latency L announced to the robot [ms] (default: not chosen)")
     p.add_argument("--clock-offset-s", type=float, default=0.0,
                    help="artificial offset of this station's clock [s] (act like an unsynchronised host)")
     p.add_argument("--clock-drift-ppm", type=float, default=0.0, help="artificial drift of this station's clock [ppm]")
@@ -140,16 +152,19 @@ def main(argv: list[str] | None = None) -> int:
             transport=transport_from_args(args),
             robot_id=args.robot_id,
             command_rate_hz=args.rate_hz,
-            playout_latency_ms=args.playout_latency_ms,
             clock_offset_s=args.clock_offset_s,
             clock_drift_ppm=args.clock_drift_ppm,
             clock_steps=tuple(steps),
             estop_at_s=args.estop_at,
             estop_reset_at_s=args.estop_reset_at,
         )
+        video = video_config_from_args(args)
+        meta = json.loads(args.meta)
+        if not isinstance(meta, dict):
+            raise ConfigError(f"--meta must be a JSON object, got {args.meta!r}")
         source = build_source(args.input, task=args.task, seed=args.seed, n_motions=args.motions,
                               dataset=args.dataset, split=args.split, rest_s=args.rest_s)
-    except PrescientError as e:
+    except (PrescientError, json.JSONDecodeError) as e:
         print(f"teleop operator: {e}", file=sys.stderr)
         return 2
     # pongs are stamped in a Zenoh callback thread: it must not wait 5 ms (CPython's default switch
@@ -170,13 +185,17 @@ def main(argv: list[str] | None = None) -> int:
         print("operator: type e + Enter for an emergency stop, r + Enter to reset it", flush=True)
     try:
         with source:
-            stats = run(cfg, source, duration_s=args.duration_s, stop=stop, secure_dir=args.secure,
-                        estop_requests=estop_requests)
+            stats = run_with_video(cfg, source, video, record_session=args.record_session, meta=meta,
+                                   duration_s=args.duration_s, stop=stop, secure_dir=args.secure,
+                                   estop_requests=estop_requests)  # fmt: skip
     except PrescientError as e:
         print(f"teleop operator: {e}", file=sys.stderr)
         return 1
     print(f"operator: sent {stats['commands_sent']} commands, answered {stats['pongs_sent']} pings, "
           f"received {stats['frames_received']} frames and {stats['telemetry_received']} telemetry messages")
+    v = stats["video"]
+    if v.get("playout_latency_ms") is not None:
+        print(f"operator: L = {v['playout_latency_ms']:.0f} ms, display error p99 {v['display_error_ms_p99']:.2f} ms")
     if args.stats_json:
         Path(args.stats_json).write_text(json.dumps(stats, indent=2, default=str))
     return 0

@@ -17,8 +17,9 @@ __all__ = ["add_video_arguments", "video_config_from_args"]
 _MS = 1_000_000
 
 
-def add_video_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the video options (group "video: jitter buffer and view") to ``parser``."""
+def add_video_arguments(parser: argparse.ArgumentParser, *, web_port: int = 8080) -> None:
+    """Add the video options (group "video: jitter buffer and view") to ``parser``; ``web_port`` is the
+    default port of the live page (0: a free one, whose URL the command prints)."""
     g = parser.add_argument_group(
         "video: jitter buffer and view",
         "Each frame is shown at its capture time (operator clock, via the robot's offset estimate) + a fixed "
@@ -45,8 +46,8 @@ def add_video_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--live-view", choices=("auto", "web", "window", "none"), default="auto",
                    help="where to show the view live: a window if OpenCV has a GUI and a display is set, else a "
                    "local web page (auto, default), or force one, or none")
-    g.add_argument("--web-port", type=int, default=8080, metavar="PORT",
-                   help="port of the live page on 127.0.0.1 (default 8080; 0 picks a free one)")
+    g.add_argument("--web-port", type=int, default=web_port, metavar="PORT",
+                   help=f"port of the live page on 127.0.0.1 (default {web_port}; 0 picks a free one)")
     g.add_argument("--display-priority", type=int, default=None, metavar="N",
                    help="run the display thread with SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE): "
                    "keeps the display-time error low on a loaded host (default off)")

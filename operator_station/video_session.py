@@ -19,6 +19,7 @@ All times are operator-clock nanoseconds; positions in metres in the robot frame
 from __future__ import annotations
 
 import json
+import queue
 import threading
 from dataclasses import asdict
 from pathlib import Path
@@ -75,7 +76,8 @@ def _display_record(ev: DisplayEvent, t_display_ns: int) -> dict[str, Any] | Non
 def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: VideoPipelineConfig, *,
                    record_session: str | Path | None = None, meta: dict[str, Any] | None = None,
                    duration_s: float | None = None, stop: threading.Event | None = None,
-                   secure_dir: str | None = None) -> dict[str, Any]:  # fmt: skip
+                   secure_dir: str | None = None,
+                   estop_requests: "queue.SimpleQueue[bool] | None" = None) -> dict[str, Any]:  # fmt: skip
     """Run the operator station with the video pipeline and, if asked, the session recording (module docstring).
 
     Args:
@@ -87,6 +89,8 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
         duration_s, stop: when to stop (see :func:`operator_station.station.run`).
         secure_dir: the operator's folder of a secure deployment (TLS with mutual authentication, signed
             commands; see :func:`operator_station.station.run`).
+        estop_requests: emergency stop (True) and reset (False) requests to send (see
+            :func:`operator_station.station.run`).
 
     Returns:
         The station's statistics with ``"video"`` (the pipeline's flat statistics) and, when recording,
@@ -156,7 +160,8 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
         try:
             stats = run(cfg, source if rec is None else _StartRecorded(source, rec), duration_s=duration_s,
                         stop=stop, frame_sink=on_frame, clock=clock, on_command=on_command,
-                        on_telemetry=on_telemetry, playout_latency=playout_latency, secure_dir=secure_dir)  # fmt: skip
+                        on_telemetry=on_telemetry, playout_latency=playout_latency, secure_dir=secure_dir,
+                        estop_requests=estop_requests)  # fmt: skip
         finally:
             vstats = pipeline.stop()
         stats["video"] = vstats.as_dict()
