@@ -1,0 +1,43 @@
+"""The CI subset of the fault campaign (``teleop bench faults --ci``): robot station, emulator (paper profile)
+and operator station as real processes on loopback; a 2 s outage, a flood of malformed messages and a robot
+station restart. Nothing crashes, nothing malformed is executed, the outage ends in a safe stop within the
+documented bound and the robot runs again after every fault."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from shared.bench_faults import CI_SUBSET, FaultCampaignConfig, run_campaign
+
+
+@pytest.mark.slow
+def test_ci_fault_subset(tmp_path: Path) -> None:
+    fig = run_campaign(FaultCampaignConfig(faults=CI_SUBSET, settle_s=3.0), tmp_path, log=lambda s: None,
+                       progress=False)  # fmt: skip
+    assert fig["crashes"] == 0, fig["crashed"]
+    assert fig["bad_commands_executed"] == 0
+    assert fig["robot_ticks_observed"] > 1000 and fig["stats_complete"]
+    by = {r["fault"]: r for r in fig["faults"]}
+
+    out = by["outage_2s"]
+    # the link is cut at the fault's start; commands already in flight (paper profile: Normal(750, 100) ms)
+    # still arrive, then the watchdog fires period + 200 ms after the last one and the deadman continues
+    # 0.5 s: the safe stop comes between 0.75 - 0.4 + 0.71 s and 0.75 + 0.5 + 0.71 s (+ ticks and scheduling)
+    assert out["time_to_safe_stop_ms"] is not None, out
+    assert 1050 <= out["time_to_safe_stop_ms"] <= 2300, out
+    assert out["time_to_stop_decision_ms"] <= out["time_to_safe_stop_ms"] - 490
+    assert "continuing" in out["modes"] and "stopped" in out["modes"]
+    assert out["time_to_resume_s"] is not None and out["time_to_resume_s"] < 2.5, out
+    assert out["longest_freeze_s"] >= 1.8  # the operator saw the telemetry freeze for the outage
+    assert any(e["mode"] == "stopped" for e in out["operator_saw"]), out["operator_saw"]
+
+    g = by["garbage_flood"]
+    assert g["modes"] == ["running"], g  # the robot never stopped for the garbage
+    n_command_garbage = 5 * 2000 // 8  # five of the eight kinds go to the command key
+    assert sum(fig["commands_rejected"].values()) >= n_command_garbage, fig["commands_rejected"]
+
+    rr = by["robot_restart"]
+    assert rr["time_to_resume_s"] is not None and rr["time_to_resume_s"] < 2.5, rr
+    assert any(e["presence"] in ("stopped", "silent") for e in rr["operator_saw"]), rr["operator_saw"]
