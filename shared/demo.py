@@ -176,14 +176,7 @@ class RunResult:
 
 
 def _wait_line(proc: ManagedProcess, text: str, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if text in proc.tail(400):
-            return
-        if not proc.running:
-            raise PrescientError(f"{proc.name} exited ({proc.popen.returncode}) before it was ready:\n{proc.tail()}")
-        time.sleep(0.1)
-    raise PrescientError(f"{proc.name} was not ready within {timeout_s:.0f} s:\n{proc.tail()}")
+    proc.wait_for_line(text, timeout_s, poll_s=0.1)
 
 
 def _read_json(p: Path) -> dict[str, Any] | None:

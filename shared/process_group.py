@@ -38,6 +38,24 @@ class ManagedProcess:
         except OSError:
             return ""
 
+    def wait_for_line(self, text: str, timeout_s: float, *, poll_s: float = 0.05) -> None:
+        """Wait until the process has printed ``text`` (in the last 400 lines of its log).
+
+        Raises:
+            shared.errors.PrescientError: it exited first, or ``timeout_s`` [s] passed; the message holds the
+                end of its log.
+        """
+        from shared.errors import PrescientError
+
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if text in self.tail(400):
+                return
+            if not self.running:
+                raise PrescientError(f"{self.name} exited ({self.popen.returncode}) before printing {text!r}:\n{self.tail()}")
+            time.sleep(poll_s)
+        raise PrescientError(f"{self.name} did not print {text!r} within {timeout_s:.0f} s:\n{self.tail()}")
+
     def stop(self, grace_s: float = 5.0) -> int | None:
         """SIGINT, wait ``grace_s``; then SIGTERM, wait 2 s; then SIGKILL. Returns the exit code."""
         if self.popen.poll() is None:

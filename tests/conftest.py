@@ -8,12 +8,12 @@ has printed ``text`` and fails with the log's tail if it exits or times out firs
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
 import pytest
 
+from shared.errors import PrescientError
 from shared.process_group import ManagedProcess, ProcessGroup
 from shared.transport import free_tcp_port
 
@@ -53,14 +53,10 @@ def spawn(process_logs: Path) -> Iterator[Callable[..., ManagedProcess]]:
 
 def wait_for_line(proc: ManagedProcess, text: str, timeout_s: float = 30.0) -> None:
     """Wait until ``proc`` has printed ``text``; fail with its log if it exits or ``timeout_s`` passes."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if text in proc.tail(400):
-            return
-        if not proc.running:
-            pytest.fail(f"{proc.name} exited ({proc.popen.returncode}) before printing {text!r}:\n{proc.tail()}")
-        time.sleep(0.05)
-    pytest.fail(f"{proc.name} did not print {text!r} within {timeout_s} s:\n{proc.tail()}")
+    try:
+        proc.wait_for_line(text, timeout_s)
+    except PrescientError as e:
+        pytest.fail(str(e))
 
 
 @pytest.fixture
