@@ -19,7 +19,6 @@ import numpy as np
 from operator_station.inputs.operator_model import OperatorConfig, generate_motion
 from operator_station.inputs.tasks import (
     BOTTLE_TABLE_M,
-    GRASP_TO_BOTTLE_M,
     MULTIPLE_TASKS,
     OBSTACLE_STYLES_TEST,
     OBSTACLE_STYLES_TRAIN,
@@ -29,6 +28,7 @@ from operator_station.inputs.tasks import (
 from operator_station.retargeting import Retargeting, RetargetingConfig
 from shared.dataset import RATE_HZ, Dataset
 from shared.errors import ConfigError
+from shared.task_objects import bottle_xy_from_grasp
 from shared.trajectory import Trajectory
 
 __all__ = [
@@ -217,7 +217,7 @@ def generate_dataset(
         manifest["goal_positions_m"] = {"train": goals_train, "test": goals_test}
         # where to stand the bottle in the robot's scene so that these grasp points are on it
         manifest["bottle_xy_m"] = {
-            k: [[g[0] + GRASP_TO_BOTTLE_M[0], g[1] + GRASP_TO_BOTTLE_M[1]] for g in v]
+            k: [list(bottle_xy_from_grasp(g)) for g in v]
             for k, v in (("train", goals_train), ("test", goals_test))
         }
         manifest["goal_min_separation_m"] = GOAL_MIN_SEPARATION_M
