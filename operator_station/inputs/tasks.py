@@ -35,6 +35,8 @@ from shared.task_objects import (
     GRASP_TO_BOTTLE_M,
     TABLE_FRONT_X_M,
     TABLE_TOP_Z_M,
+    TASK_GOALS_M,
+    TASK_KINDS,
 )
 
 __all__ = [
@@ -286,18 +288,12 @@ def _bind(fn: Callable[..., TaskPlan], task: str, base: Sequence[float]) -> Buil
     return lambda rng, opt: fn(task, base, rng, opt)
 
 
-#: task name -> builder(rng, options) -> TaskPlan
-TASKS: Mapping[str, Builder] = {
-    "BottleTable": _bind(_bottle, "BottleTable", BOTTLE_TABLE_M),
-    "BottleBox": _bind(_bottle, "BottleBox", BOTTLE_BOX_M),
-    "PickBoxLow": _bind(_pick, "PickBoxLow", BOX_LOW_M),
-    "PickBoxMid": _bind(_pick, "PickBoxMid", BOX_MID_M),
-    "PickBoxTable": _bind(_pick, "PickBoxTable", BOX_TABLE_M),
-    "PlaceBoxDown": _bind(_place, "PlaceBoxDown", BOX_DOWN_M),
-    "PlaceBoxTable": _bind(_place, "PlaceBoxTable", BOX_FAR_TABLE_M),
-    "PlaceBoxSide": _bind(_place, "PlaceBoxSide", BOX_SIDE_M),
-    "PlaceBoxHigh": _bind(_place, "PlaceBoxHigh", BOX_HIGH_M),
-}
+#: what builds a plan for each kind of goal (shared.task_objects.TASK_KINDS)
+_BUILDERS: Mapping[str, Callable[..., TaskPlan]] = {"bottle": _bottle, "bottle_on_box": _bottle, "pick": _pick,
+                                                     "place": _place}  # fmt: skip
+
+#: task name -> builder(rng, options) -> TaskPlan, aimed at the task's goal of shared.task_objects
+TASKS: Mapping[str, Builder] = {task: _bind(_BUILDERS[TASK_KINDS[task]], task, goal) for task, goal in TASK_GOALS_M.items()}
 
 #: the tasks of the paper's Multiple Tasks dataset, in Table I order
 MULTIPLE_TASKS: tuple[str, ...] = tuple(TASKS)
