@@ -168,7 +168,10 @@ def main(argv: list[str] | None = None) -> int:
         "and 100 Hz telemetry. With --snapshot, write PNG views of every scene variant instead and exit.",
     )
     p.add_argument("--robot-id", default="icub", help="robot id, the namespace of every Zenoh key (default icub)")
-    p.add_argument("--scene", default="bottle_table", help="scene variant name or JSON file (default bottle_table)")
+    p.add_argument("--scene", default="bottle_table",
+                   help="scene variant name, a task's scene (e.g. PickBoxMid), a task's scene with its object at a "
+                   "goal x,y,z in the robot frame [m] (e.g. BottleTable@0.25,-0.20,0.60: a trajectory's goal_m), "
+                   "or a JSON file (default bottle_table)")
     p.add_argument("--duration-s", type=float, default=None, help="stop after this many seconds [s] (default: run until Ctrl-C)")
     p.add_argument("--rate-hz", type=float, default=100.0, help="control rate [Hz] (default 100)")
     p.add_argument("--watchdog-ms", type=float, default=200.0,
