@@ -169,6 +169,12 @@ class RobotStation:
         self._latest_capture: CaptureState | None = None
         self._capture_lock = threading.Lock()
         self._newest_seq = -1
+        # a restarted operator counts from seq 0 again: its seqs are shifted past every earlier one, so that the
+        # station and the policy see one increasing sequence (otherwise they would take its commands for stale)
+        self._seq_offset = 0
+        self._raw_newest_seq = -1
+        self._max_t_operator_ns: int | None = None
+        self.operator_restarts = 0
         self.stops = 0
         self.resumes = 0
         self.policy_rejected = 0
@@ -184,9 +190,20 @@ class RobotStation:
                 continue
             self.accepted += 1
             self.watchdog.on_arrival(c.t_operator_ns, c.t_arrival_ns)
-            valid.append(IncomingCommand(c.seq, c.t_operator_ns, values, c.t_arrival_ns))
-            if c.seq > self._newest_seq:
-                self._newest_seq = c.seq
+            if c.seq <= self._raw_newest_seq and self._max_t_operator_ns is not None and c.t_operator_ns > self._max_t_operator_ns:
+                # an old seq sent later than everything so far: within one run send times grow with seq, so
+                # this is a restarted operator (the same rule as the link's, robot_station/command_link.py)
+                self._seq_offset, self._raw_newest_seq = self._newest_seq + 1, -1
+                self.operator_restarts += 1
+                log.warning("operator restarted (seq %d after %d): its commands continue the sequence", c.seq,
+                            self._newest_seq - self._seq_offset + 1)  # fmt: skip
+            self._raw_newest_seq = max(self._raw_newest_seq, c.seq)
+            if self._max_t_operator_ns is None or c.t_operator_ns > self._max_t_operator_ns:
+                self._max_t_operator_ns = c.t_operator_ns
+            seq = c.seq + self._seq_offset
+            valid.append(IncomingCommand(seq, c.t_operator_ns, values, c.t_arrival_ns))
+            if seq > self._newest_seq:
+                self._newest_seq = seq
                 fresh += 1
         return valid, fresh
 
@@ -349,6 +366,7 @@ class RobotStation:
             "stops": self.stops,
             "resumes": self.resumes,
             "deadman_continuations": self.deadman.continuations,
+            "operator_restarts": self.operator_restarts,
             "estops": self.estop.engaged_count,
             "estop_resets": self.estop.resets,
             "estop_resets_refused": self.estop.resets_refused,
