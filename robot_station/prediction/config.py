@@ -96,6 +96,10 @@ class OnlineConfig:
         speed_spread: the prediction averages ``n_speeds`` posteriors at speeds alpha x exp(u), u evenly spaced
             in [-speed_spread, +speed_spread] (0: the single estimated speed, the paper's method) [-].
         n_speeds: number of speeds of that mixture (1 when ``speed_spread`` is 0).
+        future_sd: log-sd of the future rate: queries after the newest sample are read at ``n_future``
+            equal-probability rates around the estimated one, from the current phase on
+            (:mod:`.future_timing`; 0: the plain phase) [-].
+        n_future: number of those rates.
     """
 
     correlated: bool = False
@@ -105,9 +109,13 @@ class OnlineConfig:
     novelty_fallback: bool = True
     speed_spread: float = 0.1
     n_speeds: int = 5
+    future_sd: float = 0.0
+    n_future: int = 3
 
     def __post_init__(self) -> None:
         _positive("recognize_after_s", self.recognize_after_s)
+        if self.future_sd < 0 or self.n_future < 1:
+            raise ConfigError(f"future_sd must be >= 0 and n_future >= 1, got {self.future_sd!r}, {self.n_future!r}")
         if self.speed_spread < 0 or self.n_speeds < 1:
             raise ConfigError(f"speed_spread must be >= 0 and n_speeds >= 1, got {self.speed_spread!r}, {self.n_speeds!r}")
         if self.rerecognize_every_s < 0:

@@ -115,7 +115,8 @@ def fig4_motion(lib: TaskLibrary, tr: Trajectory, cfg: ExperimentConfig) -> dict
         "paper": PrompPredictor(lib, speed_spread=0.0),
         "rerecognize": PrompPredictor(lib, speed_spread=0.0),
         "correlated": PrompPredictor(lib, correlated=True, speed_spread=0.0),
-        "speed_mixture": PrompPredictor(lib, speed_spread=cfg.online.speed_spread, n_speeds=cfg.online.n_speeds),
+        "speed_mixture": PrompPredictor(lib, speed_spread=cfg.online.speed_spread, n_speeds=cfg.online.n_speeds,
+                                        future_sd=cfg.online.future_sd, n_future=cfg.online.n_future),
     }
     for variant, pred in preds.items():
         hand, post = {}, {}
@@ -469,6 +470,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bound-noise", action="store_true", help="--bound: keep the measurement noise (fresh after the cut)")
     ap.add_argument("--started-margin-s", type=float, default=None, help="--bound: a phase starting before cut + this [s] "
                     "is kept whole (default: its largest gaze/posture lead, 0.65 s, the strict bound; 0: hands started)")
+    ap.add_argument("--future-sd", type=float, default=OnlineConfig().future_sd, help="log-sd of the future rate after the newest sample [-] (0: plain phase)")
     ap.add_argument("--speed-spread", type=float, default=OnlineConfig().speed_spread, help="half-width of the speed mixture in log-speed [-] (0: single speed)")
     args = ap.parse_args(argv)
     code = rerun_single_threaded("robot_station.prediction.experiment", argv)  # one BLAS thread, as the robot station runs
@@ -495,7 +497,7 @@ def main(argv: list[str] | None = None) -> int:
         lstm_seeds=(0, 1, 2) if args.fast else tuple(range(10)),
         lstm_epochs=10 if args.fast else 20,
         with_lstm=not args.no_lstm,
-        online=OnlineConfig(rerecognize_every_s=args.rerecognize_every_s, speed_spread=args.speed_spread),
+        online=OnlineConfig(rerecognize_every_s=args.rerecognize_every_s, speed_spread=args.speed_spread, future_sd=args.future_sd),
         promp=PrompConfig(cov_reg=args.cov_reg, n_basis=args.n_basis),
     )
     res = run(cfg)

@@ -30,6 +30,7 @@ from robot_station.prediction.conditioning import (
     condition_full_batch,
 )
 from robot_station.prediction.config import OnlineConfig
+from robot_station.prediction.future_timing import future_phases, rate_factors
 from robot_station.prediction.recognition import Recognition, recognize
 from robot_station.prediction.speed_mixture import mixture_mean_std, speed_factors
 from robot_station.prediction.task_library import TaskLibrary
@@ -215,9 +216,16 @@ class OnlinePredictor:
             return Prediction(float(t_query_s), self._v[-1].copy(), np.full(n, np.nan), False, None, np.nan, np.nan, np.nan, 0.0, np.nan, False)
         rec = self._rec
         tp = self.library.task(rec.task)
-        z = float(phase(float(t_query_s) - self.t_onset_s, tp.duration_s, rec.alpha))
-        psi = rbf_basis(phase(float(t_query_s) - self.t_onset_s, tp.duration_s, self._alphas), tp.n_basis)
-        means, stds = zip(*(f.mean_std(p[None, :]) for f, p in zip(self._filters, psi)))
+        t_rel_q = float(t_query_s) - self.t_onset_s
+        z = float(phase(t_rel_q, tp.duration_s, rec.alpha))
+        factors = rate_factors(self.config.future_sd, self.config.n_future)
+        if factors.shape[0] > 1:
+            # each speed's posterior read at the future rates from the newest sample's phase on
+            t_now = self._t[-1] - self.t_onset_s
+            psis = [rbf_basis(future_phases(t_rel_q, t_now, tp.duration_s, float(a), factors)[:, 0], tp.n_basis) for a in self._alphas]
+        else:
+            psis = [p[None, :] for p in rbf_basis(phase(t_rel_q, tp.duration_s, self._alphas), tp.n_basis)]
+        means, stds = zip(*(f.mean_std(p) for f, p in zip(self._filters, psis)))
         mean, std = mixture_mean_std(np.concatenate(means), np.concatenate(stds))
         usable = rec.confidence >= self.config.min_confidence and not (self.config.novelty_fallback and rec.is_novel)
         return Prediction(

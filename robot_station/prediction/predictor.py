@@ -13,6 +13,7 @@ import numpy as np
 
 from robot_station.prediction.basis import rbf_basis
 from robot_station.prediction.conditioning import condition_blocks_batch, condition_full_batch
+from robot_station.prediction.future_timing import future_phases, rate_factors
 from robot_station.prediction.recognition import Recognition
 from robot_station.prediction.speed_mixture import mixture_mean_std, speed_factors
 from robot_station.prediction.task_library import TaskLibrary
@@ -50,14 +51,21 @@ class PrompPredictor:
         correlated: condition the full covariance across channels instead of each channel alone.
         speed_spread, n_speeds: average the prediction over ``n_speeds`` speeds alpha x exp(u), u in
             [-speed_spread, speed_spread] (:mod:`.speed_mixture`); 0 gives the paper's single speed.
+        future_sd, n_future: read the not-yet-observed queries at ``n_future`` future rates scattered
+            log-normally with log-sd ``future_sd`` from the newest observation on (:mod:`.future_timing`);
+            0 gives the plain phase.
     """
 
     name = "promp"
 
-    def __init__(self, library: TaskLibrary, *, correlated: bool = False, speed_spread: float = 0.1, n_speeds: int = 5) -> None:
+    def __init__(
+        self, library: TaskLibrary, *, correlated: bool = False, speed_spread: float = 0.1, n_speeds: int = 5,
+        future_sd: float = 0.0, n_future: int = 5,
+    ) -> None:
         self.library = library
         self.correlated = correlated
         self.speed_factors = speed_factors(speed_spread, n_speeds)
+        self.future_factors = rate_factors(future_sd, n_future)
 
     def posterior(
         self, t_rel_s: np.ndarray, values: np.ndarray, recognition: Recognition, alpha: float | None = None
@@ -116,12 +124,17 @@ class PrompPredictor:
                 mu, sigma = self.posterior(t_rel, v, rec, alpha)
             else:
                 mu, sigma = tp.mu_blocks, (tp.sigma_w if self.correlated else tp.sigma_blocks)
-            psi_q = rbf_basis(phase(q - onset, tp.duration_s, alpha), tp.n_basis)
+            if condition and t_rel.shape[0] and self.future_factors.shape[0] > 1:
+                zs = future_phases(q - onset, float(t_rel[-1]), tp.duration_s, alpha, self.future_factors)
+            else:
+                zs = phase(q - onset, tp.duration_s, alpha)[None, :]
             if self.correlated:
                 c, m = tp.n_channels, tp.n_basis
                 idx = np.arange(c)
                 sigma = sigma.reshape(c, m, c, m)[idx, :, idx, :]
-            means.append(psi_q @ mu.T)
-            stds.append(np.sqrt(np.maximum(np.einsum("qi,cij,qj->qc", psi_q, sigma, psi_q), 0.0)))
+            for z in zs:
+                psi_q = rbf_basis(z, tp.n_basis)
+                means.append(psi_q @ mu.T)
+                stds.append(np.sqrt(np.maximum(np.einsum("qi,cij,qj->qc", psi_q, sigma, psi_q), 0.0)))
         mean, std = mixture_mean_std(np.stack(means), np.stack(stds))
         return MotionPrediction(rec, q, mean, std, self.library.channels)
