@@ -171,7 +171,7 @@ def run(
 
     robot_seen: deque[dict[str, Any]] = deque(maxlen=256)  # bounded: the last 256 changes of the robot's state
     estops: deque[dict[str, Any]] = deque(maxlen=64)
-    seen = {"mode": None, "estop": None, "ack_seq": -1, "presence": None, "announce_t": None}
+    seen = {"mode": None, "estop": None, "ack_seq": -1, "presence": None, "announce_t": None, "t_robot_ns": None}
     pending: dict[str, Any] | None = None  # the stop or reset not yet acknowledged
     schedule = sorted([(t, True) for t in (cfg.estop_at_s,) if t is not None]
                       + [(t, False) for t in (cfg.estop_reset_at_s,) if t is not None])  # fmt: skip
@@ -266,7 +266,13 @@ def run(
                     on_telemetry(tel, t_arrival_ns)
                 mode, est = tel.info.get("mode"), tel.info.get("estop")
                 ack = tel.info.get("estop_ack_seq")
-                if mode != seen["mode"] or est != seen["estop"]:
+                # the state shown is the newest one: telemetry that arrives after a newer tick's (reordered by
+                # the link) is not shown, or the display would flicker between old and new states
+                newest = seen["t_robot_ns"] is None or tel.t_robot_ns >= seen["t_robot_ns"] or (
+                    tel.t_robot_ns < seen["t_robot_ns"] - 60 * 10**9)  # a restarted robot with an earlier clock
+                if newest:
+                    seen["t_robot_ns"] = tel.t_robot_ns
+                if newest and (mode != seen["mode"] or est != seen["estop"]):
                     on_robot_state(t_arrival_ns, mode=mode, estop=est)
                 if pending is not None and isinstance(ack, int) and ack >= pending["seq"]:
                     estops.append({"engage": pending["engage"], "t_sent_operator_ns": pending["t_sent_ns"],
