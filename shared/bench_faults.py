@@ -375,10 +375,12 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
     arrivals = np.array(sorted(op_probe.arrivals), dtype=np.int64)
     op_stats = [_read(p) for p in stats_files["operator"]]
     robot_stats = [_read(p) for p in stats_files["robot"]]
-    saw = [e for s in op_stats if s for e in s.get("robot_seen", [])]
+    saw = [{**e, "t_mono_ns": _operator_to_mono(s, e["t_operator_ns"])} for s in op_stats if s for e in s.get("robot_seen", [])]
     for r in results:
         r.update(fault_figures(ticks, modes, blend, r["t_start_ns"], r["t_end_ns"], r["t_window_end_ns"], arrivals))
-        r["operator_saw"] = [e for e in saw if r["t_start_ns"] - 1e8 <= e["t_operator_ns"] <= r["t_window_end_ns"]]
+        r["operator_saw"] = [{"t_from_fault_start_s": round((e["t_mono_ns"] - r["t_start_ns"]) * 1e-9, 3), "mode": e["mode"],
+                              "estop": e["estop"], "presence": e["presence"]}
+                             for e in saw if r["t_start_ns"] - 1e8 <= e["t_mono_ns"] <= r["t_window_end_ns"]]  # fmt: skip
         r["duration_s"] = (r["t_end_ns"] - r["t_start_ns"]) * 1e-9
     sent = sum(int(s.get("commands_sent", 0)) for s in op_stats if s)
     accepted = sum(int(s["counters"]["commands_accepted"]) for s in robot_stats if s)
@@ -406,6 +408,21 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
     }
     (out_dir / "faults.json").write_text(json.dumps(figures, indent=2, default=str) + "\n")
     return figures
+
+
+def _operator_to_mono(stats: dict[str, Any], t_operator_ns: int) -> int:
+    """This machine's monotonic time of an operator-clock time, undoing the operator's artificial offset and
+    clock steps (recorded in its statistics; drift is 0 in the campaign) [ns]."""
+    oc = stats.get("operator_clock", {})
+    t = int(t_operator_ns) - int(round(float(oc.get("offset_s", 0.0)) * 1e9))
+    steps = sorted(oc.get("steps", []), key=lambda st: st["mono_ns"])
+    cum = 0.0
+    for st in steps:
+        if t - cum - st["delta_ns"] >= st["mono_ns"]:  # this operator time is after the step
+            cum += st["delta_ns"]
+        else:
+            break
+    return int(t - cum)
 
 
 def _read(p: Path) -> dict[str, Any] | None:
