@@ -66,7 +66,8 @@ def write_snapshots(directory: str | Path, scenes: Sequence[str] | None = None,
 def run(station_config, transport, *, robot_id: str = "icub", duration_s: float | None = None,
         clock_offset_ns: int = 0, clock_drift_ppm: float = 0.0, stats_json: str | None = None,
         stop_event: threading.Event | None = None, realtime_priority: int | None = None,
-        secure_dir: str | Path | None = None) -> dict:  # fmt: skip
+        secure_dir: str | Path | None = None, record_session: str | Path | None = None,
+        meta: dict | None = None) -> dict:  # fmt: skip
     """Run the robot station on Zenoh until ``duration_s`` passes, ``stop_event`` is set, or Ctrl-C/SIGTERM.
 
     Args:
@@ -80,6 +81,8 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         secure_dir: the robot's folder of a secure deployment (``teleop certs``): TLS with mutual authentication,
             deny-by-default access control on the listening session, and only commands signed by a trusted
             operator key and never seen before are executed (docs/security.md). None: plain transport.
+        record_session: record the session to this MCAP file (:mod:`robot_station.recorder`); None: no recording.
+        meta: extra metadata of the recording (profile, seed, ...).
 
     Returns:
         The loop report (:meth:`robot_station.station.LoopReport.as_dict`) with the link's statistics.
@@ -115,10 +118,35 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
     with session_cm as session, RobotLink(session, keys, clock, verify=verify, verify_estop=verify_estop) as link, \
             Presence(session, keys, "robot", clock.now_ns) as presence:  # fmt: skip
         base_info = {"scene": station.variant.name, "policy": station_config.policy}
+        recorder = None
+        source = link
+        if record_session is not None:
+            import platform
+
+            from robot_station.recorder import RobotRecorder
+
+            lib = dict(station_config.policy_options).get("library_path")
+            recorder = RobotRecorder(str(record_session), {**base_info, "robot_id": robot_id, "library": str(lib or ""),
+                                     "python": platform.python_version(), "argv": sys.argv[1:], **(meta or {})})  # fmt: skip
+
+            class _Recorded:
+                """The link as the loop's command source, recording what it hands over."""
+
+                def poll(self) -> list:
+                    cmds = link.poll()
+                    recorder.on_commands(cmds)
+                    return cmds
+
+                def poll_estops(self) -> list:
+                    return link.poll_estops()
+
+            source = _Recorded()
         shown = {"estop": "clear", "operator_t": -1}
 
         def context(now_ns: int) -> dict:
             c = link.clock_estimate()
+            if recorder is not None:
+                recorder.on_clock(now_ns, c.theta_ns, c.theta_std_ns, c.converged)
             return {"theta_ns": c.theta_ns, "theta_converged": c.converged, "playout_latency_ns": link.playout_latency_ns()}
 
         def publish_telemetry(res, k: int) -> None:
@@ -139,19 +167,26 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
 
         def publish_frame(frame) -> None:
             link.publish_frame(video_message(frame))
+            if recorder is not None:
+                recorder.on_frame(frame)
 
         link.publish_announcement(status="running", info=base_info)
         log.info("robot station %r running: scene %s, %d cameras", robot_id, station.variant.name, len(station_config.cameras))
-        report = run_station(station, duration_s=duration_s, source=link, clock=clock.now_ns,
+        report = run_station(station, duration_s=duration_s, source=source, clock=clock.now_ns,
                              publish_telemetry=publish_telemetry,
                              publish_frame=publish_frame if station_config.cameras else None,
-                             context=context, stop_event=stop_event, realtime_priority=realtime_priority)  # fmt: skip
+                             context=context, stop_event=stop_event, realtime_priority=realtime_priority,
+                             on_tick=recorder.on_tick if recorder is not None else None)  # fmt: skip
         link.publish_announcement(status="stopped")
         out = report.as_dict()
         out["operator_presence"] = [{"t_robot_ns": t, "state": st} for t, st in presence.view.events]
         out["link"] = link.stats()
         if verify is not None:
             out["link"]["command_auth"] = verify.stats()
+        if recorder is not None:
+            recorder.on_stats(clock.now_ns(), out)
+            recorder.close()
+            out["recording_dropped"] = recorder.dropped
     if stats_json:
         Path(stats_json).write_text(json.dumps(out, indent=2, default=str) + "\n")
     return out
@@ -200,6 +235,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--clock-offset-ms", type=float, default=0.0, help="artificial robot clock offset [ms] (clock-sync tests)")
     p.add_argument("--clock-drift-ppm", type=float, default=0.0, help="artificial robot clock drift [ppm]")
     p.add_argument("--stats-json", metavar="PATH", help="write the loop and link statistics here on exit")
+    p.add_argument("--record-session", metavar="PATH", default=None,
+                   help="record the session to this MCAP file: commands received with arrival times [ns, robot clock], "
+                   "every tick (reference, joints, mode, blend weight), clock estimates, camera JPEGs; at most the "
+                   "last second is lost if the process is killed")
     p.add_argument("--snapshot", metavar="DIR", help="write <scene>_<camera>.png for each scene variant to DIR and exit")
     p.add_argument("--snapshot-scenes", default=None, help="comma-separated variants for --snapshot (default: all)")
     p.add_argument("-v", "--verbose", action="store_true", help="log more")
@@ -243,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
         out = run(cfg, transport_from_args(a), robot_id=a.robot_id, duration_s=a.duration_s,
                   clock_offset_ns=int(a.clock_offset_ms * 1e6), clock_drift_ppm=a.clock_drift_ppm,
                   stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority,
-                  secure_dir=a.secure)  # fmt: skip
+                  secure_dir=a.secure, record_session=a.record_session)  # fmt: skip
         log.info("stopped: %d ticks, %d late, counters %s", out["ticks"], out["late_ticks"], out["counters"])
         return 0
     except PrescientError as e:
