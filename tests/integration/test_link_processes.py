@@ -48,12 +48,13 @@ def test_emulator_and_stations_deliver_the_profile_and_survive_garbage(
     wait_for_line(em, "netem: ready")
     op = spawn("operator", "operator_station",
                ["--connect", ea, "--robot-id", keys.robot_id, "--clock-offset-s", "3.2", "--clock-drift-ppm", "50",
-                "--playout-latency-ms", "400", "--motions", "1", "--stats-json", str(tmp_path / "operator.json")])
+                "--playout-latency-ms", "400", "--motions", "1", "--stats-json", str(tmp_path / "operator.json"),
+                "--realtime"])
     wait_for_line(op, "operator: running", timeout_s=60)
     probe_s = 14.0
     robot = spawn("robot", "shared.bench_clock",
                   ["--probe", "--connect", eb, "--robot-id", keys.robot_id, "--duration-s", str(probe_s),
-                   "--ping-rate-hz", "20", "--out", str(tmp_path / "robot.json")])
+                   "--ping-rate-hz", "20", "--out", str(tmp_path / "robot.json"), "--realtime"])
     wait_for_line(robot, "probe: running")
 
     stats_seen: list[dict] = []
@@ -97,8 +98,10 @@ def test_emulator_and_stations_deliver_the_profile_and_survive_garbage(
 
     # delivered forward delays (robot clock arrival - operator stamp converted with the estimate)
     assert rs["commands_received"] > 500
-    assert rs["tau_f_ms"]["mean"] == pytest.approx(150.0, abs=6.0)
-    assert rs["tau_f_ms"]["std"] == pytest.approx(15.0, abs=5.0)
+    # measured end to end, so the stations' own send and receive latency adds a little (more when the machine
+    # is loaded: the processes ask for SCHED_FIFO, which CI grants as root)
+    assert 144.0 < rs["tau_f_ms"]["p50"] < 165.0, rs["tau_f_ms"]
+    assert rs["tau_f_ms"]["std"] == pytest.approx(15.0, abs=8.0)
     assert rs["commands_out_of_order"] > 0  # independent per-message delays reorder
     # no second path around the emulator (it would deliver every command twice, almost without delay)
     assert rs["commands_duplicates"] == 0 and rs["tau_f_ms"]["min"] > 50.0

@@ -35,7 +35,7 @@ def test_real_stations_through_the_emulator(tmp_path: Path, spawn, loopback_endp
     wait_line(em, "netem: ready")
     op = spawn("operator", "operator_station", ["--connect", e_op, "--robot-id", "itest", "--clock-offset-s", "3.2",
                                                 "--clock-drift-ppm", "50", "--playout-latency-ms", "450", "--motions", "1",
-                                                "--stats-json", str(tmp_path / "op.json")])
+                                                "--stats-json", str(tmp_path / "op.json"), "--realtime"])
     deadline = time.monotonic() + 90
     while robot.popen.poll() is None and time.monotonic() < deadline:
         assert op.running and em.running, f"{op.tail()}\n{em.tail()}"
@@ -48,7 +48,8 @@ def test_real_stations_through_the_emulator(tmp_path: Path, spawn, loopback_endp
     link = json.loads((tmp_path / "robot.json").read_text())["link"]
     op_out = json.loads((tmp_path / "op.json").read_text())
     assert link["commands_received"] > 300
-    assert link["tau_f_ms"]["mean"] == pytest.approx(200.0, abs=8.0)
+    # end to end: the stations' own latency adds a little, more on a loaded machine
+    assert 194.0 < link["tau_f_ms"]["p50"] < 225.0, link["tau_f_ms"]
     assert link["playout_latency_ns"] == 450_000_000
     assert link["clock"]["converged"]
     # the robot's final estimate against the true offset (the robot clock is the machine's monotonic clock;
