@@ -28,7 +28,8 @@ class TransportConfig:
     """How a station joins the Zenoh network.
 
     Attributes:
-        mode: "peer", "client" (needs a router to answer at once) or "router".
+        mode: "peer", "client" (needs a router to answer at once) or "router"; None keeps the mode of
+            ``config_file`` (peer when there is no file).
         listen: endpoints to listen on, e.g. ("tcp/127.0.0.1:7447",).
         connect: endpoints to connect to.
         config_file: optional Zenoh JSON5 file applied first.
@@ -37,7 +38,7 @@ class TransportConfig:
         gossip_scouting: allow gossip discovery (peers learning other peers through a common peer).
     """
 
-    mode: Mode = "peer"
+    mode: Mode | None = "peer"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     config_file: str | None = None
@@ -47,7 +48,7 @@ class TransportConfig:
     extra_json5: tuple[tuple[str, str], ...] = field(default=())
 
     def __post_init__(self) -> None:
-        if self.mode not in ("peer", "client", "router"):
+        if self.mode is not None and self.mode not in ("peer", "client", "router"):
             raise ConfigError(f"transport mode {self.mode!r} must be one of peer, client, router")
         for ep in self.listen + self.connect:
             if "/" not in ep:
@@ -66,8 +67,10 @@ class TransportConfig:
                 raise ConfigError(f"Zenoh config file {self.config_file!r} is invalid: {e}") from e
         else:
             conf = zenoh.Config()
-        settings: list[tuple[str, str]] = [
-            ("mode", json.dumps(self.mode)),
+        settings: list[tuple[str, str]] = []
+        if self.mode is not None or not self.config_file:
+            settings.append(("mode", json.dumps(self.mode or "peer")))
+        settings += [
             ("scouting/multicast/enabled", json.dumps(self.multicast_scouting)),
             ("scouting/gossip/enabled", json.dumps(self.gossip_scouting)),
             ("transport/shared_memory/enabled", json.dumps(self.shared_memory)),
@@ -110,7 +113,9 @@ def free_tcp_port(host: str = "127.0.0.1") -> int:
 def add_transport_arguments(parser, *, default_mode: Mode = "peer") -> None:  # type: ignore[no-untyped-def]
     """Add --mode/--listen/--connect/--zenoh-config to an argparse parser."""
     g = parser.add_argument_group("Zenoh transport")
-    g.add_argument("--mode", choices=("peer", "client", "router"), default=default_mode, help="Zenoh mode")
+    g.add_argument("--mode", choices=("peer", "client", "router"), default=None,
+                   help=f"Zenoh mode (default: the --zenoh-config file's mode, else {default_mode})")
+    parser.set_defaults(_default_zenoh_mode=default_mode)
     g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)")
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
@@ -119,8 +124,11 @@ def add_transport_arguments(parser, *, default_mode: Mode = "peer") -> None:  # 
 
 
 def transport_from_args(args) -> TransportConfig:  # type: ignore[no-untyped-def]
+    mode = args.mode
+    if mode is None and not args.zenoh_config:
+        mode = getattr(args, "_default_zenoh_mode", "peer")
     return TransportConfig(
-        mode=args.mode,
+        mode=mode,
         listen=tuple(args.listen),
         connect=tuple(args.connect),
         config_file=args.zenoh_config,
