@@ -192,7 +192,7 @@ def run(
 
     with session_cm as session, OperatorLink(
         session, keys, clock, config=cfg.link, on_frame=frame_sink, sign=sign
-    ) as link, Presence(session, keys, "operator", clock.now_ns) as presence:
+    ) as link, Presence(session, keys, "operator", time.monotonic_ns) as presence:  # ages: not the station clock
         announce("starting")
         stop.wait(cfg.warmup_s)
         t_start_mono = time.monotonic_ns()
@@ -284,7 +284,7 @@ def run(
             ra = link.robot_announcement()
             if ra is not None and ra[1] != seen["announce_t"]:
                 seen["announce_t"] = ra[1]
-                presence.on_announcement(ra[0].status, ra[1])
+                presence.on_announcement(ra[0].status)  # (a step of the station clock must not age it)
             if n_ticks % 10 == 0:
                 p = presence.poll()
                 if p != seen["presence"]:
