@@ -9,6 +9,7 @@ the overdue ticks in a burst, so a stall does not replay stale commands at full 
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
@@ -16,7 +17,10 @@ import numpy as np
 
 from shared.errors import ConfigError
 
-__all__ = ["NowNs", "PacerStats", "Pacer"]
+__all__ = ["NowNs", "PacerStats", "Pacer", "LATENESS_WINDOW"]
+
+#: run ticks whose lateness is kept for the statistics (one hour at 100 Hz)
+LATENESS_WINDOW = 360_000
 
 
 class NowNs(Protocol):
@@ -30,12 +34,13 @@ class PacerStats:
     Attributes:
         ticks: callbacks run.
         missed: ticks skipped because they were more than one period late.
-        lateness_ns: per run tick, how late the callback started after its deadline [ns].
+        lateness_ns: how late the callback started after its deadline, for the last
+            :data:`LATENESS_WINDOW` run ticks (one hour at 100 Hz: bounded memory on long sessions) [ns].
     """
 
     ticks: int = 0
     missed: int = 0
-    lateness_ns: list[int] = field(default_factory=list)
+    lateness_ns: deque[int] = field(default_factory=lambda: deque(maxlen=LATENESS_WINDOW))
 
     def lateness_percentiles_ms(self) -> dict[str, float]:
         """Median, p95 and max lateness [ms]."""
