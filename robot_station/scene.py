@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -46,6 +47,7 @@ __all__ = [
     "load_scene_variant",
     "scene_for_task",
     "scene_for_trajectory",
+    "split_scene_list",
     "TASK_SCENES",
     "build_scene_spec",
     "ROBOT_PREFIX",
@@ -287,6 +289,13 @@ def load_scene_variant(name_or_path: str | os.PathLike[str]) -> SceneVariant:
             raise ConfigError(f"cannot read scene file {s}: {e}") from e
         return SceneVariant.from_mapping(data)
     return scene_variant(s)
+
+
+def split_scene_list(text: str) -> list[str]:
+    """``"bottle_table,PickBoxMid@0.27,0.0,0.49,place_high"`` -> the three scenes: a comma-separated list of
+    scene names, task specs and files, where a task spec's goal keeps its own commas (a goal coordinate starts
+    with a digit, a sign or a point; a name does not)."""
+    return [p for p in re.split(r",(?![-+.\d])", text) if p]
 
 
 def _quat_from_matrix(R: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ from robot_station.scene import (  # noqa: E402
     scene_for_task,
     scene_for_trajectory,
     scene_variant,
+    split_scene_list,
 )
 from robot_station.simulation import Simulation  # noqa: E402
 from shared.errors import ConfigError  # noqa: E402
@@ -177,3 +178,11 @@ def test_the_demo_starts_the_robot_in_the_scene_of_its_first_motion(tmp_path):
     assert v.box_xy_m == pytest.approx(goal[:2], abs=1e-6)
     assert v.box_support_height_m == pytest.approx(goal[2] - BOX_SIZE_M[2] / 2, abs=1e-6)
     assert v.bottle_xy_m is None
+
+
+def test_a_scene_list_keeps_the_commas_of_a_goal():
+    text = "bottle_table,PickBoxMid@0.27,-0.01,0.49,place_high,deploy/scenes/bottle_far_left.json,BottleTable@.3,+.1,.6"
+    assert split_scene_list(text) == ["bottle_table", "PickBoxMid@0.27,-0.01,0.49", "place_high",
+                                      "deploy/scenes/bottle_far_left.json", "BottleTable@.3,+.1,.6"]
+    assert [load_scene_variant(s).name for s in split_scene_list("PickBoxMid@0.27,-0.01,0.49,box_mid")] == [
+        "box_mid_at_goal", "box_mid"]
