@@ -69,6 +69,8 @@ STAND_FOOTPRINT_M = (0.16, 0.26)
 #: the box under a bottle is this far from the bottle's axis (x, y) [m]: the bottle's foot stays on the box
 #: top, and the box's right edge clears the right hand at rest (0.246, -0.149, 0.638) m
 BOX_UNDER_BOTTLE_OFFSET_M = (0.02, 0.06)
+#: a goal this close to its task's nominal height keeps the task's support (stand, shelf or table) [m]
+SUPPORT_SNAP_M = 0.04
 #: where the table's front edge goes when a stand in front of it holds the object [m]
 TABLE_FRONT_BEHIND_STAND_X_M = 0.50
 
@@ -200,9 +202,13 @@ def scene_for_task(task: str, goal_m: Sequence[float] | None = None, *, name: st
         name: variant name; default the task's registered variant name.
     """
     kind = task_kind(task)
-    g = tuple(float(v) for v in (task_goal_m(task) if goal_m is None else goal_m))
+    nominal = task_goal_m(task)
+    g = tuple(float(v) for v in (nominal if goal_m is None else goal_m))
     if len(g) != 3:
         raise ConfigError(f"a goal is an (x, y, z) position [m], got {goal_m!r}")
+    # the furniture does not follow the trial-to-trial scatter of the goal's height (about 1 cm): within
+    # SUPPORT_SNAP_M of the nominal height, the object stands on the task's own support
+    z_support = nominal[2] if abs(g[2] - nominal[2]) <= SUPPORT_SNAP_M else g[2]
     label = name or TASK_SCENES[task]
     desc = f"{task}: {_TASK_DESCRIPTIONS[task]} (goal at ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) m)"
     if kind == "bottle":
@@ -210,11 +216,11 @@ def scene_for_task(task: str, goal_m: Sequence[float] | None = None, *, name: st
     if kind == "bottle_on_box":
         xy = bottle_xy_from_grasp(g)
         # the bottle's mid-height is the grasp height; the box under it stands on the table
-        support_z = g[2] - BOTTLE_HEIGHT_M / 2 - BOX_SIZE_M[2]
+        support_z = z_support - BOTTLE_HEIGHT_M / 2 - BOX_SIZE_M[2]
         box_xy = (xy[0] + BOX_UNDER_BOTTLE_OFFSET_M[0], xy[1] + BOX_UNDER_BOTTLE_OFFSET_M[1])
         return SceneVariant(label, desc, bottle_xy_m=xy, box_xy_m=box_xy, bottle_on_box=True,
                             box_support_height_m=_support_or_table(support_z))  # fmt: skip
-    support_z = g[2] - BOX_SIZE_M[2] / 2
+    support_z = z_support - BOX_SIZE_M[2] / 2
     front = TABLE_FRONT_BEHIND_STAND_X_M if support_z < TABLE_TOP_Z_M - 1e-9 else TABLE_FRONT_X_M
     if kind == "pick":
         return SceneVariant(label, desc, table_front_x_m=front, box_xy_m=(g[0], g[1]),

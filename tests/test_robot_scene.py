@@ -174,9 +174,12 @@ def test_the_demo_starts_the_robot_in_the_scene_of_its_first_motion(tmp_path):
         {"name": "BottleTable_test_000", "task": "BottleTable", "goal_m": [0.27, -0.11, 0.6]},
     ]}))  # fmt: skip
     v = load_scene_variant(scene_of_motions(tmp_path, ["PickBoxMid_test_000", "BottleTable_test_000"]))
-    # the box of that trial, centred on its goal: on a stand whose top is half a box below it
+    # the box of that trial where its goal is, on the task's mid stand (top 0.43 m: the 1.7 cm scatter of the
+    # goal's height does not move the furniture); a goal 10 cm higher gets a stand of its own
     assert v.box_xy_m == pytest.approx(goal[:2], abs=1e-6)
-    assert v.box_support_height_m == pytest.approx(goal[2] - BOX_SIZE_M[2] / 2, abs=1e-6)
+    assert v.box_support_height_m == pytest.approx(0.43, abs=1e-9)
+    high = load_scene_variant("PickBoxMid@0.27,0.0,0.59")
+    assert high.box_support_height_m == pytest.approx(0.59 - BOX_SIZE_M[2] / 2, abs=1e-6)
     assert v.bottle_xy_m is None
 
 
