@@ -67,7 +67,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         clock_offset_ns: int = 0, clock_drift_ppm: float = 0.0, stats_json: str | None = None,
         stop_event: threading.Event | None = None, realtime_priority: int | None = None,
         secure_dir: str | Path | None = None, record_session: str | Path | None = None,
-        meta: dict | None = None) -> dict:  # fmt: skip
+        meta: dict | None = None, clock_steps: Sequence[tuple[float, float]] = ()) -> dict:  # fmt: skip
     """Run the robot station on Zenoh until ``duration_s`` passes, ``stop_event`` is set, or Ctrl-C/SIGTERM.
 
     Args:
@@ -83,6 +83,8 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
             operator key and never seen before are executed (docs/security.md). None: plain transport.
         record_session: record the session to this MCAP file (:mod:`robot_station.recorder`); None: no recording.
         meta: extra metadata of the recording (profile, seed, ...).
+        clock_steps: (at_s, delta_s) pairs: step the robot's clock by delta_s seconds at_s seconds after the loop
+            starts (what an NTP step on a real host looks like; fault tests).
 
     Returns:
         The loop report (:meth:`robot_station.station.LoopReport.as_dict`) with the link's statistics.
@@ -172,6 +174,12 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
 
         link.publish_announcement(status="running", info=base_info)
         log.info("robot station %r running: scene %s, %d cameras", robot_id, station.variant.name, len(station_config.cameras))
+        timers = [threading.Timer(at_s, lambda d=delta_s: (clock.step(int(round(d * 1e9))),
+                                                           log.warning("robot clock stepped by %+.3f s", d)))
+                  for at_s, delta_s in clock_steps]  # fmt: skip
+        for t in timers:
+            t.daemon = True
+            t.start()
         report = run_station(station, duration_s=duration_s, source=source, clock=clock.now_ns,
                              publish_telemetry=publish_telemetry,
                              publish_frame=publish_frame if station_config.cameras else None,
@@ -190,6 +198,16 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
     if stats_json:
         Path(stats_json).write_text(json.dumps(out, indent=2, default=str) + "\n")
     return out
+
+
+def _clock_step(text: str) -> tuple[float, float]:
+    from shared.errors import ConfigError
+
+    try:
+        at, delta = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise ConfigError(f"--clock-step {text!r} must be AT_S:DELTA_S, e.g. 20:3") from None
+    return at, delta
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -234,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-telemetry", action="store_true", help="do not publish telemetry")
     p.add_argument("--clock-offset-ms", type=float, default=0.0, help="artificial robot clock offset [ms] (clock-sync tests)")
     p.add_argument("--clock-drift-ppm", type=float, default=0.0, help="artificial robot clock drift [ppm]")
+    p.add_argument("--clock-step", action="append", default=[], metavar="AT_S:DELTA_S",
+                   help="step the robot's clock by DELTA_S seconds AT_S seconds after start (repeatable; fault tests)")
     p.add_argument("--stats-json", metavar="PATH", help="write the loop and link statistics here on exit")
     p.add_argument("--record-session", metavar="PATH", default=None,
                    help="record the session to this MCAP file: commands received with arrival times [ns, robot clock], "
@@ -282,7 +302,8 @@ def main(argv: list[str] | None = None) -> int:
         out = run(cfg, transport_from_args(a), robot_id=a.robot_id, duration_s=a.duration_s,
                   clock_offset_ns=int(a.clock_offset_ms * 1e6), clock_drift_ppm=a.clock_drift_ppm,
                   stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority,
-                  secure_dir=a.secure, record_session=a.record_session)  # fmt: skip
+                  secure_dir=a.secure, record_session=a.record_session,
+                  clock_steps=[_clock_step(x) for x in a.clock_step])  # fmt: skip
         log.info("stopped: %d ticks, %d late, counters %s", out["ticks"], out["late_ticks"], out["counters"])
         return 0
     except PrescientError as e:

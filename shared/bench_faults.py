@@ -3,8 +3,8 @@
 Three processes on loopback, as in a deployment: the robot station (``teleop robot``, listening), the delay
 emulator (``netem``, paper profile by default) and the operator station (``teleop operator``, synthetic
 operator). Two probe sessions watch without taking part: one joined to the robot's endpoint sees the robot's
-telemetry as it is produced (the ground truth: mode, executed reference, robot clock = this machine's monotonic
-clock), one joined to the emulator's operator endpoint sees what reaches the operator and injects the faults
+telemetry as it is produced (the ground truth: mode, executed reference; each tick stamped on arrival at the
+probe with this machine's monotonic clock, under a millisecond after the tick), one joined to the emulator's operator endpoint sees what reaches the operator and injects the faults
 that come from the network side (profile switches, garbage). Faults are injected one after the other, each
 followed by ``settle_s`` of normal operation (:data:`FAULTS`):
 
@@ -14,7 +14,8 @@ followed by ``settle_s`` of normal operation (:data:`FAULTS`):
   chosen for the paper's profile);
 - ``emulator_restart``, ``robot_restart``, ``operator_restart``: the process is stopped (SIGINT) and started
   again with the same arguments;
-- ``operator_clock_step``: the operator's clock steps by +3 s (what an NTP step looks like);
+- ``operator_clock_step``, ``robot_clock_step``: that station's clock steps by +3 s (what an NTP step looks
+  like; both scheduled when the process starts, so they come first in the order given);
 - ``garbage_flood``: ``garbage_n`` malformed messages (not msgpack, NaN, out of range, wrong channel count,
   wrong type) on the command, e-stop, pong and announcement keys, as fast as they can be sent.
 
@@ -30,7 +31,7 @@ are non-finite, outside the channel bounds, or carry a garbage marker value), ``
 ``commands_accepted`` / ``commands_lost``.
 
 Not measured here: the video jitter buffer's ``late_dropped_fraction`` (this campaign runs without cameras, to
-fit a 2-core machine); a step in the robot's clock (the robot station has no clock-step option yet).
+fit a 2-core machine).
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ def _loss(p: float) -> dict[str, Any]:
 
 FAULTS: dict[str, FaultSpec] = {f.name: f for f in (
     FaultSpec("operator_clock_step", "operator_clock_step", 0.0, {"delta_s": 3.0}),
+    FaultSpec("robot_clock_step", "robot_clock_step", 0.0, {"delta_s": 3.0}),
     FaultSpec("loss_5", "profile", 5.0, {"loss": _loss(0.05)}),
     FaultSpec("loss_20", "profile", 5.0, {"loss": _loss(0.20)}),
     FaultSpec("loss_bursts", "profile", 5.0, {"loss": {"kind": "gilbert_elliott", "p_good_to_bad": 0.01,
@@ -113,6 +115,9 @@ class FaultCampaignConfig:
         unknown = [f for f in self.faults if f not in FAULTS]
         if unknown:
             raise ConfigError(f"unknown faults {unknown}; valid: {', '.join(FAULTS)}")
+        steps = [i for i, f in enumerate(self.faults) if FAULTS[f].kind.endswith("clock_step")]
+        if steps != list(range(len(steps))):
+            raise ConfigError("clock steps are scheduled at start-up: put them first in the fault order")
         if not 1.0 <= self.settle_s <= 120.0:
             raise ConfigError(f"settle_s must be in [1, 120] s, got {self.settle_s!r}")
         if self.policy not in ("delayed", "prescient"):
@@ -127,7 +132,7 @@ def fault_figures(ticks: np.ndarray, modes: Sequence[str], blend: np.ndarray, t_
     """Figures of one fault from the robot's tick stream and the operator side's telemetry arrivals (pure).
 
     Args:
-        ticks: robot tick times (n,) [ns], increasing, robot clock (= the monotonic clock here).
+        ticks: robot tick times (n,) [ns], increasing, on the same clock as the fault times.
         modes: the robot's mode at each tick (n,).
         blend: the blend weight at each tick (n,) (NaN where not reported).
         t_start_ns, t_end_ns: when the fault started and ended [ns].
@@ -178,7 +183,7 @@ class _Probe:
         self.record_ticks = record_ticks
         self.lock = threading.Lock()
         self.arrivals: list[int] = []
-        self.ticks: list[tuple[int, str, float, bool]] = []  # (t_robot_ns, mode, blend, bad reference)
+        self.ticks: list[tuple[int, str, float, bool]] = []  # (t_arrival_ns, mode, blend, bad reference)
         self.sub = self.session.declare_subscriber(keys.telemetry, self._on)
 
     def _on(self, sample: Any) -> None:
@@ -199,7 +204,9 @@ class _Probe:
                 bad = (not np.all(np.isfinite(ref)) or bool(np.any(np.abs(ref - GARBAGE_MARKER) < 1e-6))
                        or bool(np.any(ref < lower_bounds() - 1e-6)) or bool(np.any(ref > upper_bounds() + 1e-6)))  # fmt: skip
                 b = msg.info.get("blend_weight")
-                self.ticks.append((int(msg.t_robot_ns), str(msg.info.get("mode", "")),
+                # stamped on arrival (this probe is joined to the robot directly: under a millisecond after the
+                # tick), not with t_robot_ns, which a step of the robot's clock would shift
+                self.ticks.append((t, str(msg.info.get("mode", "")),
                                    float(b) if isinstance(b, (int, float)) else float("nan"), bad))  # fmt: skip
 
     def close(self) -> None:
@@ -256,6 +263,8 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
     netem_args = ["--operator-listen", ep_op, "--robot-connect", ep_robot, "--profile", cfg.profile, "--seed",
                   str(cfg.seed), "--robot-id", cfg.robot_id, "--stats-period-s", "0"]  # fmt: skip
     clock_steps = [s for s in specs if s.kind == "operator_clock_step"]
+    robot_step = next((s for s in specs if s.kind == "robot_clock_step"), None)
+    robot_step_at_s = 3 * cfg.settle_s + 15.0  # after the robot's loop starts: beyond the others' start-up
     results: list[dict[str, Any]] = []
     intentional: set[int] = set()  # pids stopped on purpose
     stats_files: dict[str, list[Path]] = {"robot": [], "operator": []}
@@ -277,7 +286,10 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
             n_robot += 1
             path = out_dir / f"robot_{n_robot}.json"
             stats_files["robot"].append(path)
-            p = group.start(f"robot_{n_robot}", "robot_station", [*robot_args, "--stats-json", str(path)])
+            extra = []
+            if n_robot == 1 and robot_step is not None:
+                extra = ["--clock-step", f"{robot_step_at_s:.3f}:{robot_step.params['delta_s']}"]
+            p = group.start(f"robot_{n_robot}", "robot_station", [*robot_args, "--stats-json", str(path), *extra])
             wait_line(p, "running: scene")
             return p
 
@@ -299,7 +311,9 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
             return p
 
         log(f"faults: starting the robot station ({cfg.policy} policy), the emulator ({cfg.profile}) and the operator")
-        procs = {"robot": start_robot(), "netem": start_netem(1)}
+        procs = {"robot": start_robot()}
+        t_robot_start = time.monotonic_ns()
+        procs["netem"] = start_netem(1)
         # the operator's clock step is scheduled at launch: it is the first fault when asked for
         step_at = cfg.settle_s + 0.5 if clock_steps else None
         t_op_start = time.monotonic_ns()
@@ -315,6 +329,11 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
                 t0 = time.monotonic_ns()
                 if spec.kind == "operator_clock_step":
                     t0 = t_op_start + int(step_at * 1e9)  # type: ignore[operator]
+                    time.sleep(max(0.0, (t0 - time.monotonic_ns()) * 1e-9) + 0.2)
+                elif spec.kind == "robot_clock_step":
+                    t0 = t_robot_start + int(robot_step_at_s * 1e9)
+                    if time.monotonic_ns() > t0:
+                        raise PrescientError("the robot's clock step came before the campaign reached it (slow start-up)")
                     time.sleep(max(0.0, (t0 - time.monotonic_ns()) * 1e-9) + 0.2)
                 elif spec.kind == "profile":
                     from shared.delay_profiles import load_profile
