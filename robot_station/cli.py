@@ -260,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
                    "every tick (reference, joints, mode, blend weight), clock estimates, camera JPEGs; at most the "
                    "last second is lost if the process is killed")
     p.add_argument("--snapshot", metavar="DIR", help="write <scene>_<camera>.png for each scene variant to DIR and exit")
-    p.add_argument("--snapshot-scenes", default=None, help="comma-separated variants for --snapshot (default: all)")
+    p.add_argument("--snapshot-scenes", default=None, help="comma-separated scenes for --snapshot, as for --scene (default: every variant)")
     p.add_argument("-v", "--verbose", action="store_true", help="log more")
     add_transport_arguments(p)
     p.add_argument("--secure", metavar="DIR", default=None,
@@ -274,7 +274,9 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if a.snapshot:
-            scenes = a.snapshot_scenes.split(",") if a.snapshot_scenes else None
+            from robot_station.scene import split_scene_list
+
+            scenes = split_scene_list(a.snapshot_scenes) if a.snapshot_scenes else None
             for path in write_snapshots(a.snapshot, scenes, a.head_size, a.external_size):
                 print(path)
             return 0
