@@ -200,6 +200,20 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
     return out
 
 
+def _meta(text: str | None) -> dict | None:
+    from shared.errors import ConfigError
+
+    if text is None:
+        return None
+    try:
+        m = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"--meta must be a JSON object: {e}") from None
+    if not isinstance(m, dict):
+        raise ConfigError("--meta must be a JSON object")
+    return m
+
+
 def _clock_step(text: str) -> tuple[float, float]:
     from shared.errors import ConfigError
 
@@ -259,6 +273,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="record the session to this MCAP file: commands received with arrival times [ns, robot clock], "
                    "every tick (reference, joints, mode, blend weight), clock estimates, camera JPEGs; at most the "
                    "last second is lost if the process is killed")
+    p.add_argument("--meta", default=None, metavar="JSON",
+                   help="JSON object added to the recording's metadata (profile, seed, run name, ...)")
     p.add_argument("--snapshot", metavar="DIR", help="write <scene>_<camera>.png for each scene variant to DIR and exit")
     p.add_argument("--snapshot-scenes", default=None, help="comma-separated scenes for --snapshot, as for --scene (default: every variant)")
     p.add_argument("-v", "--verbose", action="store_true", help="log more")
@@ -304,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
         out = run(cfg, transport_from_args(a), robot_id=a.robot_id, duration_s=a.duration_s,
                   clock_offset_ns=int(a.clock_offset_ms * 1e6), clock_drift_ppm=a.clock_drift_ppm,
                   stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority,
-                  secure_dir=a.secure, record_session=a.record_session,
+                  secure_dir=a.secure, record_session=a.record_session, meta=_meta(a.meta),
                   clock_steps=[_clock_step(x) for x in a.clock_step])  # fmt: skip
         log.info("stopped: %d ticks, %d late, counters %s", out["ticks"], out["late_ticks"], out["counters"])
         return 0

@@ -204,13 +204,15 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
     t0 = time.monotonic()
     scene = scene_of_motions(dataset_dir, motions)
     robot_args = ["--listen", ep_robot, "--policy", policy, "--watchdog-ms", f"{cfg.watchdog_ms:g}",
-                  "--scene", scene, "--stats-json", str(run_dir / "robot.json")]
+                  "--scene", scene, "--stats-json", str(run_dir / "robot.json"),
+                  "--record-session", str(run_dir / "robot.mcap")]  # the robot side's recording (robot_station/recorder.py)
     if policy == "prescient":
         robot_args += ["--library", str(model)]
     netem_args = ["--operator-listen", ep_op, "--robot-connect", ep_robot, "--profile", cfg.profile,
                   "--seed", str(cfg.seed), "--stats-period-s", "0", "--stats-json", str(run_dir / "netem.json")]  # fmt: skip
     meta = {"run": name, "policy": policy, "theta_true_ns": int(round(cfg.theta_true_s * 1e9)), "profile": cfg.profile,
             "seed": cfg.seed}  # fmt: skip
+    robot_args += ["--meta", json.dumps(meta)]
     op_args = ["--connect", ep_op, "--dataset", str(dataset_dir), "--motions", ",".join(motions),
                "--rest-s", str(cfg.rest_s), "--lead-in-s", str(cfg.lead_in_s), "--clock-offset-s", str(cfg.theta_true_s),
                "--record-session", str(rec), "--record", str(video), "--live-view", cfg.live_view, "--web-port", "0",
