@@ -100,6 +100,8 @@ class FaultCampaignConfig:
         library: trained task library for the prescient policy.
         startup_timeout_s: longest wait for a process to be ready [s].
         robot_id: key namespace.
+        playout_latency_ms: the video playout latency L the operator announces (the robot's tau_b_hat; the
+            prescient policy compensates only once it is known) [ms]; about the paper profile's backward delay.
     """
 
     faults: tuple[str, ...] = tuple(FAULTS)
@@ -110,6 +112,7 @@ class FaultCampaignConfig:
     library: str | None = None
     startup_timeout_s: float = 90.0
     robot_id: str = "icub"
+    playout_latency_ms: float = 800.0
 
     def __post_init__(self) -> None:
         unknown = [f for f in self.faults if f not in FAULTS]
@@ -163,7 +166,9 @@ def fault_figures(ticks: np.ndarray, modes: Sequence[str], blend: np.ndarray, t_
         out["time_to_resume_s"] = None if not later.size else max(0.0, (int(ticks[later[0]]) - t_end_ns) * 1e-9)
     else:
         out["time_to_resume_s"] = None
-    comp = np.flatnonzero(after & np.nan_to_num(blend, nan=0.0).astype(float).__ge__(0.95))
+    # compensating again: the policy's output executed (running) with a blend weight >= 0.95 (the policy reports
+    # its weight also while the station holds a stop, when its output is not executed)
+    comp = np.flatnonzero(after & ~not_running & (np.nan_to_num(blend, nan=0.0) >= 0.95))
     out["time_to_resume_compensation_s"] = None if not comp.size else (int(ticks[comp[0]]) - t_end_ns) * 1e-9
     a = operator_arrivals_ns[(operator_arrivals_ns >= t_start_ns) & (operator_arrivals_ns < t_window_end_ns)]
     edges = np.concatenate([[t_start_ns], a, [t_window_end_ns]])
@@ -298,7 +303,8 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
             n_op += 1
             path = out_dir / f"operator_{n_op}.json"
             stats_files["operator"].append(path)
-            args = ["--connect", ep_op, "--robot-id", cfg.robot_id, "--stats-json", str(path), "--seed", str(n_op)]
+            args = ["--connect", ep_op, "--robot-id", cfg.robot_id, "--stats-json", str(path), "--seed", str(n_op),
+                    "--playout-latency-ms", f"{cfg.playout_latency_ms:g}"]  # fmt: skip
             if step_at_s is not None:
                 args += ["--clock-step", f"{step_at_s:.3f}:{clock_steps[0].params['delta_s']}"]
             p = group.start(f"operator_{n_op}", "operator_station", args)
