@@ -417,7 +417,7 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
             for k, v in s["link"].get("commands_rejected", {}).items():
                 rejected[f"link_{k}"] = rejected.get(f"link_{k}", 0) + v
     figures = {
-        "config": asdict(cfg),
+        "config": {**asdict(cfg), "library": Path(cfg.library).name if cfg.library else None},  # no host paths
         "crashes": len(crashes),
         "crashed": crashes,
         "exit_codes": codes,
