@@ -35,7 +35,7 @@ def test_online_equals_offline_with_future_rates():
     n = 100
     rec = lib.recognize(d.t_s[:n], d.values[:n])
     ref = PrompPredictor(lib, future_sd=0.2, n_future=3).predict(d.t_s[:n], d.values[:n], d.t_s[n:], recognition=rec)
-    plain = PrompPredictor(lib).predict(d.t_s[:n], d.values[:n], d.t_s[n:], recognition=rec)
+    plain = PrompPredictor(lib, future_sd=0.0).predict(d.t_s[:n], d.values[:n], d.t_s[n:], recognition=rec)
     online = OnlinePredictor(lib, OnlineConfig(future_sd=0.2, n_future=3), auto_recognize=False)
     online.reset(t_onset_s=0.0)
     for i in range(n):
@@ -48,5 +48,5 @@ def test_online_equals_offline_with_future_rates():
     # the rate mixture changes the future (and only the future)
     assert not np.allclose(ref.mean[40:], plain.mean[40:])
     past = PrompPredictor(lib, future_sd=0.2, n_future=3).predict(d.t_s[:n], d.values[:n], d.t_s[:n], recognition=rec)
-    past0 = PrompPredictor(lib).predict(d.t_s[:n], d.values[:n], d.t_s[:n], recognition=rec)
+    past0 = PrompPredictor(lib, future_sd=0.0).predict(d.t_s[:n], d.values[:n], d.t_s[:n], recognition=rec)
     np.testing.assert_allclose(past.mean, past0.mean, atol=1e-12)

@@ -98,7 +98,8 @@ class OnlineConfig:
         n_speeds: number of speeds of that mixture (1 when ``speed_spread`` is 0).
         future_sd: log-sd of the future rate: queries after the newest sample are read at ``n_future``
             equal-probability rates around the estimated one, from the current phase on
-            (:mod:`.future_timing`; 0: the plain phase) [-].
+            (:mod:`.future_timing`; 0: the plain phase, the paper's) [-]. 0.15 won on Fig. 4 of the prediction
+            experiment on all three datasets (docs/predictor.md).
         n_future: number of those rates.
     """
 
@@ -109,7 +110,7 @@ class OnlineConfig:
     novelty_fallback: bool = True
     speed_spread: float = 0.1
     n_speeds: int = 5
-    future_sd: float = 0.0
+    future_sd: float = 0.15
     n_future: int = 3
 
     def __post_init__(self) -> None:

@@ -6,7 +6,8 @@ the observed fraction f: "prior" (the recognised task's mean at the recognised s
 "recognition" (f = 0.1), f = 0.25, f = 0.5, "whole" (f = 1, error over the whole motion). Variants:
 ``paper`` (recognise once at 10 %, per-channel conditioning), ``rerecognize`` (task and speed re-estimated on the
 whole observed prefix), ``correlated`` (re-recognition + full covariance across channels), ``speed_mixture``
-(re-recognition + the prediction averaged over speeds alpha x exp(u), u in [-0.1, 0.1]).
+(re-recognition + the prediction averaged over speeds alpha x exp(u), u in [-0.1, 0.1], and over the future
+rates of :mod:`.future_timing`: the robot station's configuration).
 
 Fig. 5 — along every test motion, every 0.1 s from the recognition point to the end minus the horizon, the point
 predicted 1 s and 2 s ahead from the samples received so far, per coordinate of each hand: ProMP (the online
@@ -112,9 +113,9 @@ def fig4_motion(lib: TaskLibrary, tr: Trajectory, cfg: ExperimentConfig) -> dict
         "rerecognised_correct": {},
     }
     preds = {
-        "paper": PrompPredictor(lib, speed_spread=0.0),
-        "rerecognize": PrompPredictor(lib, speed_spread=0.0),
-        "correlated": PrompPredictor(lib, correlated=True, speed_spread=0.0),
+        "paper": PrompPredictor(lib, speed_spread=0.0, future_sd=0.0),
+        "rerecognize": PrompPredictor(lib, speed_spread=0.0, future_sd=0.0),
+        "correlated": PrompPredictor(lib, correlated=True, speed_spread=0.0, future_sd=0.0),
         "speed_mixture": PrompPredictor(lib, speed_spread=cfg.online.speed_spread, n_speeds=cfg.online.n_speeds,
                                         future_sd=cfg.online.future_sd, n_future=cfg.online.n_future),
     }
@@ -238,7 +239,7 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
     seeds_seen: dict[str, list[int]] = {p: [] for p in cfg.presets}
     novelty: dict[str, dict[str, dict[str, list[bool]]]] = {}
     timing: dict[str, float] = {"fit_s": 0.0, "fig4_s": 0.0, "fig5_promp_s": 0.0, "lstm_train_s": 0.0}
-    paper_online = OnlineConfig(correlated=False, rerecognize_every_s=0.0, speed_spread=0.0)
+    paper_online = OnlineConfig(correlated=False, rerecognize_every_s=0.0, speed_spread=0.0, future_sd=0.0)
     single_online = replace(cfg.online, speed_spread=0.0)
     for preset, seed, ds in iter_datasets(cfg.dataset_dir, cfg.presets, cfg.seeds):
         seeds_seen[preset].append(seed)

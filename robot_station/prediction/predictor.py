@@ -53,14 +53,14 @@ class PrompPredictor:
             [-speed_spread, speed_spread] (:mod:`.speed_mixture`); 0 gives the paper's single speed.
         future_sd, n_future: read the not-yet-observed queries at ``n_future`` future rates scattered
             log-normally with log-sd ``future_sd`` from the newest observation on (:mod:`.future_timing`);
-            0 gives the plain phase.
+            0 gives the plain phase (the paper's); the defaults are :class:`.config.OnlineConfig`'s.
     """
 
     name = "promp"
 
     def __init__(
         self, library: TaskLibrary, *, correlated: bool = False, speed_spread: float = 0.1, n_speeds: int = 5,
-        future_sd: float = 0.0, n_future: int = 5,
+        future_sd: float = 0.15, n_future: int = 3,
     ) -> None:
         self.library = library
         self.correlated = correlated
