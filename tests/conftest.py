@@ -13,6 +13,9 @@ from typing import Callable, Iterator, Sequence
 
 import pytest
 
+# MuJoCo fixes its offscreen GL backend when first imported: choose it (robot_station/__init__.py, no heavy
+# import) before any test module's importorskip("mujoco"), or the cameras' tests fail in a whole-suite run
+import robot_station  # noqa: F401,E402
 from shared.errors import PrescientError
 from shared.process_group import ManagedProcess, ProcessGroup
 from shared.transport import free_tcp_port
