@@ -50,3 +50,18 @@ def test_online_equals_offline_with_future_rates():
     past = PrompPredictor(lib, future_sd=0.2, n_future=3).predict(d.t_s[:n], d.values[:n], d.t_s[:n], recognition=rec)
     past0 = PrompPredictor(lib, future_sd=0.0).predict(d.t_s[:n], d.values[:n], d.t_s[:n], recognition=rec)
     np.testing.assert_allclose(past.mean, past0.mean, atol=1e-12)
+
+
+def test_online_reports_the_plain_phase_of_the_query():
+    st = SyntheticTasks(n_tasks=2, n_channels=3)
+    lib = TaskLibrary.fit(st.demos(5, np.random.default_rng(0)))
+    d = st.demo(1, np.random.default_rng(6))
+    online = OnlinePredictor(lib, OnlineConfig(future_sd=0.2), auto_recognize=False)
+    online.reset(t_onset_s=0.0)
+    for i in range(80):
+        online.add_sample(d.t_s[i], d.values[i])
+    rec = online.recognize()
+    p = online.predict(d.t_s[79] + 0.5)
+    tp = lib.task(rec.task)
+    assert isinstance(p.phase, float)
+    assert p.phase == pytest.approx(min((d.t_s[79] + 0.5) * rec.alpha / tp.duration_s, 1.0))

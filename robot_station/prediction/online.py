@@ -30,7 +30,7 @@ from robot_station.prediction.conditioning import (
     condition_full_batch,
 )
 from robot_station.prediction.config import OnlineConfig
-from robot_station.prediction.future_timing import future_phases, rate_factors
+from robot_station.prediction.future_timing import rate_factors
 from robot_station.prediction.recognition import Recognition, recognize
 from robot_station.prediction.speed_mixture import mixture_mean_std, speed_factors
 from robot_station.prediction.task_library import TaskLibrary
@@ -89,6 +89,7 @@ class OnlinePredictor:
         self.config = config
         self.auto_recognize = auto_recognize
         self._r = np.full(library.n_channels, library.config.obs_var)
+        self._future_factors = rate_factors(config.future_sd, config.n_future)
         self.reset()
 
     # ---- motion lifecycle -------------------------------------------------------------------------------
@@ -218,13 +219,15 @@ class OnlinePredictor:
         tp = self.library.task(rec.task)
         t_rel_q = float(t_query_s) - self.t_onset_s
         z = float(phase(t_rel_q, tp.duration_s, rec.alpha))
-        factors = rate_factors(self.config.future_sd, self.config.n_future)
-        if factors.shape[0] > 1:
+        t_now = self._t[-1] - self.t_onset_s
+        if self._future_factors.shape[0] > 1 and t_rel_q > t_now:
             # each speed's posterior read at the future rates from the newest sample's phase on
-            t_now = self._t[-1] - self.t_onset_s
-            psis = [rbf_basis(future_phases(t_rel_q, t_now, tp.duration_s, float(a), factors)[:, 0], tp.n_basis) for a in self._alphas]
+            # (future_timing.future_phases for every speed at once: one basis evaluation per tick)
+            z_now = np.clip(t_now * self._alphas / tp.duration_s, 0.0, 1.0)
+            z_q = np.clip(z_now[:, None] + (t_rel_q - t_now) * self._alphas[:, None] * self._future_factors[None, :] / tp.duration_s, 0.0, 1.0)
+            psis = rbf_basis(z_q.ravel(), tp.n_basis).reshape(z_q.shape[0], z_q.shape[1], tp.n_basis)
         else:
-            psis = [p[None, :] for p in rbf_basis(phase(t_rel_q, tp.duration_s, self._alphas), tp.n_basis)]
+            psis = rbf_basis(phase(t_rel_q, tp.duration_s, self._alphas), tp.n_basis)[:, None, :]
         means, stds = zip(*(f.mean_std(p) for f, p in zip(self._filters, psis)))
         mean, std = mixture_mean_std(np.concatenate(means), np.concatenate(stds))
         usable = rec.confidence >= self.config.min_confidence and not (self.config.novelty_fallback and rec.is_novel)
