@@ -5,7 +5,6 @@ explicit reset."""
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import pytest
@@ -14,23 +13,13 @@ from shared.process_group import ProcessGroup
 from shared.transport import free_tcp_port
 
 
-def _wait_line(proc, text: str, timeout_s: float = 90.0) -> None:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if text in proc.tail(200):
-            return
-        assert proc.running, proc.tail()
-        time.sleep(0.1)
-    raise AssertionError(f"{proc.name} not ready:\n{proc.tail()}")
-
-
 @pytest.mark.slow
 def test_estop_acknowledged_disables_and_needs_the_reset(tmp_path: Path) -> None:
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     with ProcessGroup(tmp_path / "logs") as group:
         robot = group.start("robot", "robot_station", ["--listen", ep, "--no-cameras", "--stats-json",
                                                        str(tmp_path / "robot.json")])  # fmt: skip
-        _wait_line(robot, "running: scene")
+        robot.wait_for_line("running: scene", timeout_s=90.0)
         op = group.start("operator", "operator_station", ["--connect", ep, "--duration-s", "9", "--estop-at", "3",
                                                           "--estop-reset-at", "6", "--stats-json", str(tmp_path / "op.json")])  # fmt: skip
         assert group.wait_for(op, 60) == 0, op.tail()

@@ -15,16 +15,6 @@ from shared.process_group import ProcessGroup
 from shared.transport import free_tcp_port
 
 
-def _wait_line(proc, text: str, timeout_s: float = 90.0) -> None:
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if text in proc.tail(200):
-            return
-        assert proc.running, proc.tail()
-        time.sleep(0.1)
-    raise AssertionError(f"{proc.name} not ready:\n{proc.tail()}")
-
-
 @pytest.mark.slow
 def test_kill_9_mid_session_loses_at_most_the_last_second(tmp_path: Path) -> None:
     from mcap.stream_reader import StreamReader
@@ -37,9 +27,9 @@ def test_kill_9_mid_session_loses_at_most_the_last_second(tmp_path: Path) -> Non
         robot = group.start("robot", "robot_station", ["--listen", ep, "--record-session", str(rec), "--camera-mode",
                                                        "thread", "--head-size", "160x120", "--external-size", "160x120",
                                                        "--fps", "10"])  # fmt: skip
-        _wait_line(robot, "running: scene")
+        robot.wait_for_line("running: scene", timeout_s=90.0)
         op = group.start("operator", "operator_station", ["--connect", ep])
-        _wait_line(op, "operator: running")
+        op.wait_for_line("operator: running", timeout_s=90.0)
         time.sleep(6.0)
         t_kill_ns = time.monotonic_ns()  # the robot's clock is this machine's monotonic clock (no offset)
         robot.popen.send_signal(signal.SIGKILL)
