@@ -274,16 +274,6 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
     intentional: set[int] = set()  # pids stopped on purpose
     stats_files: dict[str, list[Path]] = {"robot": [], "operator": []}
 
-    def wait_line(proc: Any, text: str) -> None:
-        deadline = time.monotonic() + cfg.startup_timeout_s
-        while time.monotonic() < deadline:
-            if text in proc.tail(200):
-                return
-            if not proc.running:
-                raise PrescientError(f"{proc.name} exited while starting:\n{proc.tail()}")
-            time.sleep(0.1)
-        raise PrescientError(f"{proc.name} was not ready within {cfg.startup_timeout_s:.0f} s:\n{proc.tail()}")
-
     with ProcessGroup(out_dir / "logs") as group:
 
         def start_robot() -> Any:
@@ -295,7 +285,7 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
             if n_robot == 1 and robot_step is not None:
                 extra = ["--clock-step", f"{robot_step_at_s:.3f}:{robot_step.params['delta_s']}"]
             p = group.start(f"robot_{n_robot}", "robot_station", [*robot_args, "--stats-json", str(path), *extra])
-            wait_line(p, "running: scene")
+            p.wait_for_line("running: scene", cfg.startup_timeout_s)
             return p
 
         def start_operator(step_at_s: float | None) -> Any:
@@ -308,12 +298,12 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
             if step_at_s is not None:
                 args += ["--clock-step", f"{step_at_s:.3f}:{clock_steps[0].params['delta_s']}"]
             p = group.start(f"operator_{n_op}", "operator_station", args)
-            wait_line(p, "operator: running")
+            p.wait_for_line("operator: running", cfg.startup_timeout_s)
             return p
 
         def start_netem(k: int) -> Any:
             p = group.start(f"netem_{k}", "netem", netem_args)
-            wait_line(p, "netem: ready")
+            p.wait_for_line("netem: ready", cfg.startup_timeout_s)
             return p
 
         log(f"faults: starting the robot station ({cfg.policy} policy), the emulator ({cfg.profile}) and the operator")

@@ -128,24 +128,14 @@ def run_soak(cfg: SoakConfig, out_dir: Path, *, log: Callable[[str], None] = pri
     robot_args = ["--listen", ep_robot, "--stats-json", str(robot_json)] + ([] if cfg.cameras else ["--no-cameras"])
     series: dict[str, list[tuple[float, float]]] = {"robot": [], "netem": [], "operator": []}
 
-    def wait_line(proc: Any, text: str, timeout_s: float = 90.0) -> None:
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if text in proc.tail(200):
-                return
-            if not proc.running:
-                raise PrescientError(f"{proc.name} exited while starting:\n{proc.tail()}")
-            time.sleep(0.1)
-        raise PrescientError(f"{proc.name} was not ready within {timeout_s:.0f} s:\n{proc.tail()}")
-
     with ProcessGroup(out_dir / "logs") as group:
         procs = {"robot": group.start("robot", "robot_station", robot_args)}
-        wait_line(procs["robot"], "running: scene")
+        procs["robot"].wait_for_line("running: scene", 90.0)
         procs["netem"] = group.start("netem", "netem", ["--operator-listen", ep_op, "--robot-connect", ep_robot,
                                                         "--profile", cfg.profile, "--stats-period-s", "0"])  # fmt: skip
-        wait_line(procs["netem"], "netem: ready")
+        procs["netem"].wait_for_line("netem: ready", 90.0)
         procs["operator"] = group.start("operator", "operator_station", ["--connect", ep_op, "--stats-json", str(op_json)])
-        wait_line(procs["operator"], "operator: running")
+        procs["operator"].wait_for_line("operator: running", 90.0)
         log(f"soak: running {cfg.minutes:g} min ({'with' if cfg.cameras else 'without'} cameras)")
         t0 = time.monotonic()
         bar = tqdm(total=round(run_s), unit="s", desc="soak", disable=not progress, file=sys.stderr, mininterval=2.0)
