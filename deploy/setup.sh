@@ -24,3 +24,5 @@ fi
 PY=${PYTHON:-python3}
 # torch==2.13.0 is the CPU build (see README); placo is pinned to 0.10.2 in pyproject.toml.
 $PY -m pip install -q --disable-pip-version-check -e ".[robot,test,lstm]"
+# Make the `teleop` console script visible at once where Python is managed by pyenv (its shims need a rehash).
+if command -v pyenv >/dev/null 2>&1; then pyenv rehash >/dev/null 2>&1 || true; fi
