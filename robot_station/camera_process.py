@@ -20,14 +20,13 @@ import dataclasses
 import multiprocessing as mp
 import os
 import threading
-from collections import deque
 import time
 from multiprocessing import shared_memory
 from typing import Callable, Sequence
 
 import numpy as np
 
-from robot_station.cameras import CameraConfig, CaptureState, Frame
+from robot_station.cameras import CameraConfig, CameraCounters, CaptureState, Frame
 from robot_station.scene import SceneVariant
 from robot_station.simulation import SimState
 from shared.errors import RenderError
@@ -160,7 +159,7 @@ def _child_main(variant: SceneVariant, mesh_reduction: float, cameras: Sequence[
             pass
 
 
-class CameraProcess:
+class CameraProcess(CameraCounters):
     """Same interface as :class:`robot_station.cameras.CameraThread`, rendering in a child process.
 
     Args:
@@ -186,14 +185,7 @@ class CameraProcess:
         self._rx: threading.Thread | None = None
         self._ready = threading.Event()
         self.error: BaseException | None = None
-        self.frames = {c.name: 0 for c in cameras}
-        # per-frame figures of the last hour at 30 Hz (bounded memory on long runs)
-        self.render_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
-        self.encode_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
-        self.jpeg_bytes: dict[str, deque[int]] = {c.name: deque(maxlen=108_000) for c in cameras}
-        self.skipped = {c.name: 0 for c in cameras}
-        self.t_first_ns: dict[str, int] = {}
-        self.t_last_ns: dict[str, int] = {}
+        CameraCounters.__init__(self, cameras)
         self._done = threading.Event()
 
     def publish_state(self, state: CaptureState | None) -> None:
@@ -241,13 +233,7 @@ class CameraProcess:
                 self._ready.set()
             elif kind == "frame":
                 f: Frame = payload
-                self.frames[f.camera] += 1
-                self.render_ms[f.camera].append(f.render_ms)
-                self.encode_ms[f.camera].append(f.encode_ms)
-                self.jpeg_bytes[f.camera].append(len(f.jpeg))
-                now = time.monotonic_ns()
-                self.t_first_ns.setdefault(f.camera, now)
-                self.t_last_ns[f.camera] = now
+                self._count(f)
                 try:
                     self._sink(f)
                 except Exception as e:  # noqa: BLE001
@@ -278,10 +264,3 @@ class CameraProcess:
 
     def __exit__(self, *exc) -> None:
         self.stop()
-
-    def frames_per_s(self, name: str) -> float:
-        """Measured frame rate of camera ``name`` between its first and last frame [Hz]."""
-        n = self.frames[name]
-        if n < 2:
-            return 0.0
-        return (n - 1) / ((self.t_last_ns[name] - self.t_first_ns[name]) / 1e9)

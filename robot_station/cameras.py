@@ -31,9 +31,11 @@ from shared.errors import ConfigError, MissingDependencyError, RenderError
 __all__ = [
     "select_gl_backend",
     "CameraConfig",
+    "CameraCounters",
     "CaptureState",
     "Frame",
     "encode_jpeg",
+    "CameraCounters",
     "CameraThread",
     "DEFAULT_CAMERAS",
 ]
@@ -156,7 +158,45 @@ def encode_jpeg(rgb: np.ndarray, quality: int = 80) -> bytes:
         return buf.tobytes()
 
 
-class CameraThread:
+class CameraCounters:
+    """Per-camera frame statistics shared by the render thread and the render process.
+
+    Attributes:
+        frames: frames produced per camera.
+        render_ms, encode_ms, jpeg_bytes: per-frame figures of the last hour at 30 Hz (bounded memory).
+        skipped: frame deadlines skipped because rendering fell behind.
+        t_first_ns, t_last_ns: monotonic time of each camera's first and last frame [ns].
+    """
+
+    def __init__(self, cameras: Sequence[CameraConfig]) -> None:
+        self.frames = {c.name: 0 for c in cameras}
+        self.render_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
+        self.encode_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
+        self.jpeg_bytes: dict[str, deque[int]] = {c.name: deque(maxlen=108_000) for c in cameras}
+        self.skipped = {c.name: 0 for c in cameras}
+        self.t_first_ns: dict[str, int] = {}
+        self.t_last_ns: dict[str, int] = {}
+
+    def _count(self, frame: "Frame") -> None:
+        """Record one produced frame."""
+        name = frame.camera
+        now = time.monotonic_ns()
+        self.frames[name] += 1
+        self.render_ms[name].append(frame.render_ms)
+        self.encode_ms[name].append(frame.encode_ms)
+        self.jpeg_bytes[name].append(len(frame.jpeg))
+        self.t_first_ns.setdefault(name, now)
+        self.t_last_ns[name] = now
+
+    def frames_per_s(self, name: str) -> float:
+        """Measured frame rate of camera ``name`` between its first and last frame [Hz]."""
+        n = self.frames[name]
+        if n < 2:
+            return 0.0
+        return (n - 1) / ((self.t_last_ns[name] - self.t_first_ns[name]) / 1e9)
+
+
+class CameraThread(CameraCounters):
     """Renders the cameras at their rate in a thread of its own.
 
     Args:
@@ -179,14 +219,7 @@ class CameraThread:
         self._ready = threading.Event()
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None
-        self.frames = {c.name: 0 for c in cameras}
-        # per-frame figures of the last hour at 30 Hz (bounded memory on long runs)
-        self.render_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
-        self.encode_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
-        self.jpeg_bytes: dict[str, deque[int]] = {c.name: deque(maxlen=108_000) for c in cameras}
-        self.skipped = {c.name: 0 for c in cameras}
-        self.t_first_ns: dict[str, int] = {}
-        self.t_last_ns: dict[str, int] = {}
+        CameraCounters.__init__(self, cameras)
 
     def start(self, timeout_s: float = 30.0) -> "CameraThread":
         """Start the thread and wait until its renderers exist (raises RenderError if they cannot be made)."""
@@ -269,25 +302,13 @@ class CameraThread:
                 frame = Frame(name, seq[name], state.t_robot_ns, cam.width, cam.height, jpeg, state,
                               (t_e - t_r) * 1e3, (t_d - t_e) * 1e3)  # fmt: skip
                 seq[name] += 1
-                self.frames[name] += 1
-                self.render_ms[name].append(frame.render_ms)
-                self.encode_ms[name].append(frame.encode_ms)
-                self.jpeg_bytes[name].append(len(jpeg))
-                self.t_first_ns.setdefault(name, time.monotonic_ns())
-                self.t_last_ns[name] = time.monotonic_ns()
+                self._count(frame)
                 self._sink(frame)
         except BaseException as e:  # noqa: BLE001
             self.error = e
         finally:
             for r in renderers.values():
                 r.close()
-
-    def frames_per_s(self, name: str) -> float:
-        """Measured frame rate of camera ``name`` between its first and last frame [Hz]."""
-        n = self.frames[name]
-        if n < 2:
-            return 0.0
-        return (n - 1) / ((self.t_last_ns[name] - self.t_first_ns[name]) / 1e9)
 
 
 def render_once(model, sim_state: SimState, camera: CameraConfig) -> np.ndarray:
