@@ -41,6 +41,7 @@ from shared.messages import (
     Telemetry,
     VideoFrame,
     decode,
+    decode_as,
 )
 
 __all__ = ["OperatorLinkConfig", "OperatorLink", "ReceivedFrame"]
@@ -247,9 +248,7 @@ class OperatorLink:
     def _on_ping(self, sample: zenoh.Sample) -> None:
         t2_ns = self.clock.now_ns()
         try:
-            ping = decode(sample.payload.to_bytes())
-            if not isinstance(ping, ClockPing):
-                raise DecodeError(f"a {ping.TYPE!r} message on the ping key", reason="wrong_type")
+            ping = decode_as(ClockPing, sample.payload.to_bytes())
         except DecodeError as e:
             self._rejected.reject(f"ping_{e.reason}", str(e))
             return
@@ -266,9 +265,7 @@ class OperatorLink:
     def _on_video(self, sample: zenoh.Sample) -> None:
         t_ns = self.clock.now_ns()
         try:
-            frame = decode(sample.payload.to_bytes())
-            if not isinstance(frame, VideoFrame):
-                raise DecodeError(f"a {frame.TYPE!r} message on a video key", reason="wrong_type")
+            frame = decode_as(VideoFrame, sample.payload.to_bytes())
         except DecodeError as e:
             self._rejected.reject(f"video_{e.reason}", str(e))
             return
@@ -294,9 +291,7 @@ class OperatorLink:
     def _on_telemetry(self, sample: zenoh.Sample) -> None:
         t_ns = self.clock.now_ns()
         try:
-            msg = decode(sample.payload.to_bytes())
-            if not isinstance(msg, Telemetry):
-                raise DecodeError(f"a {msg.TYPE!r} message on the telemetry key", reason="wrong_type")
+            msg = decode_as(Telemetry, sample.payload.to_bytes())
         except DecodeError as e:
             self._rejected.reject(f"telemetry_{e.reason}", str(e))
             return

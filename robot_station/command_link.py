@@ -50,6 +50,7 @@ from shared.messages import (
     Telemetry,
     VideoFrame,
     decode,
+    decode_as,
 )
 
 __all__ = ["ReceivedCommand", "RobotLinkConfig", "RobotLink"]
@@ -279,9 +280,7 @@ class RobotLink:
     def _on_command(self, sample: zenoh.Sample) -> None:
         t_arrival_ns = self.clock.now_ns()
         try:
-            msg = decode(sample.payload.to_bytes())
-            if not isinstance(msg, Command):
-                raise DecodeError(f"a {msg.TYPE!r} message on the command key", reason="wrong_type")
+            msg = decode_as(Command, sample.payload.to_bytes())
             values = validate_command_vector(msg.values)
             if self._verify is not None:
                 self._verify(msg)
@@ -379,9 +378,7 @@ class RobotLink:
     def _on_pong(self, sample: zenoh.Sample) -> None:
         t4_ns = self.clock.now_ns()
         try:
-            msg = decode(sample.payload.to_bytes())
-            if not isinstance(msg, ClockPong):
-                raise DecodeError(f"a {msg.TYPE!r} message on the pong key", reason="wrong_type")
+            msg = decode_as(ClockPong, sample.payload.to_bytes())
         except DecodeError as e:
             self._rejected_other.reject(f"pong_{e.reason}", str(e))
             return
@@ -467,9 +464,7 @@ class RobotLink:
     def _on_estop_sample(self, sample: zenoh.Sample) -> None:
         t_ns = self.clock.now_ns()
         try:
-            msg = decode(sample.payload.to_bytes())
-            if not isinstance(msg, EmergencyStop):
-                raise DecodeError(f"a {msg.TYPE!r} message on the estop key", reason="wrong_type")
+            msg = decode_as(EmergencyStop, sample.payload.to_bytes())
             if self._verify_estop is not None:
                 self._verify_estop(msg)
         except (DecodeError, ValidationError) as e:
