@@ -176,11 +176,14 @@ class RecordedSession:
         messages: JSON topic -> list of (log_time_ns, message), in file order.
         frames: camera -> list of (log_time_ns, t_capture_ns, seq, jpeg bytes).
         complete: the file ended with its summary (False: it was cut, e.g. the process was killed).
+        frame_index: camera -> list of (log_time_ns, t_capture_ns, seq, JPEG size [bytes]) of every frame,
+            filled also with ``with_frames=False`` (counting frames without holding their bytes).
     """
 
     messages: dict[str, list[tuple[int, dict[str, Any]]]] = field(default_factory=dict)
     frames: dict[str, list[tuple[int, int, int, bytes]]] = field(default_factory=dict)
     complete: bool = False
+    frame_index: dict[str, list[tuple[int, int, int, int]]] = field(default_factory=dict)
 
     def topic(self, name: str) -> list[dict[str, Any]]:
         """The messages of one JSON topic (empty when none)."""
@@ -233,9 +236,11 @@ def read_session(path: str | Path, *, with_frames: bool = True) -> RecordedSessi
                 continue
             if ch.message_encoding == "json":
                 out.messages.setdefault(ch.topic, []).append((rec.log_time, json.loads(rec.data)))
-            elif with_frames and ch.topic.startswith("/video/"):
-                out.frames.setdefault(ch.topic[len("/video/"):], []).append(
-                    (rec.log_time, rec.publish_time, rec.sequence, bytes(rec.data)))  # fmt: skip
+            elif ch.topic.startswith("/video/"):
+                camera = ch.topic[len("/video/"):]
+                out.frame_index.setdefault(camera, []).append((rec.log_time, rec.publish_time, rec.sequence, len(rec.data)))
+                if with_frames:
+                    out.frames.setdefault(camera, []).append((rec.log_time, rec.publish_time, rec.sequence, bytes(rec.data)))
         elif isinstance(rec, (DataEnd, Footer)):
             out.complete = True
         elif isinstance(rec, Chunk):
