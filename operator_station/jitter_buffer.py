@@ -44,7 +44,7 @@ from typing import Any, Iterable, Literal, Mapping, Sequence
 
 import numpy as np
 
-from operator_station.sample_ring import SampleRing
+from shared.sample_ring import SampleRing
 from shared.errors import ConfigError, ValidationError
 
 __all__ = [

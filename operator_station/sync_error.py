@@ -22,7 +22,7 @@ from typing import Literal
 
 import numpy as np
 
-from operator_station.sample_ring import SampleRing
+from shared.sample_ring import SampleRing
 from shared.channels import LEFT_HAND, RIGHT_HAND, channel_indices
 from shared.errors import ConfigError, ValidationError
 from shared.messages import RobotState

@@ -17,7 +17,6 @@ import ctypes.util
 import logging
 import os
 import threading
-from collections import deque
 import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -27,6 +26,7 @@ import numpy as np
 from robot_station.scene import EXTERNAL_CAMERA, HEAD_CAMERA
 from robot_station.simulation import SimState
 from shared.errors import ConfigError, MissingDependencyError, RenderError
+from shared.sample_ring import SampleRing
 
 __all__ = [
     "select_gl_backend",
@@ -163,16 +163,20 @@ class CameraCounters:
 
     Attributes:
         frames: frames produced per camera.
-        render_ms, encode_ms, jpeg_bytes: per-frame figures of the last hour at 30 Hz (bounded memory).
+        render_ms, encode_ms, jpeg_bytes: per-frame figures of the last ``FIGURE_WINDOW`` frames of each camera
+            (5 min at 30 Hz), fixed-size rings allocated up front (memory does not grow with the run).
         skipped: frame deadlines skipped because rendering fell behind.
         t_first_ns, t_last_ns: monotonic time of each camera's first and last frame [ns].
     """
 
+    #: frames kept per camera for the per-frame figures (5 min at 30 Hz; 3 x 8 bytes a frame)
+    FIGURE_WINDOW = 9000
+
     def __init__(self, cameras: Sequence[CameraConfig]) -> None:
         self.frames = {c.name: 0 for c in cameras}
-        self.render_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
-        self.encode_ms: dict[str, deque[float]] = {c.name: deque(maxlen=108_000) for c in cameras}
-        self.jpeg_bytes: dict[str, deque[int]] = {c.name: deque(maxlen=108_000) for c in cameras}
+        self.render_ms = {c.name: SampleRing(self.FIGURE_WINDOW) for c in cameras}
+        self.encode_ms = {c.name: SampleRing(self.FIGURE_WINDOW) for c in cameras}
+        self.jpeg_bytes = {c.name: SampleRing(self.FIGURE_WINDOW) for c in cameras}
         self.skipped = {c.name: 0 for c in cameras}
         self.t_first_ns: dict[str, int] = {}
         self.t_last_ns: dict[str, int] = {}

@@ -495,13 +495,13 @@ def run_station(
     cam_report = {}
     if cams is not None:
         for c in cfg.cameras:
-            r = cams.render_ms[c.name]
+            r = cams.render_ms[c.name].values()
             cam_report[c.name] = {
                 "frames": cams.frames[c.name],
                 "frames_per_s": cams.frames_per_s(c.name),
-                "render_ms_p50": float(np.median(r)) if r else 0.0,
-                "encode_ms_p50": float(np.median(cams.encode_ms[c.name])) if r else 0.0,
-                "jpeg_bytes_mean": float(np.mean(cams.jpeg_bytes[c.name])) if r else 0.0,
+                "render_ms_p50": float(np.median(r)) if r.size else 0.0,
+                "encode_ms_p50": float(np.median(cams.encode_ms[c.name].values())) if r.size else 0.0,
+                "jpeg_bytes_mean": float(np.mean(cams.jpeg_bytes[c.name].values())) if r.size else 0.0,
                 "skipped_periods": cams.skipped[c.name],
                 "width": c.width,
                 "height": c.height,

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from operator_station.sample_ring import SampleRing
+from shared.sample_ring import SampleRing
 from shared.errors import ConfigError
 
 
