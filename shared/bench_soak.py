@@ -40,6 +40,8 @@ class SoakConfig:
     cameras: render and send the robot's video.
     profile: emulator profile.
     max_growth_mb: the flat-memory criterion [MB].
+    realtime_priority: SCHED_FIFO priority of the robot's control loop (1-99, root or CAP_SYS_NICE), None off:
+        on a machine shared with other work this is what keeps the loop on time (as on a robot computer).
     """
 
     minutes: float = 30.0
@@ -48,6 +50,7 @@ class SoakConfig:
     cameras: bool = True
     profile: str = "paper"
     max_growth_mb: float = 20.0
+    realtime_priority: int | None = None
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.minutes <= 24 * 60:
@@ -56,6 +59,8 @@ class SoakConfig:
             raise ConfigError(f"sample_s must be in [0.5, 60] s, got {self.sample_s!r}")
         if not 0.0 <= self.warmup_fraction < 0.9:
             raise ConfigError(f"warmup_fraction must be in [0, 0.9), got {self.warmup_fraction!r}")
+        if self.realtime_priority is not None and not 1 <= self.realtime_priority <= 99:
+            raise ConfigError(f"realtime_priority must be in [1, 99] or None, got {self.realtime_priority!r}")
 
 
 def _children(pid: int) -> list[int]:
@@ -126,6 +131,8 @@ def run_soak(cfg: SoakConfig, out_dir: Path, *, log: Callable[[str], None] = pri
     run_s = cfg.minutes * 60.0
     robot_json, op_json = out_dir / "robot.json", out_dir / "operator.json"
     robot_args = ["--listen", ep_robot, "--stats-json", str(robot_json)] + ([] if cfg.cameras else ["--no-cameras"])
+    if cfg.realtime_priority is not None:
+        robot_args += ["--realtime-priority", str(cfg.realtime_priority)]
     series: dict[str, list[tuple[float, float]]] = {"robot": [], "netem": [], "operator": []}
 
     with ProcessGroup(out_dir / "logs") as group:
@@ -188,11 +195,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period [s] (default 5)")
     p.add_argument("--no-cameras", action="store_true", help="run the robot without rendering video")
     p.add_argument("--profile", default="paper", help="emulator profile (default paper)")
+    p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
+                   help="run the robot's control loop with SCHED_FIFO priority N (1-99; root or CAP_SYS_NICE; default off)")
     p.add_argument("--json", metavar="PATH", default=None, help="write the figures here (JSON)")
     p.add_argument("--work-dir", default="soak", metavar="DIR", help="process logs and statistics (default ./soak)")
     a = p.parse_args(argv)
     try:
-        cfg = SoakConfig(minutes=a.minutes, sample_s=a.sample_s, cameras=not a.no_cameras, profile=a.profile)
+        cfg = SoakConfig(minutes=a.minutes, sample_s=a.sample_s, cameras=not a.no_cameras, profile=a.profile,
+                         realtime_priority=a.realtime_priority)
         fig = run_soak(cfg, Path(a.work_dir), log=lambda s: print(s, file=sys.stderr))
     except PrescientError as e:
         print(f"teleop bench soak: {e}", file=sys.stderr)
