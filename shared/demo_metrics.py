@@ -46,6 +46,15 @@ __all__ = [
     "display_errors_cm",
     "score_demo",
     "summarise_demo",
+    "ReceivedStream",
+    "ClockTrack",
+    "theta_at",
+    "forward_delays_ms",
+    "clock_errors_ms",
+    "newest_held",
+    "command_accounting",
+    "fallback_summary",
+    "frame_accounting",
 ]
 
 _L = channel_indices(LEFT_HAND)
@@ -287,3 +296,239 @@ def summarise_demo(scores: Sequence[DemoMotionScore]) -> dict[str, Any]:
     tasks = sorted({s.task for s in scores if s.task})
     return {"overall": _summary(scores), "per_task": {t: _summary([s for s in scores if s.task == t]) for t in tasks}}
 
+
+
+# ------------------------------------------------------------------------------------------------------------
+# The robot's side of the story: figures from the robot station's own recording (robot_station/recorder.py)
+# ------------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class ReceivedStream:
+    """The commands the robot accepted, in arrival order (its recording's ``/command``).
+
+    Attributes:
+        seq: the operator's sequence numbers, shape (n,).
+        t_operator_ns: send times, operator clock, shape (n,) [ns].
+        t_arrival_ns: arrival times, robot clock, shape (n,) [ns].
+        out_of_order: a command with a higher seq had arrived before, shape (n,).
+        values: shape (n, N_CHANNELS) [m, rad].
+    """
+
+    seq: np.ndarray
+    t_operator_ns: np.ndarray
+    t_arrival_ns: np.ndarray
+    out_of_order: np.ndarray
+    values: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = np.asarray(self.seq).shape
+        for name in ("t_operator_ns", "t_arrival_ns", "out_of_order"):
+            if np.asarray(getattr(self, name)).shape != n:
+                raise ValidationError(f"ReceivedStream.{name} has shape {np.asarray(getattr(self, name)).shape}, "
+                                      f"seq has {n}", reason="shape")  # fmt: skip
+        if np.asarray(self.values).shape != (n[0], len(CHANNEL_NAMES)):
+            raise ValidationError(f"ReceivedStream.values must be (n, {len(CHANNEL_NAMES)}), got "
+                                  f"{np.asarray(self.values).shape}", reason="shape")  # fmt: skip
+
+
+@dataclass(frozen=True, eq=False)
+class ClockTrack:
+    """The robot's clock offset estimate over time (its recording's ``/clock``, written whenever it changes).
+
+    Attributes:
+        t_robot_ns: when each estimate was taken, robot clock, increasing, shape (j,) [ns].
+        theta_ns: estimated offset, operator clock - robot clock, shape (j,) [ns].
+        converged: the estimate had converged, shape (j,).
+    """
+
+    t_robot_ns: np.ndarray
+    theta_ns: np.ndarray
+    converged: np.ndarray
+
+
+def theta_at(track: ClockTrack, t_robot_ns: np.ndarray) -> np.ndarray:
+    """The robot's estimate in force at each of ``t_robot_ns`` (the newest record at or before it) [ns, float].
+
+    NaN before the first record and where that record had not converged (the robot runs uncompensated then).
+    """
+    t = np.asarray(t_robot_ns, dtype=np.int64)
+    i = np.searchsorted(np.asarray(track.t_robot_ns, dtype=np.int64), t, side="right") - 1
+    th = np.asarray(track.theta_ns, dtype=np.float64)
+    ok = np.asarray(track.converged, dtype=bool)
+    out = np.full(t.shape, np.nan)
+    has = i >= 0
+    j = i[has]
+    out[has] = np.where(ok[j], th[j], np.nan) if j.size else np.empty(0)
+    return out
+
+
+def forward_delays_ms(received: ReceivedStream, track: ClockTrack, theta_true_ns: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """The one-way forward delay tau_f of every command received, as the robot measured it and as it was.
+
+    tau_f = t_arrival (robot clock) - t_operator converted to the robot clock = t_arrival - t_operator + theta,
+    with theta the robot's estimate at the arrival (measured; NaN before it converged) or ``theta_true_ns``, the
+    injected offset (true; all NaN when unknown). Their difference is the clock estimate's error.
+
+    Returns:
+        (measured, true), each shape (n,) [ms].
+    """
+    t_arr = np.asarray(received.t_arrival_ns, dtype=np.int64)
+    raw = (t_arr - np.asarray(received.t_operator_ns, dtype=np.int64)).astype(np.float64)
+    measured = (raw + theta_at(track, t_arr)) * 1e-6
+    true = np.full(raw.shape, np.nan) if theta_true_ns is None else (raw + float(theta_true_ns)) * 1e-6
+    return measured, true
+
+
+def clock_errors_ms(track: ClockTrack, t_robot_ns: np.ndarray, theta_true_ns: int) -> np.ndarray:
+    """Error of the robot's converged estimate against the injected offset at each of ``t_robot_ns``.
+
+    Sampling on the control ticks weighs every moment equally (the records are written on change, not on a grid).
+
+    Returns:
+        theta_est - theta_true, shape like ``t_robot_ns`` [ms] (NaN where no converged estimate was in force).
+    """
+    return (theta_at(track, t_robot_ns) - float(theta_true_ns)) * 1e-6
+
+
+def newest_held(received: ReceivedStream, t_robot_ns: np.ndarray) -> np.ndarray:
+    """Index (into ``received``) of the newest command by sequence that had arrived at each of ``t_robot_ns``.
+
+    That is the "delayed" command of the tick (what an uncompensated robot executes), found again from the
+    arrivals alone. -1 before the first arrival.
+
+    Returns:
+        shape like ``t_robot_ns``, int.
+    """
+    t_arr = np.asarray(received.t_arrival_ns, dtype=np.int64)
+    order = np.argsort(t_arr, kind="stable")
+    s = np.asarray(received.seq, dtype=np.int64)[order]
+    if not s.size:
+        return np.full(np.shape(t_robot_ns), -1, dtype=np.int64)
+    best_seq = np.maximum.accumulate(s)
+    pos = np.arange(s.size)
+    best_pos = np.maximum.accumulate(np.where(s == best_seq, pos, 0))  # the latest arrival holding the max seq
+    k = np.searchsorted(t_arr[order], np.asarray(t_robot_ns, dtype=np.int64), side="right") - 1
+    out = np.full(k.shape, -1, dtype=np.int64)
+    has = k >= 0
+    out[has] = order[best_pos[k[has]]]
+    return out
+
+
+def command_accounting(received: ReceivedStream, *, sent_seq: np.ndarray | None = None,
+                       sent_t_operator_ns: np.ndarray | None = None,
+                       link_stats: Mapping[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
+    """What became of the operator's commands, from the robot's recording (and the operator's when given).
+
+    * ``received``, ``out_of_order``: accepted commands and those that arrived after a higher seq.
+    * ``missing_seqs``: sequence numbers between the lowest and highest received that never arrived (the
+      robot's own evidence of loss; it equals ``lost`` when the operator numbers its commands 0, 1, 2, ...).
+    * ``lost`` (needs the operator's commands): commands sent within the robot's window that never arrived.
+      The window runs over operator send times from the first command received to the last one received
+      minus the spread of the one-way delays (max - min of arrival - send, where the clock offset cancels):
+      a command sent in that last stretch could still have been on its way when the robot stopped
+      receiving; those are counted as ``in_flight_at_end``. ``not_received_outside_window``: sent before the
+      robot's first or after its last (the robot was not up yet, stopped or was killed: not a network loss).
+    * ``duplicates``, ``rejected`` by reason (needs the robot's final statistics, which a killed station does
+      not write: None then).
+
+    Args:
+        received: the robot's accepted commands.
+        sent_seq, sent_t_operator_ns: the operator's commands as sent (seq, operator time [ns]), shape (m,).
+        link_stats: the robot link's final statistics (``/stats`` ``link``), or None.
+    """
+    seq = np.asarray(received.seq, dtype=np.int64)
+    n = int(seq.size)
+    out: dict[str, Any] = {"received": n, "out_of_order": int(np.count_nonzero(received.out_of_order)),
+                           "out_of_order_fraction": float(np.count_nonzero(received.out_of_order) / n) if n else None}  # fmt: skip
+    uniq = np.unique(seq)
+    out["missing_seqs"] = int(uniq[-1] - uniq[0] + 1 - uniq.size) if uniq.size else None
+    if sent_seq is not None and sent_t_operator_ns is not None:
+        ss = np.asarray(sent_seq, dtype=np.int64)
+        st = np.asarray(sent_t_operator_ns, dtype=np.int64)
+        out["sent"] = int(ss.size)
+        got = np.isin(ss, seq)
+        if n:
+            rt = np.asarray(received.t_operator_ns, dtype=np.int64)
+            raw = np.asarray(received.t_arrival_ns, dtype=np.int64) - rt
+            end = int(rt.max())
+            tail = (st > end - int(raw.max() - raw.min())) & (st <= end)
+            inside = (st >= rt.min()) & (st <= end) & ~tail
+            out["delay_spread_ms"] = float((raw.max() - raw.min()) * 1e-6)
+        else:
+            inside = tail = np.zeros(ss.shape, dtype=bool)
+            out["delay_spread_ms"] = None
+        out["sent_in_window"] = int(np.count_nonzero(inside))
+        out["lost"] = int(np.count_nonzero(inside & ~got))
+        out["lost_fraction"] = float(out["lost"] / out["sent_in_window"]) if out["sent_in_window"] else None
+        out["in_flight_at_end"] = int(np.count_nonzero(tail & ~got))
+        out["not_received_outside_window"] = int(np.count_nonzero(~inside & ~tail & ~got))
+    else:
+        out.update(sent=None, sent_in_window=None, lost=None, lost_fraction=None, in_flight_at_end=None,
+                   not_received_outside_window=None, delay_spread_ms=None)
+    if link_stats is not None:
+        out["duplicates"] = link_stats.get("commands_duplicates")
+        out["rejected"] = dict(link_stats.get("commands_rejected") or {})
+        out["rejected_total"] = link_stats.get("commands_rejected_total")
+        out["queue_overflow"] = link_stats.get("commands_queue_overflow")
+    else:
+        out.update(duplicates=None, rejected=None, rejected_total=None, queue_overflow=None)
+    return out
+
+
+def fallback_summary(infos: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Ticks per fallback reason of the prescient policy (``"none"``: it could use the prediction).
+
+    Returns:
+        ``{"ticks", "counts": {reason: n}, "fraction": {reason: n / ticks}, "in_motion_ticks",
+        "in_motion_counts": {reason: n}}``; ticks whose info has no ``fallback_reason`` (another policy) are not
+        counted (``ticks`` 0 then).
+    """
+    reasons = [("none" if i["fallback_reason"] == "" else str(i["fallback_reason"]), bool(i.get("in_motion")))
+               for i in infos if "fallback_reason" in i]  # fmt: skip
+    counts: dict[str, int] = {}
+    moving: dict[str, int] = {}
+    for r, m in reasons:
+        counts[r] = counts.get(r, 0) + 1
+        if m:
+            moving[r] = moving.get(r, 0) + 1
+    n = len(reasons)
+    return {"ticks": n, "counts": counts, "fraction": {r: c / n for r, c in counts.items()},
+            "in_motion_ticks": sum(moving.values()), "in_motion_counts": moving}  # fmt: skip
+
+
+def frame_accounting(captured: np.ndarray, received: np.ndarray | None = None,
+                     displayed: np.ndarray | None = None) -> dict[str, Any]:  # fmt: skip
+    """One camera's frames: captured by the robot, received by the operator, shown by its jitter buffer.
+
+    Args:
+        captured: seqs of the frames the robot rendered (its recording's ``/video/<camera>``), shape (a,).
+        received: seqs of the frames the operator received (its recording), or None.
+        displayed: seqs of the frames the operator put on screen (``/display`` events of kind ``frame``), or None.
+
+    Returns:
+        ``captured``, ``received``, ``displayed`` (distinct seqs), ``lost_in_transit`` (captured between the first
+        and the last frame the operator received, never received), ``captured_outside_operator`` (captured
+        before or after the operator received any), ``received_not_displayed`` (late or duplicate at the
+        jitter buffer, or still queued at the end), ``displayed_fraction_of_captured`` (within the window).
+    """
+    cap = np.unique(np.asarray(captured, dtype=np.int64))
+    out: dict[str, Any] = {"captured": int(cap.size)}
+    if received is None:
+        out.update(received=None, displayed=None, lost_in_transit=None, captured_outside_operator=None,
+                   received_not_displayed=None, displayed_fraction_of_captured=None)  # fmt: skip
+        return out
+    rec = np.unique(np.asarray(received, dtype=np.int64))
+    out["received"] = int(rec.size)
+    inside = (cap >= rec.min()) & (cap <= rec.max()) if rec.size else np.zeros(cap.shape, dtype=bool)
+    out["lost_in_transit"] = int(np.count_nonzero(inside & ~np.isin(cap, rec)))
+    out["captured_outside_operator"] = int(np.count_nonzero(~inside))
+    if displayed is None:
+        out.update(displayed=None, received_not_displayed=None, displayed_fraction_of_captured=None)
+        return out
+    disp = np.unique(np.asarray(displayed, dtype=np.int64))
+    out["displayed"] = int(disp.size)
+    out["received_not_displayed"] = int(np.count_nonzero(~np.isin(rec, disp)))
+    n_in = int(np.count_nonzero(inside))
+    out["displayed_fraction_of_captured"] = float(np.count_nonzero(np.isin(cap[inside], disp)) / n_in) if n_in else None
+    return out

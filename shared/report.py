@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -34,6 +35,8 @@ from shared.demo_metrics import (
     summarise_demo,
 )
 from shared.errors import DecodeError, PrescientError
+from shared.report_robot import RobotRunData, is_robot_recording, load_robot_run, robot_section
+from shared.report_robot_plots import write_robot_plots
 from shared.session_recorder import RecordedSession, read_session
 
 __all__ = ["RunData", "load_run", "build_report", "write_plots", "TARGETS", "main"]
@@ -66,6 +69,9 @@ class RunData:
         meta: the recording's /session message.
         stats: the operator's final statistics (None if the recording was cut before them).
         complete: the recording ended cleanly.
+        command_seq: the seq of every command sent, shape (n,).
+        frames_received: camera -> seqs of the frames received, shape (f,).
+        frames_displayed: camera -> seqs of the frames put on screen (display events of kind "frame").
     """
 
     name: str
@@ -81,6 +87,9 @@ class RunData:
     meta: dict[str, Any]
     stats: dict[str, Any] | None
     complete: bool
+    command_seq: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    frames_received: dict[str, np.ndarray] = field(default_factory=dict)
+    frames_displayed: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _segments(meta: Mapping[str, Any]) -> tuple[SessionSegment, ...]:
@@ -131,6 +140,10 @@ def load_run(name: str, rec: RecordedSession, *, reference_camera: str = "head")
     theta_est = int(clocks[-1]["theta_ns"]) if clocks else theta_true
     lat = [a["playout_latency_ns"] for a in rec.topic("/announce") if a.get("playout_latency_ns") is not None]
     stats_msgs = rec.topic("/stats")
+    shown: dict[str, list[int]] = {}
+    for d in rec.topic("/display"):
+        if d.get("kind") == "frame" and isinstance(d.get("frame_seq"), int):
+            shown.setdefault(d["camera"], []).append(d["frame_seq"])
     return RunData(
         name=name, commands=commands, executed=executed, display=display, segments=_segments(meta),
         theta_true_ns=theta_true, theta_est_ns=theta_est,
@@ -138,6 +151,9 @@ def load_run(name: str, rec: RecordedSession, *, reference_camera: str = "head")
         playout_latency_ns=int(lat[-1]) if lat else None,
         tau_f_s=np.array([float(i["tau_f_s"]) for i in infos if isinstance(i.get("tau_f_s"), (int, float))]),
         meta=meta, stats=stats_msgs[-1] if stats_msgs else None, complete=rec.complete,
+        command_seq=np.array([c["seq"] for c in cmds], dtype=np.int64),
+        frames_received={cam: np.array([f[2] for f in fs], dtype=np.int64) for cam, fs in rec.frame_index.items()},
+        frames_displayed={cam: np.array(v, dtype=np.int64) for cam, v in shown.items()},
     )  # fmt: skip
 
 
@@ -180,8 +196,46 @@ def _targets(overall: Mapping[str, Any], display_p99_ms: float | None) -> dict[s
     }
 
 
-def build_report(comp: RunData, uncomp: RunData, processes: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """report.json's content from the two runs (and the processes' exit codes and statistics when known)."""
+def operator_run_section(r: RunData) -> dict[str, Any]:
+    """The figures of one run that its operator recording alone gives (a run's block in report.json)."""
+    v = (r.stats or {}).get("video", {})
+    return {
+        "recording_complete": r.complete,
+        "commands_sent": int(r.commands.t_operator_ns.shape[0]),
+        "telemetry_ticks": int(r.executed.t_robot_ns.shape[0]),
+        "display_events": int(r.display.t_display_ns.shape[0]),
+        "playout_latency_ms": None if r.playout_latency_ns is None else r.playout_latency_ns / 1e6,
+        "jitter_buffer": {k: v.get(k) for k in _JB_KEYS},
+        "tau_f_ms": _pct(r.tau_f_s, 1e3),
+        "clock": {
+            "theta_true_s": r.theta_true_ns / 1e9,
+            "theta_est_final_s": r.theta_est_ns / 1e9,
+            "error_final_ms": (r.theta_est_ns - r.theta_true_ns) / 1e6,
+            "error_ms": _pct(r.clock_error_ms),
+            "abs_error_ms": _pct(np.abs(r.clock_error_ms)),
+        },
+        "fallback_reasons": _count([str(i.get("fallback_reason", "")) for i in r.executed.info if i.get("fallback_reason")]),
+        "reference_sources": _count([str(i.get("mode", "")) for i in r.executed.info]),
+        "operator_rejected": (r.stats or {}).get("rejected"),
+    }
+
+
+def robot_run_section(robot: RobotRunData, operator: RunData | None) -> tuple[dict[str, Any], dict[str, str]]:
+    """The ``robot`` block of a run (:func:`shared.report_robot.robot_section`) with the operator's side when known."""
+    if operator is None:
+        return robot_section(robot)
+    return robot_section(robot, sent_seq=operator.command_seq, sent_t_operator_ns=operator.commands.t_operator_ns,
+                         frames_received=operator.frames_received, frames_displayed=operator.frames_displayed)  # fmt: skip
+
+
+def build_report(comp: RunData, uncomp: RunData, processes: Mapping[str, Any] | None = None, *,
+                 robots: Mapping[str, RobotRunData] | None = None) -> dict[str, Any]:  # fmt: skip
+    """report.json's content from the two runs (and the processes' exit codes and statistics when known).
+
+    ``robots``: run name -> the robot station's recording of that run; adds a ``robot`` block to the run (what
+    the robot measured and did, :mod:`shared.report_robot`) and lists what it could not compute in
+    ``not_computed``.
+    """
     if comp.playout_latency_ns is None:
         raise DecodeError("the compensated run never announced a playout latency L: nothing was compensated",
                           reason="incomplete")  # fmt: skip
@@ -191,45 +245,19 @@ def build_report(comp: RunData, uncomp: RunData, processes: Mapping[str, Any] | 
         theta_est_ns=(comp.theta_est_ns, uncomp.theta_est_ns), playout_latency_ns=comp.playout_latency_ns,
     )  # fmt: skip
     summary = summarise_demo(scores)
-    runs: dict[str, Any] = {}
-    for r in (comp, uncomp):
-        v = (r.stats or {}).get("video", {})
-        runs[r.name] = {
-            "recording_complete": r.complete,
-            "commands_sent": int(r.commands.t_operator_ns.shape[0]),
-            "telemetry_ticks": int(r.executed.t_robot_ns.shape[0]),
-            "display_events": int(r.display.t_display_ns.shape[0]),
-            "playout_latency_ms": None if r.playout_latency_ns is None else r.playout_latency_ns / 1e6,
-            "jitter_buffer": {k: v.get(k) for k in _JB_KEYS},
-            "tau_f_ms": _pct(r.tau_f_s, 1e3),
-            "clock": {
-                "theta_true_s": r.theta_true_ns / 1e9,
-                "theta_est_final_s": r.theta_est_ns / 1e9,
-                "error_final_ms": (r.theta_est_ns - r.theta_true_ns) / 1e6,
-                "error_ms": _pct(r.clock_error_ms),
-                "abs_error_ms": _pct(np.abs(r.clock_error_ms)),
-            },
-            "fallback_reasons": _count([str(i.get("fallback_reason", "")) for i in r.executed.info if i.get("fallback_reason")]),
-            "reference_sources": _count([str(i.get("mode", "")) for i in r.executed.info]),
-            "operator_rejected": (r.stats or {}).get("rejected"),
-        }
+    runs: dict[str, Any] = {r.name: operator_run_section(r) for r in (comp, uncomp)}
+    not_computed: dict[str, str] = {}
+    for name, robot in (robots or {}).items():
+        sec, missing = robot_run_section(robot, {comp.name: comp, uncomp.name: uncomp}.get(name))
+        runs.setdefault(name, {})["robot"] = sec
+        not_computed.update({f"runs.{name}.{k}": why for k, why in missing.items()})
     p99 = runs["compensated"]["jitter_buffer"].get("display_error_ms_p99")
     report: dict[str, Any] = {
         "round_trip": "paper profile: forward Normal(750 ms, 100 ms), backward 750 ms constant",
         "theta_true_s": comp.theta_true_ns / 1e9,
         "playout_latency_ms": comp.playout_latency_ns / 1e6,
         "motions": [m for m in comp.meta.get("motions", [])],
-        "definitions": {
-            "compensation_error_cm": "hand references executed at robot time t vs the operator's actual hand command "
-            "(linear between its 100 Hz samples) at operator time t + theta_true + L (compensated) or t + theta_true "
-            "(uncompensated); mean of the two hands' distances, RMS over a motion, mean over motions",
-            "sync_error_cm": "at each display event of the head camera played out at L (frame or freeze), the actual "
-            "hand positions in the frame on screen vs the operator's hand command in force at that moment (operator "
-            "clock only); same averaging; includes the controller's tracking error",
-            "after_transition": "from the first tick where the blend weight reaches 0.95 (operator time; applied to "
-            "the uncompensated run of the same motion too) to the motion's end; motions that never reach it are "
-            "listed in never_reached_transition and count in including_transition only",
-        },
+        "definitions": {**_DEFINITIONS, **(_ROBOT_DEFINITIONS if robots else {})},
         "compensation_error_cm": summary["overall"]["compensation_error_cm"],
         "sync_error_cm": summary["overall"]["sync_error_cm"],
         "never_reached_transition": summary["overall"]["never_reached_transition"],
@@ -241,7 +269,40 @@ def build_report(comp: RunData, uncomp: RunData, processes: Mapping[str, Any] | 
     }
     if processes is not None:
         report["processes"] = dict(processes)
+    if not_computed:
+        report["not_computed"] = not_computed
     return report
+
+
+_DEFINITIONS = {
+    "compensation_error_cm": "hand references executed at robot time t vs the operator's actual hand command "
+    "(linear between its 100 Hz samples) at operator time t + theta_true + L (compensated) or t + theta_true "
+    "(uncompensated); mean of the two hands' distances, RMS over a motion, mean over motions",
+    "sync_error_cm": "at each display event of the head camera played out at L (frame or freeze), the actual "
+    "hand positions in the frame on screen vs the operator's hand command in force at that moment (operator "
+    "clock only); same averaging; includes the controller's tracking error",
+    "after_transition": "from the first tick where the blend weight reaches 0.95 (operator time; applied to "
+    "the uncompensated run of the same motion too) to the motion's end; motions that never reach it are "
+    "listed in never_reached_transition and count in including_transition only",
+}
+
+_ROBOT_DEFINITIONS = {
+    "robot.forward_delay_ms": "per command received: arrival (robot clock) - send time converted to the robot "
+    "clock, with the robot's own offset estimate at the arrival (measured, from its convergence on) or with "
+    "theta_true (true)",
+    "robot.tau_f_ms": "per tick while running: the age of the newest command held (t + theta - its send time), "
+    "the tau_f the policy used; from_arrivals_minus_policy_p50_abs checks it against the arrivals",
+    "robot.clock.error_ms": "the robot's converged offset estimate in force at each tick minus theta_true",
+    "robot.commands": "received / out of order from the robot's recording; lost = sent by the operator within "
+    "the robot's window and never received (in_flight_at_end: sent in the last delay spread before the robot "
+    "stopped receiving); duplicates and rejected by reason from the robot's final statistics",
+    "robot.horizon_ms": "per running compensated tick: how far ahead of the newest command held the robot "
+    "executed (tau_f + tau_b_hat, eq. 4)",
+    "robot.fallback": "ticks per fallback reason of the prescient policy (none: the prediction could be used; "
+    "rest: no motion under way), over all ticks and over the ticks within a motion",
+    "robot.frames": "per camera: rendered by the robot, received by the operator, put on screen; "
+    "lost_in_transit = rendered between the first and the last frame received and never received",
+}
 
 
 def _count(xs: list[str]) -> dict[str, int]:
@@ -311,16 +372,137 @@ def write_plots(comp: RunData, uncomp: RunData, out_dir: Path) -> list[Path]:
     return written
 
 
-def regenerate(session_dir: str | Path) -> dict[str, Any]:
-    """Read ``DIR/runs/*/operator.mcap`` (and ``DIR/processes.json``), write report.json and the plots."""
-    d = Path(session_dir)
-    runs = {name: load_run(name, read_session(d / "runs" / name / "operator.mcap", with_frames=False)) for name in RUNS}
+STATIONS = ("operator", "robot")
+
+
+def find_recordings(path: str | Path) -> tuple[Path, dict[str, dict[str, Path]]]:
+    """The recordings ``teleop report PATH`` reads, and the directory the report goes to by default.
+
+    ``PATH`` is a demo directory (``runs/<run>/{operator,robot}.mcap``), one run's directory (``operator.mcap``
+    and/or ``robot.mcap``), or a single .mcap file of either station (its report goes to ``<stem>_report/``
+    beside it).
+
+    Returns:
+        (output directory, run name -> station -> file).
+
+    Raises:
+        shared.errors.DecodeError: nothing to read there (the message says what was expected).
+    """
+    p = Path(path)
+    if p.is_file():
+        rec = read_session(p, with_frames=False)
+        station = "robot" if is_robot_recording(rec) else "operator"
+        meta = rec.first("/session") or {}
+        name = str(meta.get("run") or p.parent.name or p.stem)
+        return p.parent / f"{p.stem}_report", {name: {station: p}}
+    if not p.is_dir():
+        raise DecodeError(f"{p} is neither a directory nor a recording file", reason="io")
+    found: dict[str, dict[str, Path]] = {}
+    runs_dir = p / "runs"
+    if runs_dir.is_dir():
+        for d in sorted(runs_dir.iterdir()):
+            got = {st: d / f"{st}.mcap" for st in STATIONS if (d / f"{st}.mcap").is_file()}
+            if got:
+                found[d.name] = got
+    if not found:
+        got = {st: p / f"{st}.mcap" for st in STATIONS if (p / f"{st}.mcap").is_file()}
+        if got:
+            found[p.name] = got
+    if not found:
+        raise DecodeError(f"no recordings in {p}: expected runs/<run>/operator.mcap and/or runs/<run>/robot.mcap "
+                          "(what teleop demo --out writes), operator.mcap / robot.mcap, or a .mcap file", reason="io")  # fmt: skip
+    return p, found
+
+
+def regenerate(session: str | Path, out_dir: str | Path | None = None) -> dict[str, Any]:
+    """Read the recordings under ``session`` (:func:`find_recordings`), write report.json and the plots.
+
+    With the operator recordings of both runs (compensated and uncompensated) the report has the demo's two
+    figures; the robot recordings add each run's ``robot`` block and figures. Whatever a missing or cut
+    recording prevents is listed in ``not_computed`` with the reason.
+    """
+    default_out, found = find_recordings(session)
+    d = Path(out_dir) if out_dir is not None else default_out
+    not_computed: dict[str, str] = {}
+    ops: dict[str, RunData] = {}
+    robots: dict[str, RobotRunData] = {}
+    for name, files in found.items():
+        if "operator" in files:
+            try:
+                ops[name] = load_run(name, read_session(files["operator"], with_frames=False))
+            except DecodeError as e:
+                not_computed[f"runs.{name}.operator"] = f"{files['operator'].name} unreadable for the figures: {e}"
+        else:
+            not_computed[f"runs.{name}.operator"] = "no operator recording of this run"
+        if "robot" in files:
+            try:
+                robots[name] = load_robot_run(name, read_session(files["robot"], with_frames=False))
+            except DecodeError as e:
+                not_computed[f"runs.{name}.robot"] = f"{files['robot'].name} unreadable: {e}"
+        else:
+            not_computed[f"runs.{name}.robot"] = "no robot recording of this run (teleop robot --record-session)"
     proc_path = d / "processes.json"
-    processes = json.loads(proc_path.read_text()) if proc_path.exists() else None
-    report = build_report(runs["compensated"], runs["uncompensated"], processes)
-    report["plots"] = [str(p.relative_to(d)) for p in write_plots(runs["compensated"], runs["uncompensated"], d / "plots")]
+    processes = json.loads(proc_path.read_text()) if proc_path.is_file() else None
+    report: dict[str, Any] | None = None
+    if all(r in ops for r in RUNS):
+        try:
+            report = build_report(ops["compensated"], ops["uncompensated"], processes, robots=robots)
+        except DecodeError as e:
+            not_computed["compensation_error_cm"] = not_computed["sync_error_cm"] = str(e)
+    else:
+        have = ", ".join(sorted(ops)) or "none"
+        why = (f"needs the operator recordings of both runs {' and '.join(RUNS)} (runs/<run>/operator.mcap); "
+               f"operator recordings read: {have}")  # fmt: skip
+        not_computed["compensation_error_cm"] = not_computed["sync_error_cm"] = why
+    if report is None:
+        report = partial_report(ops, robots, processes)
+    report.setdefault("not_computed", {}).update(not_computed)
+    report["inputs"] = {name: {st: os.path.relpath(f, d) for st, f in files.items()} for name, files in found.items()}
+    plots: list[Path] = []
+    if all(r in ops for r in RUNS) and "compensation_error_cm" in report:
+        plots += write_plots(ops["compensated"], ops["uncompensated"], d / "plots")
+    for name, robot in robots.items():
+        op = ops.get(name)
+        plots += write_robot_plots(robot, d / "plots", operator_commands=None if op is None else op.commands,
+                                   segments=() if op is None else op.segments,
+                                   playout_latency_ns=None if op is None else op.playout_latency_ns)  # fmt: skip
+    report["plots"] = [_rel(p, d) for p in plots]
+    d.mkdir(parents=True, exist_ok=True)
     (d / "report.json").write_text(json.dumps(report, indent=2, default=_json_default) + "\n")
     return report
+
+
+def partial_report(ops: Mapping[str, RunData], robots: Mapping[str, RobotRunData],
+                   processes: Mapping[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
+    """report.json without the demo's two figures: what each run's recordings give on their own."""
+    runs: dict[str, Any] = {}
+    not_computed: dict[str, str] = {}
+    for name in sorted(set(ops) | set(robots)):
+        block: dict[str, Any] = {}
+        if name in ops:
+            block.update(operator_run_section(ops[name]))
+        if name in robots:
+            sec, missing = robot_run_section(robots[name], ops.get(name))
+            block["robot"] = sec
+            not_computed.update({f"runs.{name}.{k}": why for k, why in missing.items()})
+        runs[name] = block
+    thetas = [r.theta_true_ns for r in ops.values()] + [r.theta_true_ns for r in robots.values() if r.theta_true_ns is not None]
+    report: dict[str, Any] = {
+        "theta_true_s": thetas[0] / 1e9 if thetas else None,
+        "definitions": {**_DEFINITIONS, **(_ROBOT_DEFINITIONS if robots else {})},
+        "runs": runs,
+        "not_computed": not_computed,
+    }
+    if processes is not None:
+        report["processes"] = dict(processes)
+    return report
+
+
+def _rel(p: Path, base: Path) -> str:
+    try:
+        return str(Path(p).resolve().relative_to(Path(base).resolve()))
+    except ValueError:
+        return str(p)
 
 
 def _json_default(o: Any) -> Any:
@@ -332,23 +514,27 @@ def _json_default(o: Any) -> Any:
 
 
 def summary_lines(report: Mapping[str, Any]) -> list[str]:
-    """A short human summary of the figures (what the demo prints)."""
+    """A short human summary of the figures (what the demo and teleop report print)."""
     def f(x: float | None) -> str:
         return "  n/a" if x is None else f"{x:5.2f}"
 
+    def g(x: float | None, fmt: str = ".0f") -> str:
+        return "n/a" if x is None else format(x, fmt)
+
     lines = []
-    for key, title in (("compensation_error_cm", "compensation error"), ("sync_error_cm", "sync error")):
-        fig = report[key]
-        lines.append(f"{title:<19} [cm]   after the transition   including it")
-        for run in RUNS:
-            lines.append(f"  {run:<24} {f(fig[run]['after_transition'])}               {f(fig[run]['including_transition'])}")
-    jb = report["runs"]["compensated"]["jitter_buffer"]
-    lines.append(f"L = {report['playout_latency_ms']:.0f} ms; display-time error p99 {f(jb.get('display_error_ms_p99'))} ms; "
-                 f"late drops {jb.get('late_dropped')}, freezes {jb.get('freezes')}")  # fmt: skip
-    cl = report["runs"]["compensated"]["clock"]
-    lines.append(f"clock: theta_true {cl['theta_true_s']:+.3f} s, estimate error at the end {cl['error_final_ms']:+.1f} ms")
-    if report.get("never_reached_transition"):
-        lines.append(f"never reached blend weight 0.95: {', '.join(report['never_reached_transition'])}")
+    if "compensation_error_cm" in report:
+        for key, title in (("compensation_error_cm", "compensation error"), ("sync_error_cm", "sync error")):
+            fig = report[key]
+            lines.append(f"{title:<19} [cm]   after the transition   including it")
+            for run in RUNS:
+                lines.append(f"  {run:<24} {f(fig[run]['after_transition'])}               {f(fig[run]['including_transition'])}")
+        jb = report["runs"]["compensated"]["jitter_buffer"]
+        lines.append(f"L = {report['playout_latency_ms']:.0f} ms; display-time error p99 {f(jb.get('display_error_ms_p99'))} ms; "
+                     f"late drops {jb.get('late_dropped')}, freezes {jb.get('freezes')}")  # fmt: skip
+        cl = report["runs"]["compensated"]["clock"]
+        lines.append(f"clock: theta_true {cl['theta_true_s']:+.3f} s, estimate error at the end {cl['error_final_ms']:+.1f} ms")
+        if report.get("never_reached_transition"):
+            lines.append(f"never reached blend weight 0.95: {', '.join(report['never_reached_transition'])}")
     fm = report.get("fast_mode_same_motions")
     if fm:
         c = fm["compensation_error_cm"]
@@ -356,26 +542,57 @@ def summary_lines(report: Mapping[str, Any]) -> list[str]:
                      f"{f(c['compensated']['after_transition'])} / {f(c['compensated']['including_transition'])} cm "
                      f"compensated, {f(c['uncompensated']['after_transition'])} / "
                      f"{f(c['uncompensated']['including_transition'])} cm uncompensated")  # fmt: skip
-    t = report["targets"]
-    lines.append("targets: " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in t.items() if isinstance(v, bool)))
+    for name, run in report.get("runs", {}).items():
+        rb = run.get("robot")
+        if rb is None:
+            continue
+        fd, cm, cl = rb["forward_delay_ms"]["measured"], rb["commands"], rb["clock"]
+        lines.append(f"robot, {name} run ({rb['policy']}{'' if rb['recording_complete'] else ', recording cut'}): "
+                     f"tau_f measured p50/p95/p99 {g(fd['p50'])}/{g(fd['p95'])}/{g(fd['p99'])} ms; "
+                     f"clock error p50/p99 {g((cl.get('error_ms') or {}).get('p50'), '+.1f')}/"
+                     f"{g((cl.get('error_ms') or {}).get('p99'), '+.1f')} ms")  # fmt: skip
+        lines.append(f"  commands: sent {g(cm['sent'], 'd')}, received {cm['received']}, out of order {cm['out_of_order']}, "
+                     f"duplicates {g(cm['duplicates'], 'd')}, rejected {g(cm['rejected_total'], 'd')}, "
+                     f"lost {g(cm['lost'], 'd')} (+{g(cm['in_flight_at_end'], 'd')} in flight at the end)")  # fmt: skip
+        fb = rb["fallback"]
+        if fb["ticks"]:
+            parts = ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(fb["fraction"].items(), key=lambda kv: -kv[1]))
+            lines.append(f"  horizon p50 {g(rb['horizon_ms']['p50'])} ms; fallback reasons (share of ticks): {parts}")
+        for cam, fr in rb["frames"].items():
+            lines.append(f"  {cam} frames: captured {fr['captured']}, received {g(fr['received'], 'd')}, "
+                         f"displayed {g(fr['displayed'], 'd')}, lost in transit {g(fr['lost_in_transit'], 'd')}")  # fmt: skip
+    t = report.get("targets")
+    if t:
+        lines.append("targets: " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in t.items() if isinstance(v, bool)))
+    for key, why in report.get("not_computed", {}).items():
+        lines.append(f"not computed: {key}: {why}")
     return lines
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="teleop report",
-        description="Regenerate report.json (errors in cm, times in ms/s) and plots/*.png of a demo directory from "
-        "its session recordings alone (runs/compensated/operator.mcap and runs/uncompensated/operator.mcap).",
+        description="Regenerate report.json (errors in cm, delays and clock errors in ms, times in s) and "
+        "plots/*.png from session recordings alone. PATH is the directory teleop demo --out wrote (it reads "
+        "runs/<run>/operator.mcap and runs/<run>/robot.mcap), one run's directory, or one .mcap file of either "
+        "station. The operator recordings of both runs give the demo's figures (compensation and sync error); a "
+        "robot recording adds what the robot measured and did: forward delay tau_f [ms], its clock offset "
+        "estimate's error against theta_true [ms], commands received / out of order / duplicates / rejected / "
+        "lost, the horizon [ms], fallback reasons, frames captured vs received vs displayed, and three plots. "
+        "What cannot be computed from what is there is printed with the reason.",
     )
-    p.add_argument("session", help="the directory teleop demo --out wrote")
+    p.add_argument("session", metavar="PATH", help="demo directory, run directory, or .mcap recording")
+    p.add_argument("--out", default=None, help="where report.json and plots/ go (default: PATH itself for a "
+                   "directory, <stem>_report/ beside a .mcap file)")  # fmt: skip
     a = p.parse_args(argv)
     try:
-        report = regenerate(a.session)
+        report = regenerate(a.session, a.out)
     except (PrescientError, OSError) as e:
         print(f"teleop report: {e}", file=sys.stderr)
         return 1
     print("\n".join(summary_lines(report)))
-    print(f"wrote {Path(a.session) / 'report.json'}")
+    out = Path(a.out) if a.out is not None else find_recordings(a.session)[0]
+    print(f"wrote {out / 'report.json'} and {len(report.get('plots', []))} plots in {out / 'plots'}")
     return 0
 
 
