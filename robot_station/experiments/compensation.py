@@ -9,9 +9,11 @@ tau_b = L = tau/2) and a clock offset theta between the stations. The same sessi
 twice: compensated (L announced) and uncompensated (the robot executes the newest command). Scores are defined
 in :mod:`robot_station.experiments.scoring`.
 
-Online mode (``--mode online``, :func:`run_online_experiment`): a subset through the real processes (robot
-station and emulator processes, Zenoh on loopback, the operator station in this process), scored the same way,
-compared with the fast mode on the same session.
+Online mode (``--mode online``, :func:`run_online_experiment`): a subset (by default one test motion of every
+task) through the real processes (robot station and emulator processes, Zenoh on loopback, the operator station
+in this process), scored the same way, compared with the fast mode on the same session: each compensation error
+figure within 20 % of the fast mode's. The fast mode replayed on exactly the online run's received commands and
+delays (:func:`replay_online_inputs`) tells the delay draws apart from the processes' timing.
 
 Outputs in ``--out DIR``: ``results.json`` (every figure, the targets and whether they are met),
 ``table_s2.csv``, ``fig6_box_pick.png``, ``fig7_delay_sweep.png`` (fast mode); ``results.json`` with the
@@ -25,7 +27,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -34,11 +36,15 @@ from robot_station.experiments.scoring import CHANNEL_GROUPS, GROUP_UNITS, Motio
 from robot_station.experiments.session import Session, build_session
 from robot_station.experiments.simulated_link import SimulatedRun, simulate_policy
 from robot_station.motion_segmentation import find_motion
+from robot_station.policy import DelayedPolicy
 from robot_station.prediction.task_library import TaskLibrary, group_by_task
 from robot_station.prescient_policy import PrescientPolicy, PrescientPolicyConfig
 from shared.delay_profiles import fig7_profile
 from shared.errors import ConfigError
 from shared.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from robot_station.experiments.online import OnlineRun
 
 __all__ = [
     "CompensationExperimentConfig",
@@ -47,6 +53,11 @@ __all__ = [
     "train_library",
     "run_condition",
     "run_experiment",
+    "AGREEMENT_FIGURES",
+    "relative_agreement",
+    "pick_motions",
+    "replay_online_inputs",
+    "run_online_experiment",
     "main",
 ]
 
@@ -155,6 +166,10 @@ def run_condition(
 ) -> tuple[SimulatedRun, SimulatedRun, np.ndarray, int, dict[str, float]]:
     """The compensated and the uncompensated run of one session at one mean round trip.
 
+    The compensated run steps :class:`~robot_station.prescient_policy.PrescientPolicy` with L announced; the
+    uncompensated one :class:`~robot_station.policy.DelayedPolicy`, the robot station's ``--policy delayed``;
+    both on the same forward delays.
+
     Returns:
         (compensated run, uncompensated run, forward delays (n,) [s], L [ns], limiter report of the
         compensated run: max hand speed [m/s] and acceleration [m/s^2]).
@@ -169,9 +184,10 @@ def run_condition(
         comp_policy.step, session.t_s, session.values, fwd_s, theta_true_ns=theta, theta_est_ns=theta_est,
         playout_latency_ns=latency_ns, dt_s=cfg.policy.dt_s, progress=progress,
     )
-    uncomp_policy = PrescientPolicy(library, cfg.policy)
+    # the uncompensated run is the robot station's ``--policy delayed`` (what the demo and the online mode run):
+    # the newest command by sequence, as it arrives, without the prescient policy's rate limiter
     uncomp = simulate_policy(
-        uncomp_policy.step, session.t_s, session.values, fwd_s, theta_true_ns=theta, theta_est_ns=theta_est,
+        DelayedPolicy().step, session.t_s, session.values, fwd_s, theta_true_ns=theta, theta_est_ns=theta_est,
         playout_latency_ns=None, dt_s=cfg.policy.dt_s, extra_s=comp.t_robot_ns.shape[0] * cfg.policy.dt_s
         - (session.t_s[-1] - session.t_s[0]), progress=progress,
     )
@@ -446,22 +462,138 @@ def run_experiment(cfg: CompensationExperimentConfig, out_dir: Path, *, sweep: b
     return results
 
 
-def _agree(fast: float | None, online: float | None, *, abs_cm: float, rel: float) -> dict[str, Any]:
-    if fast is None or online is None:
-        return {"fast": fast, "online": online, "agree": False}
-    tol = max(abs_cm, rel * abs(fast))
-    return {"fast": fast, "online": online, "difference": online - fast, "tolerance": tol, "agree": abs(online - fast) <= tol}
+#: the figures the agreement check compares: (run, window) of ``compensation_error_cm``
+AGREEMENT_FIGURES: tuple[tuple[str, str], ...] = tuple(
+    (run, win) for run in ("compensated", "uncompensated") for win in ("including_transition", "after_transition")
+)
+
+
+def relative_agreement(reference: float | None, other: float | None, *, rel: float) -> dict[str, Any]:
+    """Whether ``other`` is within ``rel`` (relative, of ``reference``) of ``reference``.
+
+    Args:
+        reference: the fast mode's figure [cm] (None: missing).
+        other: the online mode's figure [cm] (None: missing).
+        rel: tolerance as a fraction of ``reference``, e.g. 0.2 for 20 %.
+
+    Returns:
+        ``fast``, ``online``, ``difference`` (online - fast) [cm], ``relative_difference`` (difference / fast),
+        ``tolerance`` [cm] and ``agree``; a missing figure never agrees.
+    """
+    if not rel >= 0:
+        raise ConfigError(f"rel={rel!r} must be >= 0 (a fraction, 0.2 for 20 %)")
+    if reference is None or other is None or not (np.isfinite(reference) and np.isfinite(other)):
+        return {"fast": reference, "online": other, "agree": False}
+    diff = other - reference
+    tol = rel * abs(reference)
+    return {
+        "fast": reference, "online": other, "difference": diff,
+        "relative_difference": diff / reference if reference else float("inf") if diff else 0.0,
+        "tolerance": tol, "agree": bool(abs(diff) <= tol),
+    }
+
+
+def pick_motions(test: Sequence[Trajectory], n: int) -> list[Trajectory]:
+    """``n`` test motions taken round-robin over the tasks (in the order the tasks first appear): the first
+    motion of every task, then the second of every task, ... so that a few motions cover every task."""
+    if n < 1:
+        raise ConfigError(f"n={n!r} must be >= 1")
+    by_task: dict[str | None, list[Trajectory]] = {}
+    for t in test:
+        by_task.setdefault(t.task, []).append(t)
+    out: list[Trajectory] = []
+    k = 0
+    while len(out) < n and any(len(v) > k for v in by_task.values()):
+        out += [v[k] for v in by_task.values() if len(v) > k][: n - len(out)]
+        k += 1
+    return out
+
+
+def replay_online_inputs(
+    library: TaskLibrary, online: "OnlineRun", cfg: CompensationExperimentConfig, *, compensated: bool,
+    playout_latency_ns: int,
+) -> SimulatedRun:
+    """The fast mode fed exactly what the robot received in an online run: the same commands (operator stamps,
+    values) and the same forward delays (measured: arrival + theta_true - stamp), stepped at 100 Hz in this
+    process with the prescient policy (compensated) or the delayed policy. What then still differs from the online
+    run is the processes' timing (tick jitter and overruns, the background recognition, the robot's own theta
+    estimate), not the delay draws.
+
+    Args:
+        library: the task library the online robot used.
+        online: the online run (:func:`robot_station.experiments.online.run_online` with ``record=True``).
+        cfg: the experiment's settings (policy, theta error).
+        compensated: replay the prescient policy with L announced (else the delayed policy).
+        playout_latency_ns: L [ns].
+    """
+    cmds = online.commands
+    if cmds is None or cmds.seq.shape[0] < 2:
+        raise ConfigError("the online run has no recording of the received commands (run_online(record=True))")
+    th = online.run.theta_true_ns
+    t0 = online.run.t0_operator_ns
+    t_s = (cmds.t_operator_ns - t0) * 1e-9
+    step = PrescientPolicy(library, cfg.policy).step if compensated else DelayedPolicy().step
+    span_s = (online.run.t_robot_ns[-1] + th - cmds.t_operator_ns[0]) * 1e-9
+    return simulate_policy(
+        step, t_s, cmds.values, cmds.forward_delays_s(th), theta_true_ns=th,
+        theta_est_ns=th + int(round(cfg.theta_error_s * 1e9)), playout_latency_ns=playout_latency_ns if compensated else None,
+        dt_s=cfg.policy.dt_s, t0_operator_ns=t0, extra_s=max(0.5, span_s - (t_s[-1] - t_s[0])),
+    )
+
+
+def _delay_stats(d_s: np.ndarray, t_op_ns: np.ndarray | None = None) -> dict[str, Any]:
+    d = np.asarray(d_s, dtype=float) * 1e3
+    out: dict[str, Any] = {"n": int(d.size), "mean_ms": float(d.mean()), "std_ms": float(d.std()),
+                           "p1_ms": float(np.percentile(d, 1)), "p50_ms": float(np.median(d)), "p99_ms": float(np.percentile(d, 99))}  # fmt: skip
+    if t_op_ns is not None and d.size > 1:
+        arrival = np.asarray(t_op_ns, dtype=np.int64) + np.round(d * 1e6).astype(np.int64)
+        out["adjacent_reordered_fraction"] = float(np.mean(np.diff(arrival) < 0))
+    return out
+
+
+def _per_motion(runs: Mapping[str, Sequence[MotionScore]]) -> list[dict[str, Any]]:
+    names = [s.name for s in next(iter(runs.values()))]
+    rows = []
+    for i, name in enumerate(names):
+        row: dict[str, Any] = {"motion": name, "task": next(iter(runs.values()))[i].task}
+        for mode, scores in runs.items():
+            m = scores[i]
+            row[mode] = {
+                "compensated_including": m.comp_incl["hands"], "compensated_after": m.comp_after["hands"],
+                "uncompensated_including": m.uncomp_incl["hands"], "uncompensated_after": m.uncomp_after["hands"],
+                "reached_after": m.reached_after, "t_after_s": m.t_after_s,
+                "fallback_fraction": m.fallback_ticks / max(1, m.n_ticks),
+            }
+        rows.append(row)
+    return rows
+
+
+def _figures(summary: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: summary[k] for k in ("compensation_error_cm", "sync_error_cm", "n_motions", "n_never_reached_transition",
+                                    "never_reached_transition", "fallback_fraction")}  # fmt: skip
 
 
 def run_online_experiment(
-    cfg: CompensationExperimentConfig, out_dir: Path, *, n_motions: int = 3, seed: int | None = None,
-    lead_in_s: float = 10.0, tolerance_cm: float = 1.0, tolerance_rel: float = 0.35,
+    cfg: CompensationExperimentConfig, out_dir: Path, *, n_motions: int = 9, seed: int | None = None,
+    lead_in_s: float = 10.0, tolerance_rel: float = 0.20,
 ) -> dict[str, Any]:
-    """The online mode for a subset: ``n_motions`` test motions of Multiple Tasks (seed ``seed``, default the
-    first of ``cfg.seeds``) through the real processes (:mod:`robot_station.experiments.online`), compensated
-    (``--policy prescient``) and uncompensated (``--policy delayed``), scored like the fast mode; then the fast
-    mode on the same session and profile (its own delay draws), and whether the two agree within
-    ``max(tolerance_cm, tolerance_rel * fast)`` on each compensation error figure."""
+    """The online mode and its agreement with the fast mode.
+
+    ``n_motions`` test motions of Multiple Tasks (seed ``seed``, default the first of ``cfg.seeds``), taken
+    round-robin over the tasks (:func:`pick_motions`; 9 = one of every task), are played as one session through
+    the real processes (:mod:`robot_station.experiments.online`): compensated (``--policy prescient``) and
+    uncompensated (``--policy delayed``), each with its own emulator run of the profile, scored like the fast
+    mode. Then, on the same session, library and profile:
+
+    - the **fast mode** (:func:`run_condition`, its own delay draws): the check is that each of the four
+      ``compensation_error_cm`` figures (compensated / uncompensated x including / after the transition) of the
+      online mode is within ``tolerance_rel`` of the fast mode's (the end-to-end issue: 20 %);
+    - the fast mode **replayed on the online inputs** (:func:`replay_online_inputs`: the commands and forward
+      delays the online robot actually received): a diagnostic separating the delay draws from the processes'
+      timing, reported per figure and per motion.
+
+    Writes ``out_dir/results.json`` and returns it.
+    """
     from operator_station.inputs.presets import generate_dataset
     from robot_station.experiments.online import run_online
 
@@ -472,24 +604,43 @@ def run_online_experiment(
     lib = train_library(ds.train, cfg.policy)
     lib_path = out_dir / "library.npz"
     lib.save(str(lib_path))
-    session = build_session(list(ds.test)[:n_motions], rest_s=cfg.rest_s, bridge_s=min(2.0, cfg.rest_s / 2), lead_in_s=lead_in_s)
+    motions = pick_motions(list(ds.test), n_motions)
+    session = build_session(motions, rest_s=cfg.rest_s, bridge_s=min(2.0, cfg.rest_s / 2), lead_in_s=lead_in_s)
     profile = fig7_profile(cfg.table_rtt_s)
     latency_ms = profile.backward.delay.mean_ms
-    comp = run_online(session, out_dir, policy="prescient", library_path=lib_path, profile=profile.name, seed=seed,
-                      theta_true_s=cfg.theta_true_s, playout_latency_ms=latency_ms)  # fmt: skip
-    uncomp = run_online(session, out_dir, policy="delayed", library_path=None, profile=profile.name, seed=seed + 1,
-                        theta_true_s=cfg.theta_true_s, playout_latency_ms=latency_ms)  # fmt: skip
     lat_ns = int(round(latency_ms * 1e6))
+    runs = {}
+    for policy, lib_arg, em_seed in tqdm((("prescient", lib_path, seed), ("delayed", None, seed + 1)),
+                                         desc="online runs", unit="run"):  # fmt: skip
+        runs[policy] = run_online(session, out_dir, policy=policy, library_path=lib_arg, profile=profile.name, seed=em_seed,
+                                  theta_true_s=cfg.theta_true_s, playout_latency_ms=latency_ms)  # fmt: skip
+    comp, uncomp = runs["prescient"], runs["delayed"]
     scores_online = score_motions(session, comp.run, uncomp.run, playout_latency_ns=lat_ns)
-    f_comp, f_uncomp, _, _, lim = run_condition(lib, session, cfg.table_rtt_s, _rng(seed, "multiple-tasks", cfg.table_rtt_s), cfg)
+    f_comp, f_uncomp, f_fwd, _, _ = run_condition(lib, session, cfg.table_rtt_s, _rng(seed, "multiple-tasks", cfg.table_rtt_s), cfg)
     scores_fast = score_motions(session, f_comp, f_uncomp, playout_latency_ns=lat_ns)
-    on, fa = summarise(scores_online), summarise(scores_fast)
-    agreement = {
-        f"{run}_{win}": _agree(fa["compensation_error_cm"][run][win], on["compensation_error_cm"][run][win],
-                               abs_cm=tolerance_cm, rel=tolerance_rel)  # fmt: skip
-        for run in ("compensated", "uncompensated")
-        for win in ("including_transition", "after_transition")
-    }
+    per_mode: dict[str, Sequence[MotionScore]] = {"online": scores_online, "fast": scores_fast}
+    replay_ok = comp.commands is not None and uncomp.commands is not None
+    if replay_ok:
+        r_comp = replay_online_inputs(lib, comp, cfg, compensated=True, playout_latency_ns=lat_ns)
+        r_uncomp = replay_online_inputs(lib, uncomp, cfg, compensated=False, playout_latency_ns=lat_ns)
+        per_mode["replay"] = score_motions(session, r_comp, r_uncomp, playout_latency_ns=lat_ns)
+    summ = {k: summarise(v) for k, v in per_mode.items()}
+
+    def check(other: str) -> dict[str, Any]:
+        return {
+            f"{run}_{win}": relative_agreement(summ["fast"]["compensation_error_cm"][run][win],
+                                               summ[other]["compensation_error_cm"][run][win], rel=tolerance_rel)  # fmt: skip
+            for run, win in AGREEMENT_FIGURES
+        }
+
+    agreement = check("online")
+    th_ns = comp.run.theta_true_ns
+    delays: dict[str, Any] = {"fast_drawn": _delay_stats(f_fwd)}
+    for name, r in (("online_compensated", comp), ("online_uncompensated", uncomp)):
+        if r.commands is not None:
+            delays[name] = _delay_stats(r.commands.forward_delays_s(th_ns), r.commands.t_operator_ns)
+    timing_keys = ("ticks", "late_ticks", "late_tick_fraction", "skipped_deadlines", "tick_ms_p50", "tick_ms_p99",
+                   "tick_ms_max", "start_lateness_ms_p99")  # fmt: skip
     results = {
         "mode": "online",
         "round_trip_s": cfg.table_rtt_s,
@@ -497,19 +648,29 @@ def run_online_experiment(
         "dataset": "multiple-tasks",
         "seed": seed,
         "motions": [m.name for m in session.segments],
+        "session_s": float(session.t_s[-1]),
         "theta_true_s": cfg.theta_true_s,
         "theta_estimated_by_robot_s": None if comp.theta_est_ns is None else comp.theta_est_ns * 1e-9,
         "playout_latency_s": latency_ms * 1e-3,
-        "telemetry_ticks": {"compensated": comp.n_telemetry, "uncompensated": uncomp.n_telemetry},
-        "compensation_error_cm": on["compensation_error_cm"],
-        "sync_error_cm": on["sync_error_cm"],
-        "sync_error_note": "from the executed references and L (cameras off), as in the fast mode",
-        "n_never_reached_transition": on["n_never_reached_transition"],
-        "fallback_fraction": on["fallback_fraction"],
-        "fast_mode_same_session": {"compensation_error_cm": fa["compensation_error_cm"], "sync_error_cm": fa["sync_error_cm"]},
+        "tolerance_rel": tolerance_rel,
+        "definitions": {
+            "agreement": "each compensation_error_cm figure of the online mode within tolerance_rel of the fast "
+            "mode's on the same session (fast mode: its own delay draws, deterministic ticks)",
+            "replay": "the fast mode stepped on exactly the commands and forward delays the online robot received "
+            "(diagnostic: what remains is the processes' timing)",
+        },
+        "online": _figures(summ["online"]),
+        "fast": _figures(summ["fast"]),
+        "replay": _figures(summ["replay"]) if replay_ok else None,
         "agreement": agreement,
         "agree": all(a["agree"] for a in agreement.values()),
-        "per_motion_online": _score_dicts(scores_online),
+        "agreement_replay": check("replay") if replay_ok else None,
+        "per_motion": _per_motion(per_mode),
+        "forward_delays": delays,
+        "robot_timing": {name: {k: r.robot_stats.get(k) for k in timing_keys} for name, r in
+                         (("compensated", comp), ("uncompensated", uncomp))},  # fmt: skip
+        "ticks_source": {"compensated": comp.ticks_source, "uncompensated": uncomp.ticks_source},
+        "telemetry_ticks": {"compensated": comp.n_telemetry, "uncompensated": uncomp.n_telemetry},
         "logs": {**comp.logs, **uncomp.logs},
         "wall_time_s": time.perf_counter() - t_start,
     }
@@ -550,8 +711,14 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--mode", choices=("fast", "online"), default="fast",
                    help="fast: delays simulated in one process; online: robot station and emulator processes over Zenoh "
                    "on loopback with the operator station in this process, for --online-motions motions of the first "
-                   "seed, then the fast mode on the same session and a check that the two agree")
-    p.add_argument("--online-motions", type=int, default=3, help="test motions played in the online mode (default 3)")
+                   "seed, then the fast mode on the same session and a check that each compensation error figure "
+                   "(compensated / uncompensated, after / including the transition) agrees within --tolerance; "
+                   "exit code 1 if one does not")
+    p.add_argument("--online-motions", type=int, default=9,
+                   help="test motions played in the online mode, taken round-robin over the tasks (default 9: one of "
+                   "every Multiple Tasks task; about 160 s of session per run, two runs)")
+    p.add_argument("--tolerance", type=float, default=0.20,
+                   help="online mode: agreement tolerance, a fraction of the fast mode's figure (default 0.20 = 20 %%)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="dataset seeds (default: 0 1 2)")
     p.add_argument("--rtt", type=float, default=1.5, help="mean round trip tau of the main figures and Table S2 [s] (default 1.5)")
     p.add_argument("--sweep-rtts", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0],
@@ -591,10 +758,16 @@ def main(argv: list[str] | None = None) -> int:
         theta_error_s=a.theta_error, rest_s=a.rest, max_motions=a.max_motions, policy=pol,
     )
     if a.mode == "online":
-        res = run_online_experiment(cfg, a.out, n_motions=a.online_motions)
+        res = run_online_experiment(cfg, a.out, n_motions=a.online_motions, tolerance_rel=a.tolerance)
         f = lambda x: "n/a" if x is None else f"{x:.2f}"  # noqa: E731
+        print(f"online vs fast mode, {len(res['motions'])} motions, round trip {cfg.table_rtt_s:g} s, tolerance "
+              f"{100 * a.tolerance:g} % (compensation error, cm)")
+        rep = res.get("agreement_replay") or {}
         for k, v in res["agreement"].items():
-            print(f"  {k}: online {f(v['online'])} cm, fast {f(v['fast'])} cm -> {'agree' if v['agree'] else 'DISAGREE'}")
+            rel = v.get("relative_difference")
+            r = rep.get(k, {}).get("online")
+            print(f"  {k}: online {f(v['online'])}, fast {f(v['fast'])} ({'n/a' if rel is None else f'{100 * rel:+.0f} %'})"
+                  f" -> {'agree' if v['agree'] else 'DISAGREE'}; fast replayed on the online inputs {f(r)}")
         print(f"  results in {a.out / 'results.json'}")
         return 0 if res["agree"] else 1
     res = run_experiment(cfg, a.out, sweep=not a.no_sweep)

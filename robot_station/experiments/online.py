@@ -7,18 +7,24 @@ station runs in this process, replaying a :class:`~robot_station.experiments.ses
 announced to the robot. The robot estimates theta itself (clock pings through the emulator) and compensates only
 once its estimate has converged and L is announced, so the session starts with a long rest.
 
-What is recorded is the robot's telemetry (received by the operator through the emulator's backward path): per
-tick the robot time, the executed reference and the policy's info. It becomes a
+What is scored is the robot's own session recording (``--record-session``: every control tick with the robot
+time, the executed reference and the policy's info; the operator-side telemetry, which crosses the emulator's
+backward path, is the fallback when the recording is unreadable). It becomes a
 :class:`~robot_station.experiments.simulated_link.SimulatedRun` and is scored exactly like the fast mode. The
-sync error here is computed from the executed references and L like in the fast mode (not from rendered frames:
-the cameras are off to keep the two cores for the control loop).
+recording also holds every command as the robot received it (sequence, operator stamp, arrival time on the robot
+clock): :class:`ReceivedCommands`, from which :meth:`ReceivedCommands.forward_delays_s` gives the forward delays the
+emulator actually applied, so the fast mode can be replayed on exactly the online run's inputs
+(:func:`robot_station.experiments.simulated_link.simulate_policy`). The sync error here is computed from the
+executed references and L like in the fast mode (not from rendered frames: the cameras are off to keep the two
+cores for the control loop).
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +34,7 @@ from robot_station.experiments.session import Session
 from robot_station.experiments.simulated_link import SimulatedRun
 from shared.errors import PrescientError, TransportError
 
-__all__ = ["SessionSource", "OnlineRun", "run_online"]
+__all__ = ["SessionSource", "ReceivedCommands", "OnlineRun", "read_robot_recording", "run_online"]
 
 
 class SessionSource:
@@ -69,15 +75,67 @@ class SessionSource:
 
 
 @dataclass(frozen=True)
+class ReceivedCommands:
+    """The commands as the robot station received them, one per sequence number, in sequence order.
+
+    Attributes:
+        seq: operator sequence numbers, shape (n,), increasing.
+        t_operator_ns: operator stamps (operator clock), shape (n,) [ns].
+        t_arrival_ns: arrival times (robot clock), shape (n,) [ns].
+        values: the commands, shape (n, C).
+    """
+
+    seq: np.ndarray
+    t_operator_ns: np.ndarray
+    t_arrival_ns: np.ndarray
+    values: np.ndarray
+
+    def forward_delays_s(self, theta_true_ns: int) -> np.ndarray:
+        """The one-way delay each command had, shape (n,) [s]: arrival (robot clock) + theta_true - stamp
+        (operator clock = robot clock + theta_true). It includes the emulator's release error, the two Zenoh hops
+        and the robot's receive path (polled once a tick), i.e. everything the fast mode's drawn delay stands for."""
+        return (self.t_arrival_ns + int(theta_true_ns) - self.t_operator_ns) * 1e-9
+
+
+def read_robot_recording(path: Path) -> tuple[list[tuple[int, np.ndarray, dict[str, Any]]], ReceivedCommands | None]:
+    """The ticks (robot time [ns], executed reference (C,), info) and the received commands of a robot station
+    recording (:mod:`robot_station.recorder`); duplicates (same sequence number) keep their first arrival."""
+    from shared.session_recorder import read_session
+
+    rec = read_session(path, with_frames=False)
+    ticks = [(int(m["t_robot_ns"]), np.asarray(m["reference"], dtype=float), dict(m.get("info") or {}))
+             for m in rec.topic("/telemetry")]  # fmt: skip
+    first: dict[int, dict[str, Any]] = {}
+    for m in rec.topic("/command"):
+        q = int(m["seq"])
+        if q not in first or int(m["t_arrival_ns"]) < int(first[q]["t_arrival_ns"]):
+            first[q] = m
+    if not first:
+        return ticks, None
+    seqs = sorted(first)
+    cmds = ReceivedCommands(
+        seq=np.array(seqs, dtype=np.int64),
+        t_operator_ns=np.array([int(first[q]["t_operator_ns"]) for q in seqs], dtype=np.int64),
+        t_arrival_ns=np.array([int(first[q]["t_arrival_ns"]) for q in seqs], dtype=np.int64),
+        values=np.array([first[q]["values"] for q in seqs], dtype=float),
+    )
+    return ticks, cmds
+
+
+@dataclass(frozen=True)
 class OnlineRun:
     """One online run.
 
     Attributes:
-        run: the robot's ticks as received in telemetry, in the fast mode's format.
-        n_telemetry: telemetry messages received.
+        run: the robot's ticks (from its recording; telemetry as received if the recording is unreadable), in
+            the fast mode's format.
+        n_telemetry: telemetry messages the operator received.
         operator_stats: the operator station's final statistics.
         theta_est_ns: the robot's offset estimate during compensated ticks (median; None if never compensated).
-        logs: the processes' log files.
+        logs: the processes' log files (names relative to the run's directory).
+        commands: the commands as the robot received them (None without a readable recording).
+        robot_stats: the robot station's loop statistics (late ticks, tick times), {} if missing.
+        ticks_source: ``"recording"`` or ``"telemetry"``: where ``run`` came from.
     """
 
     run: SimulatedRun
@@ -85,6 +143,9 @@ class OnlineRun:
     operator_stats: dict[str, Any]
     theta_est_ns: int | None
     logs: dict[str, str]
+    commands: ReceivedCommands | None = None
+    robot_stats: dict[str, Any] = field(default_factory=dict)
+    ticks_source: str = "telemetry"
 
 
 def _wait_for_text(path: Path, text: str, timeout_s: float, proc: Any) -> None:
@@ -110,6 +171,7 @@ def run_online(
     playout_latency_ms: float,
     robot_id: str = "cmpexp",
     tail_s: float = 4.0,
+    record: bool = True,
 ) -> OnlineRun:
     """Run robot + emulator processes and the operator in this process over ``session``.
 
@@ -124,6 +186,7 @@ def run_online(
         playout_latency_ms: L announced by the operator [ms].
         robot_id: the key namespace of this run.
         tail_s: time after the session ends to collect the last telemetry [s].
+        record: record the robot's session (every tick and every received command) and score from it.
     """
     from operator_station.station import OperatorStationConfig, run as run_operator
     from shared.process_group import ProcessGroup
@@ -135,6 +198,9 @@ def run_online(
     duration_s = float(session.t_s[-1]) + tail_s
     robot_args = ["--listen", e_robot, "--robot-id", robot_id, "--duration-s", f"{duration_s + 15:.1f}", "--no-cameras",
                   "--policy", policy, "--stats-json", str(out_dir / f"robot_{policy}.json")]  # fmt: skip
+    rec_path = out_dir / f"robot_{policy}.mcap"
+    if record:
+        robot_args += ["--record-session", str(rec_path)]
     if library_path is not None:
         robot_args += ["--library", str(library_path)]
     telemetry: list[tuple[int, np.ndarray, dict[str, Any]]] = []
@@ -160,11 +226,25 @@ def run_online(
             stats = run_operator(cfg, source, duration_s=duration_s, on_telemetry=on_telemetry)
         except PrescientError:
             raise
-        logs = {p.name: str(p.log_path) for p in group.processes}
+        logs = {p.name: str(Path(p.log_path).relative_to(out_dir)) if Path(p.log_path).is_relative_to(out_dir)
+                else Path(p.log_path).name for p in group.processes}  # fmt: skip
     if source.t0_ns is None:
         raise TransportError("the operator station never started its source")
     with lock:
+        n_tel = len({t for t, _, _ in telemetry})
         items = sorted({t: (t, r, i) for t, r, i in telemetry}.values(), key=lambda x: x[0])
+    commands: ReceivedCommands | None = None
+    ticks_source = "telemetry"
+    if record and rec_path.is_file():
+        try:
+            rec_ticks, commands = read_robot_recording(rec_path)
+        except PrescientError:
+            rec_ticks = []
+        if rec_ticks:
+            items = sorted({t: (t, r, i) for t, r, i in rec_ticks}.values(), key=lambda x: x[0])
+            ticks_source = "recording"
+    stats_path = out_dir / f"robot_{policy}.json"
+    robot_stats = json.loads(stats_path.read_text()) if stats_path.is_file() else {}
     if not items:
         raise TransportError(f"no telemetry received from the robot; see the logs in {out_dir / 'logs'}")
     t = np.array([x[0] for x in items], dtype=np.int64)
@@ -174,11 +254,12 @@ def run_online(
     theta_true_ns = int(round(theta_true_s * 1e9))
     lat_ns = int(round(playout_latency_ms * 1e6))
     est = [int(i["t_target_operator_ns"]) - tt - lat_ns for tt, i in zip(t, info)
-           if int(i.get("compensated", 0)) and "t_target_operator_ns" in i]  # fmt: skip
+           if int(i.get("compensated", 0) or 0) and isinstance(i.get("t_target_operator_ns"), (int, float))]  # fmt: skip
     theta_est = int(np.median(est)) if est else None
     run = SimulatedRun(
         t_robot_ns=t, executed=ex, blend_weight=beta, info=info, theta_true_ns=theta_true_ns,
         theta_est_ns=theta_true_ns if theta_est is None else theta_est,
         playout_latency_ns=lat_ns if policy == "prescient" else None, t0_operator_ns=source.t0_ns,
     )
-    return OnlineRun(run=run, n_telemetry=len(items), operator_stats=stats, theta_est_ns=theta_est, logs=logs)
+    return OnlineRun(run=run, n_telemetry=n_tel, operator_stats=stats, theta_est_ns=theta_est, logs=logs,
+                     commands=commands, robot_stats=robot_stats, ticks_source=ticks_source)
