@@ -551,9 +551,10 @@ def summary_lines(report: Mapping[str, Any]) -> list[str]:
                      f"tau_f measured p50/p95/p99 {g(fd['p50'])}/{g(fd['p95'])}/{g(fd['p99'])} ms; "
                      f"clock error p50/p99 {g((cl.get('error_ms') or {}).get('p50'), '+.1f')}/"
                      f"{g((cl.get('error_ms') or {}).get('p99'), '+.1f')} ms")  # fmt: skip
+        lost = (f"lost {cm['lost']} (+{cm['in_flight_at_end']} in flight at the end)" if cm["lost"] is not None
+                else f"seqs missing between the lowest and highest received {g(cm['missing_seqs'], 'd')}")  # fmt: skip
         lines.append(f"  commands: sent {g(cm['sent'], 'd')}, received {cm['received']}, out of order {cm['out_of_order']}, "
-                     f"duplicates {g(cm['duplicates'], 'd')}, rejected {g(cm['rejected_total'], 'd')}, "
-                     f"lost {g(cm['lost'], 'd')} (+{g(cm['in_flight_at_end'], 'd')} in flight at the end)")  # fmt: skip
+                     f"duplicates {g(cm['duplicates'], 'd')}, rejected {g(cm['rejected_total'], 'd')}, {lost}")  # fmt: skip
         fb = rb["fallback"]
         if fb["ticks"]:
             parts = ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(fb["fraction"].items(), key=lambda kv: -kv[1]))
