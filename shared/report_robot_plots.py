@@ -127,7 +127,7 @@ def write_robot_plots(robot: RobotRunData, out_dir: Path, *, operator_commands: 
         delayed = np.where((held >= 0)[:, None], robot.received.values[np.clip(held, 0, None)], np.nan)
         rows = segs[:4]
         if rows:
-            fig, axes = plt.subplots(len(rows), 3, figsize=(14, 2.9 * len(rows) + 0.8), squeeze=False)
+            fig, axes = plt.subplots(len(rows), 3, figsize=(14, 2.9 * len(rows) + 1.4), squeeze=False)
             for r, seg in enumerate(rows):
                 a, b = seg.t_motion_start_s - 1.0, seg.t_motion_end_s + 1.5
                 w = (s_meant >= a) & (s_meant <= b) & np.isfinite(s_meant)
