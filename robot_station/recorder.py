@@ -10,7 +10,10 @@ What is recorded (the robot clock as ``log_time`` [ns]), on the shared recorder'
   such as ``tau_f_s``/``horizon_s``, deadman and e-stop states); ``t_arrival_ns`` = ``t_robot_ns``;
 - ``/clock``: the clock offset estimate whenever it changes;
 - ``/video/<camera>``: every rendered frame's JPEG bytes as they were sent;
-- ``/stats``: the final loop and link statistics (absent if the process was killed).
+- ``/stats``: the final loop and link statistics (absent if the process was killed);
+- ``/link_stats``: the link's counters (commands received, duplicates, rejected by reason, ...) every
+  ``period_s`` once :meth:`RobotRecorder.watch_link` is called, so a killed station's recording still has them
+  up to about its last second.
 
 Writing happens in a thread of its own behind a bounded queue (``max_pending`` items, 20 000 by default:
 about 1.5 s of ticks, commands and frames at full rate); when the disk cannot keep up the newest items are
@@ -23,7 +26,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from shared.errors import ConfigError
 
@@ -50,6 +53,8 @@ class RobotRecorder:
         self._q: queue.Queue = queue.Queue(maxsize=max_pending)
         self.dropped = 0
         self._last_clock: tuple | None = None
+        self._closing = threading.Event()
+        self._watchers: list[threading.Thread] = []
         self._thread = threading.Thread(target=self._run, name="robot-recorder", daemon=True)
         self._thread.start()
         self._put(("json", "/session", 0, {"station": "robot", **dict(meta)}))
@@ -101,11 +106,34 @@ class RobotRecorder:
         """One rendered :class:`robot_station.cameras.Frame` (its JPEG bytes as they are)."""
         self._put(("jpeg", frame.camera, int(frame.t_capture_ns), bytes(frame.jpeg), int(frame.t_capture_ns), int(frame.seq)))
 
+    def watch_link(self, stats: Callable[[], Mapping[str, Any]], now_ns: Callable[[], int], *,
+                   period_s: float = 1.0) -> None:
+        """Record ``stats()`` (e.g. :meth:`robot_station.command_link.RobotLink.stats`) on ``/link_stats`` every
+        ``period_s`` [s] from a thread of the recorder's own (never the control loop), stamped ``now_ns()``
+        [ns, robot clock], until :meth:`close`.
+        """
+        if not 0.05 <= period_s <= 60.0:
+            raise ConfigError(f"period_s = {period_s!r} must be in [0.05, 60] s")
+
+        def run() -> None:
+            while not self._closing.wait(period_s):
+                try:
+                    self._put(("json", "/link_stats", int(now_ns()), dict(stats())))
+                except Exception as e:  # a failing statistics call must not stop the recording
+                    log.warning("recording link statistics: %r", e)
+
+        t = threading.Thread(target=run, name="robot-recorder-link", daemon=True)
+        t.start()
+        self._watchers.append(t)
+
     def on_stats(self, t_robot_ns: int, stats: Mapping[str, Any]) -> None:
         self._put(("json", "/stats", int(t_robot_ns), {**dict(stats), "recording_dropped": self.dropped}))
 
     def close(self) -> None:
         """Write what is queued, then the file's summary."""
+        self._closing.set()
+        for t in self._watchers:
+            t.join(timeout=5.0)
         try:
             self._q.put(None, timeout=5.0)
         except queue.Full:

@@ -52,6 +52,8 @@ class RobotRunData:
         frames: camera -> seqs of the frames rendered, shape (f,).
         stats: the final statistics (None when the recording was cut before them, e.g. by a kill).
         complete: the recording ended cleanly.
+        link_running: the newest running link counters (``/link_stats``) and their time [ns, robot clock], or
+            None when the station recorded none.
     """
 
     name: str
@@ -66,6 +68,7 @@ class RobotRunData:
     frames: dict[str, np.ndarray]
     stats: dict[str, Any] | None
     complete: bool
+    link_running: tuple[int, dict[str, Any]] | None = None
 
 
 def is_robot_recording(rec: RecordedSession) -> bool:
@@ -106,6 +109,7 @@ def load_robot_run(name: str, rec: RecordedSession) -> RobotRunData:
     )
     theta_true = meta.get("theta_true_ns")
     stats = rec.topic("/stats")
+    running = rec.messages.get("/link_stats", [])
     return RobotRunData(
         name=name, policy=str(meta.get("policy", "")), meta=dict(meta),
         theta_true_ns=int(theta_true) if isinstance(theta_true, (int, float)) else None,
@@ -115,6 +119,7 @@ def load_robot_run(name: str, rec: RecordedSession) -> RobotRunData:
         info=[dict(t.get("info", {})) for t in ticks],
         frames={cam: np.array([f[2] for f in fs], dtype=np.int64) for cam, fs in rec.frame_index.items()},
         stats=stats[-1] if stats else None, complete=rec.complete,
+        link_running=(int(running[-1][0]), dict(running[-1][1])) if running else None,
     )  # fmt: skip
 
 
@@ -146,10 +151,15 @@ def robot_section(robot: RobotRunData, *, sent_seq: np.ndarray | None = None,
     """
     missing: dict[str, str] = {}
     link = (robot.stats or {}).get("link")
-    if robot.stats is None:
+    counters_from = "final statistics" if link is not None else None
+    if link is None and robot.link_running is not None:
+        t_ns, link = robot.link_running
+        counters_from = (f"running counters {(int(robot.t_robot_ns[-1]) - t_ns) * 1e-9:.2f} s before the last "
+                         "tick recorded (no final statistics: the recording was cut)")  # fmt: skip
+    if link is None:
         missing["robot.commands.duplicates"] = missing["robot.commands.rejected"] = (
-            "the robot's final statistics are not in its recording (it was cut, e.g. the station was killed): "
-            "duplicates and rejections are counted only there")  # fmt: skip
+            "the robot's final statistics are not in its recording (it was cut, e.g. the station was killed) "
+            "and it holds no running link counters: duplicates and rejections are counted only there")  # fmt: skip
     measured_ms, true_ms = forward_delays_ms(robot.received, robot.clock, robot.theta_true_ns)
     # tau_f and the horizon while commands flow: once the operator stops (or the link drops) the age of the
     # newest command grows without bound while the station stops, which is not a delay of the link
@@ -192,6 +202,7 @@ def robot_section(robot: RobotRunData, *, sent_seq: np.ndarray | None = None,
                                           "missing_seqs is the robot's own evidence")  # fmt: skip
     out["commands"] = command_accounting(robot.received, sent_seq=sent_seq, sent_t_operator_ns=sent_t_operator_ns,
                                          link_stats=link)  # fmt: skip
+    out["commands"]["counters_from"] = counters_from
     # the tick's delayed command found again from the arrivals: the tau_f it implies is the policy's tau_f
     held = newest_held(robot.received, robot.t_robot_ns)
     ok = (held >= 0) & conv

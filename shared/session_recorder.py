@@ -8,7 +8,8 @@ operator's recording, the operator clock). Topics:
   stream's first sample), ``/command`` (every command sent), ``/telemetry`` (every robot telemetry message
   received, with its arrival time), ``/display`` (every display event: the frame's robot state, capture and
   display times, L), ``/clock`` (the robot's clock estimate whenever it changes), ``/announce`` (the
-  announcements sent), ``/stats`` (final statistics);
+  announcements sent), ``/stats`` (final statistics), ``/link_stats`` (a link's running counters, robot
+  station);
 * ``/video/<camera>``: the JPEG bytes exactly as received (``message_encoding="jpeg"``, no schema), with
   ``publish_time`` = capture time on the robot clock and ``sequence`` = the frame's seq.
 
@@ -57,6 +58,9 @@ SCHEMAS: Mapping[str, dict[str, Any]] = {
                                                 "t_robot_ns": _NS}},
     "/announce": {"type": "object"},
     "/stats": {"type": "object"},
+    # the robot link's counters (duplicates, rejections by reason, ...) while running, so that a recording cut
+    # by a kill still has them up to its last second
+    "/link_stats": {"type": "object"},
 }
 
 

@@ -147,12 +147,20 @@ DELAY_NS = 700_000_000
 EST_ERR_NS = 3_000_000
 
 
-def _write_robot_recording(path: Path, *, stats: bool, lost=(40, 41, 42)) -> dict:
+def _write_robot_recording(path: Path, *, stats: bool, lost=(40, 41, 42), watch_link: bool = False) -> dict:
     """A session as the robot station's recorder writes it: commands every 10 ms arriving 700 ms later, the
-    clock estimate 3 ms off once converged at 1 s, the prescient policy's info, one camera at 10 Hz."""
+    clock estimate 3 ms off once converged at 1 s, the prescient policy's info, one camera at 10 Hz; with
+    ``watch_link``, running link counters (5 duplicates) recorded every 50 ms from the start."""
+    import time
+
     from robot_station.recorder import RobotRecorder
 
     rec = RobotRecorder(str(path), {"policy": "prescient", "theta_true_ns": THETA, "run": "hand_made"})
+    if watch_link:
+        rec.watch_link(lambda: {"commands_duplicates": 5, "commands_rejected": {"bad_signature": 3},
+                                "commands_rejected_total": 3}, lambda: T_R0 + N_TICKS * DT - 200_000_000,
+                       period_s=0.05)  # fmt: skip
+        time.sleep(0.3)
     sent = []
     for k in range(N_TICKS):
         t = T_R0 + k * DT
@@ -235,3 +243,26 @@ def test_teleop_report_refuses_a_directory_without_recordings(tmp_path: Path, ca
 
     assert main([str(tmp_path)]) == 1
     assert "no recordings" in capsys.readouterr().err
+
+
+def test_running_link_counters_stand_in_for_the_final_statistics_of_a_cut_recording(tmp_path: Path) -> None:
+    from shared.report_robot import load_robot_run, robot_section
+    from shared.session_recorder import read_session
+
+    _write_robot_recording(tmp_path / "robot.mcap", stats=False, watch_link=True)
+    rec = read_session(tmp_path / "robot.mcap", with_frames=False)
+    assert len(rec.topic("/link_stats")) >= 2 and not rec.topic("/stats")
+    sec, missing = robot_section(load_robot_run("hand_made", rec))
+    c = sec["commands"]
+    assert c["duplicates"] == 5 and c["rejected"] == {"bad_signature": 3} and "robot.commands.duplicates" not in missing
+    # stamped 200 ms before the end of the recording: the report says how old the counters are
+    assert c["counters_from"].startswith("running counters 0.19 s before the last tick")
+
+
+def test_watch_link_rejects_a_period_out_of_range(tmp_path: Path) -> None:
+    from robot_station.recorder import RobotRecorder
+    from shared.errors import ConfigError
+
+    with RobotRecorder(str(tmp_path / "r.mcap"), {"policy": "delayed"}) as rec:
+        with pytest.raises(ConfigError, match="period_s"):
+            rec.watch_link(dict, lambda: 0, period_s=0.0)

@@ -54,10 +54,15 @@ def test_report_regenerates_from_a_robot_recording_cut_by_kill_9(tmp_path: Path)
     (name,) = rep["runs"]
     rb = rep["runs"][name]["robot"]
     assert rb["recording_complete"] is False and rb["policy"] == "delayed"
-    # what a killed robot cannot tell, said with the reason
+    # what a killed robot cannot tell, said with the reason (or told from its running counters, when the
+    # station records them)
     nc = rep["not_computed"]
-    assert "killed" in nc[f"runs.{name}.robot.commands.duplicates"] and rb["commands"]["duplicates"] is None
-    assert "compensation_error_cm" in nc and rb["commands"]["rejected"] is None
+    assert "compensation_error_cm" in nc
+    if rec.topic("/link_stats"):
+        assert rb["commands"]["duplicates"] == 0 and rb["commands"]["counters_from"].startswith("running counters")
+    else:
+        assert "killed" in nc[f"runs.{name}.robot.commands.duplicates"] and rb["commands"]["duplicates"] is None
+        assert rb["commands"]["rejected"] is None
     # loopback without the emulator: the forward delay is small; the robot's clock estimate is close to theta_true
     fd = rb["forward_delay_ms"]
     assert fd["true"]["n"] > 300 and 0 <= fd["true"]["p50"] < 50
