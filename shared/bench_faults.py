@@ -1,13 +1,17 @@
 """``teleop bench faults``: the fault campaign through the emulator and the real processes (issue 7, item 3).
 
-Three processes on loopback, as in a deployment: the robot station (``teleop robot``, listening), the delay
-emulator (``netem``, paper profile by default) and the operator station (``teleop operator``, synthetic
-operator). Two probe sessions watch without taking part: one joined to the robot's endpoint sees the robot's
-telemetry as it is produced (the ground truth: mode, executed reference; each tick stamped on arrival at the
-probe with this machine's monotonic clock, under a millisecond after the tick), one joined to the emulator's operator endpoint sees what reaches the operator and injects the faults
-that come from the network side (profile switches, garbage). Faults are injected one after the other, each
+Three processes on loopback, as in a deployment: the robot station (``teleop robot``, listening, with its two
+cameras unless ``cameras=False``), the delay emulator (``netem``, paper profile by default) and the operator
+station (``teleop operator``, synthetic operator with ``operator_rest_s`` between motions, its video jitter
+buffer playing out at the announced L, its session recorded). Two probe sessions watch without taking part:
+one joined to the robot's endpoint sees the robot's telemetry as it is produced (the ground truth: mode,
+executed reference; each tick stamped on arrival at the probe with this machine's monotonic clock, under a
+millisecond after the tick), one joined to the emulator's operator endpoint sees what reaches the operator
+and injects the faults that come from the network side (profile switches, garbage). Faults are injected one after the other, each
 followed by ``settle_s`` of normal operation (:data:`FAULTS`):
 
+- ``baseline``: nothing for ``duration_s``: the same figures without a fault (what the machine's load alone
+  does, e.g. frames dropped late by a starved operator station);
 - ``loss_5``, ``loss_20``: Bernoulli loss both ways for ``duration_s``; ``loss_bursts``: Gilbert-Elliott bursts;
 - ``outage_2s``: everything lost both ways for 2 s;
 - ``delay_spike``: the forward and backward delays jump to 2.5 s constant for 3 s (beyond any jitter buffer
@@ -19,19 +23,31 @@ followed by ``settle_s`` of normal operation (:data:`FAULTS`):
 - ``garbage_flood``: ``garbage_n`` malformed messages (not msgpack, NaN, out of range, wrong channel count,
   wrong type) on the command, e-stop, pong and announcement keys, as fast as they can be sent.
 
+With cameras the faults start once the video reaching the operator carries a converged clock estimate (the
+jitter buffer plays out at L only from then on). With the prescient policy the window after a fault lasts
+``settle_s`` and, when the robot is not compensating yet, until it is, or ``recognition_grace_s`` after it
+recognised a motion without compensating, or ``compensation_wait_s`` more (:func:`_wait_for_compensation`).
+
 Figures per fault (from the probes and the stations' statistics; see :func:`fault_figures`):
 ``time_to_safe_stop_ms`` (fault start to the first tick in ``stopped``, when the fault made the robot stop),
 ``time_to_stop_decision_ms`` (to the first tick that was not ``running``), ``time_to_resume_s`` (fault end to
 ``running`` again), ``time_to_resume_compensation_s`` (fault end to a blend weight >= 0.95, prescient policy
-only), ``longest_freeze_s`` (longest gap between telemetry messages reaching the operator side: what the
-operator's view of the robot froze for), ``modes`` seen by the robot, and ``operator_saw`` (the operator
-station's own display of the robot: mode, e-stop state, presence changes). Campaign figures: ``crashes`` (a
+only), ``time_to_recognition_s`` (fault end to a running tick with a recognised task) and
+``fallback_ticks_after_fault`` (ticks per fallback reason until compensating again: why it was not),
+``longest_freeze_s`` (longest gap between telemetry messages reaching the operator side: what the operator's
+view of the robot's state froze for), ``modes`` seen by the robot, and ``operator_saw`` (the operator
+station's own display of the robot: mode, e-stop state, presence changes; and each video freeze of at least
+:data:`VIDEO_FREEZE_SHOWN_S` with its camera and length). The video figures, from the operator's session
+recording over the window (:mod:`shared.video_windows`, the jitter buffer's definitions): ``late_dropped_fraction``
+(frames dropped late / frames received), ``frames_lost``, ``video_freezes`` and ``video_longest_freeze_s`` [s],
+and the detail in ``video``; ``video_check`` compares them over each operator process's whole run with its jitter
+buffer's final counters. Campaign figures: ``crashes`` (a
 process that exited unexpectedly or with a non-zero code), ``bad_commands_executed`` (executed references that
 are non-finite, outside the channel bounds, or carry a garbage marker value), ``commands_sent`` /
 ``commands_accepted`` / ``commands_lost``.
 
-Not measured here: the video jitter buffer's ``late_dropped_fraction`` (this campaign runs without cameras, to
-fit a 2-core machine).
+The robot probe's per-tick policy facts (:data:`TICK_INFO_KEYS`) are written to ``robot_ticks.jsonl`` in the work
+directory, beside the stations' logs, statistics and the operator's recordings.
 """
 
 from __future__ import annotations
@@ -48,8 +64,19 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from shared.errors import ConfigError, PrescientError
+from shared.video_windows import CameraStream, freeze_episodes, video_window_figures
 
 __all__ = ["FaultSpec", "FAULTS", "CI_SUBSET", "FaultCampaignConfig", "run_campaign", "fault_figures", "main"]
+
+#: telemetry facts of each robot tick kept in ``robot_ticks.jsonl`` (what the policy did and why)
+TICK_INFO_KEYS = ("mode", "blend_weight", "fallback_reason", "uncompensated_reason", "in_motion", "task", "phase",
+                  "tau_f_s", "tau_b_hat_s", "compensated", "deadman")
+
+#: with cameras, how much later the clock steps are scheduled (the clock estimate must converge first) [s]
+VIDEO_CONVERGE_ALLOW_S = 10.0
+
+#: video freezes at least this long are listed in "operator_saw" (all of them are counted in the figures) [s]
+VIDEO_FREEZE_SHOWN_S = 0.2
 
 GARBAGE_MARKER = 1e3  # [m] the out-of-range garbage's value on channel 4: an executed reference never has it
 
@@ -71,6 +98,7 @@ def _loss(p: float) -> dict[str, Any]:
 FAULTS: dict[str, FaultSpec] = {f.name: f for f in (
     FaultSpec("operator_clock_step", "operator_clock_step", 0.0, {"delta_s": 3.0}),
     FaultSpec("robot_clock_step", "robot_clock_step", 0.0, {"delta_s": 3.0}),
+    FaultSpec("baseline", "none", 5.0),
     FaultSpec("loss_5", "profile", 5.0, {"loss": _loss(0.05)}),
     FaultSpec("loss_20", "profile", 5.0, {"loss": _loss(0.20)}),
     FaultSpec("loss_bursts", "profile", 5.0, {"loss": {"kind": "gilbert_elliott", "p_good_to_bad": 0.01,
@@ -102,6 +130,16 @@ class FaultCampaignConfig:
         robot_id: key namespace.
         playout_latency_ms: the video playout latency L the operator announces (the robot's tau_b_hat; the
             prescient policy compensates only once it is known) [ms]; about the paper profile's backward delay.
+        cameras: the robot renders and sends its two cameras and the operator station plays them out through its
+            jitter buffer, recording its session (the video figures); False runs the robot with ``--no-cameras``.
+        operator_rest_s: rest between two of the synthetic operator's motions [s]; it must outlast the robot's
+            2 s end-of-motion rule (robot_station/motion_segmentation.py) with room to spare, or the robot does
+            not tell two motions apart, recognises the next one on a misaligned prefix and falls back (novelty).
+        compensation_wait_s: with the prescient policy, how much longer than ``settle_s`` the campaign watches
+            after a fault for compensation to resume [s]: the window ends once the robot compensates again, or
+            ``recognition_grace_s`` after it recognised a motion without compensating, or after this wait.
+        recognition_grace_s: time after a recognition for the blend weight to reach 0.95 (the 2 s sigmoid
+            transition reaches it after 0.9 s) before the window ends without compensation [s].
     """
 
     faults: tuple[str, ...] = tuple(FAULTS)
@@ -113,6 +151,10 @@ class FaultCampaignConfig:
     startup_timeout_s: float = 90.0
     robot_id: str = "icub"
     playout_latency_ms: float = 800.0
+    cameras: bool = True
+    operator_rest_s: float = 5.0
+    compensation_wait_s: float = 20.0
+    recognition_grace_s: float = 3.0
 
     def __post_init__(self) -> None:
         unknown = [f for f in self.faults if f not in FAULTS]
@@ -127,11 +169,18 @@ class FaultCampaignConfig:
             raise ConfigError(f"policy must be 'delayed' or 'prescient', got {self.policy!r}")
         if self.policy == "prescient" and not self.library:
             raise ConfigError("the prescient policy needs library (a trained task library, teleop train)")
+        if not 2.5 <= self.operator_rest_s <= 30.0:
+            raise ConfigError(f"operator_rest_s must be in [2.5, 30] s (longer than the robot's 2 s end-of-motion "
+                              f"rule), got {self.operator_rest_s!r}")
+        if not 0.0 <= self.compensation_wait_s <= 120.0 or not 0.5 <= self.recognition_grace_s <= 10.0:
+            raise ConfigError(f"compensation_wait_s must be in [0, 120] s and recognition_grace_s in [0.5, 10] s, got "
+                              f"{self.compensation_wait_s!r} and {self.recognition_grace_s!r}")
 
 
 # ---------------------------------------------------------------------------------------------------- figures
 def fault_figures(ticks: np.ndarray, modes: Sequence[str], blend: np.ndarray, t_start_ns: int, t_end_ns: int,
-                  t_window_end_ns: int, operator_arrivals_ns: np.ndarray) -> dict[str, Any]:  # fmt: skip
+                  t_window_end_ns: int, operator_arrivals_ns: np.ndarray, *, tasks: Sequence[str] | None = None,
+                  reasons: Sequence[str] | None = None) -> dict[str, Any]:  # fmt: skip
     """Figures of one fault from the robot's tick stream and the operator side's telemetry arrivals (pure).
 
     Args:
@@ -141,6 +190,11 @@ def fault_figures(ticks: np.ndarray, modes: Sequence[str], blend: np.ndarray, t_
         t_start_ns, t_end_ns: when the fault started and ended [ns].
         t_window_end_ns: end of the observation window (end + settle) [ns].
         operator_arrivals_ns: arrival times of telemetry at the operator side (m,) [ns], increasing.
+        tasks: the task the policy recognised at each tick (n,) ("" or None when none); gives
+            ``time_to_recognition_s`` (fault end to the first running tick with a recognised task).
+        reasons: the policy's fallback reason at each tick (n,) ("" when it may compensate); gives
+            ``fallback_ticks_after_fault``: ticks per reason while running between the fault's end and
+            compensating again (or the window's end): why the robot was not compensating.
     """
     modes = np.asarray(modes, dtype=object)
     w = (ticks >= t_start_ns) & (ticks < t_window_end_ns)
@@ -170,6 +224,17 @@ def fault_figures(ticks: np.ndarray, modes: Sequence[str], blend: np.ndarray, t_
     # its weight also while the station holds a stop, when its output is not executed)
     comp = np.flatnonzero(after & ~not_running & (np.nan_to_num(blend, nan=0.0) >= 0.95))
     out["time_to_resume_compensation_s"] = None if not comp.size else (int(ticks[comp[0]]) - t_end_ns) * 1e-9
+    if tasks is not None:
+        rec = np.flatnonzero(after & ~not_running & np.array([bool(k) for k in tasks], dtype=bool))
+        out["time_to_recognition_s"] = None if not rec.size else (int(ticks[rec[0]]) - t_end_ns) * 1e-9
+    if reasons is not None:
+        t_comp = int(ticks[comp[0]]) if comp.size else t_window_end_ns
+        sel = np.flatnonzero(after & ~not_running & (ticks < t_comp))
+        counts: dict[str, int] = {}
+        for i in sel:
+            k = str(reasons[i]) or "compensating"
+            counts[k] = counts.get(k, 0) + 1
+        out["fallback_ticks_after_fault"] = dict(sorted(counts.items()))
     a = operator_arrivals_ns[(operator_arrivals_ns >= t_start_ns) & (operator_arrivals_ns < t_window_end_ns)]
     edges = np.concatenate([[t_start_ns], a, [t_window_end_ns]])
     out["longest_freeze_s"] = float(np.max(np.diff(edges)) * 1e-9)
@@ -180,7 +245,7 @@ def fault_figures(ticks: np.ndarray, modes: Sequence[str], blend: np.ndarray, t_
 class _Probe:
     """A Zenoh session joined to one endpoint that records telemetry arrivals (and can publish)."""
 
-    def __init__(self, endpoint: str, keys: Any, record_ticks: bool) -> None:
+    def __init__(self, endpoint: str, keys: Any, record_ticks: bool, watch_video: bool = False) -> None:
         from shared.transport import TransportConfig, open_session
 
         self.session = open_session(TransportConfig(connect=(endpoint,)))
@@ -189,7 +254,24 @@ class _Probe:
         self.lock = threading.Lock()
         self.arrivals: list[int] = []
         self.ticks: list[tuple[int, str, float, bool]] = []  # (t_arrival_ns, mode, blend, bad reference)
+        self.tick_info: list[dict[str, Any]] = []  # the policy's facts of each tick (TICK_INFO_KEYS), same order
+        #: arrival of the first video frame carrying a converged clock estimate (from then on the operator's
+        #: jitter buffer plays frames out at the fixed L) [ns, monotonic]
+        self.t_video_converged_ns: int | None = None
         self.sub = self.session.declare_subscriber(keys.telemetry, self._on)
+        self.video_sub = self.session.declare_subscriber(keys.video_all, self._on_video) if watch_video else None
+
+    def _on_video(self, sample: Any) -> None:
+        from shared.messages import VideoFrame
+
+        if self.t_video_converged_ns is not None:
+            return
+        try:
+            frame = VideoFrame.decode(sample.payload.to_bytes())
+        except Exception:
+            return
+        if frame.clock.converged:
+            self.t_video_converged_ns = time.monotonic_ns()
 
     def _on(self, sample: Any) -> None:
         from shared.channels import lower_bounds, upper_bounds
@@ -213,10 +295,13 @@ class _Probe:
                 # tick), not with t_robot_ns, which a step of the robot's clock would shift
                 self.ticks.append((t, str(msg.info.get("mode", "")),
                                    float(b) if isinstance(b, (int, float)) else float("nan"), bad))  # fmt: skip
+                self.tick_info.append({"t_ns": t, **{k: msg.info.get(k) for k in TICK_INFO_KEYS}})
 
     def close(self) -> None:
         try:
             self.sub.undeclare()
+            if self.video_sub is not None:
+                self.video_sub.undeclare()
         finally:
             self.session.close()
 
@@ -262,17 +347,23 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
     specs = [FAULTS[n] for n in cfg.faults]
     total_s = cfg.settle_s * (len(specs) + 1) + sum(s.duration_s + (8.0 if s.kind == "restart" else 0.0) for s in specs)
     n_robot = n_op = 0
-    robot_args = ["--listen", ep_robot, "--no-cameras", "--policy", cfg.policy, "--robot-id", cfg.robot_id]
+    robot_args = ["--listen", ep_robot, "--policy", cfg.policy, "--robot-id", cfg.robot_id]
+    if not cfg.cameras:
+        robot_args.append("--no-cameras")
     if cfg.library:
         robot_args += ["--library", cfg.library]
     netem_args = ["--operator-listen", ep_op, "--robot-connect", ep_robot, "--profile", cfg.profile, "--seed",
                   str(cfg.seed), "--robot-id", cfg.robot_id, "--stats-period-s", "0"]  # fmt: skip
     clock_steps = [s for s in specs if s.kind == "operator_clock_step"]
     robot_step = next((s for s in specs if s.kind == "robot_clock_step"), None)
-    robot_step_at_s = 3 * cfg.settle_s + 15.0  # after the robot's loop starts: beyond the others' start-up
+    # with cameras the robot's clock estimate converges (and the operator's video is played out at L) some
+    # seconds after the operator starts: the clock steps come after that
+    converge_allow_s = VIDEO_CONVERGE_ALLOW_S if cfg.cameras else 0.0
+    robot_step_at_s = 3 * cfg.settle_s + 15.0 + converge_allow_s  # after the robot's loop starts: beyond the others' start-up
     results: list[dict[str, Any]] = []
     intentional: set[int] = set()  # pids stopped on purpose
     stats_files: dict[str, list[Path]] = {"robot": [], "operator": []}
+    recordings: list[Path] = []  # the operator stations' session recordings (video arrivals, display events)
 
     with ProcessGroup(out_dir / "logs") as group:
 
@@ -294,7 +385,11 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
             path = out_dir / f"operator_{n_op}.json"
             stats_files["operator"].append(path)
             args = ["--connect", ep_op, "--robot-id", cfg.robot_id, "--stats-json", str(path), "--seed", str(n_op),
-                    "--playout-latency-ms", f"{cfg.playout_latency_ms:g}"]  # fmt: skip
+                    "--playout-latency-ms", f"{cfg.playout_latency_ms:g}", "--rest-s", f"{cfg.operator_rest_s:g}",
+                    "--live-view", "none"]  # fmt: skip
+            if cfg.cameras:
+                recordings.append(out_dir / f"operator_{n_op}.mcap")
+                args += ["--record-session", str(recordings[-1])]
             if step_at_s is not None:
                 args += ["--clock-step", f"{step_at_s:.3f}:{clock_steps[0].params['delta_s']}"]
             p = group.start(f"operator_{n_op}", "operator_station", args)
@@ -311,15 +406,24 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
         t_robot_start = time.monotonic_ns()
         procs["netem"] = start_netem(1)
         # the operator's clock step is scheduled at launch: it is the first fault when asked for
-        step_at = cfg.settle_s + 0.5 if clock_steps else None
+        step_at = cfg.settle_s + 0.5 + converge_allow_s if clock_steps else None
         t_op_start = time.monotonic_ns()
         procs["operator"] = start_operator(step_at)
         robot_probe = _Probe(ep_robot, keys, record_ticks=True)
-        op_probe = _Probe(ep_op, keys, record_ticks=False)
+        op_probe = _Probe(ep_op, keys, record_ticks=False, watch_video=cfg.cameras)
         n_netem = 1
         bar = tqdm(total=len(specs), unit="fault", desc="faults", disable=not progress, file=sys.stderr)
         try:
-            time.sleep(cfg.settle_s)
+            if cfg.cameras:
+                # the operator's jitter buffer plays out at L only once the robot's clock estimate has converged
+                # (before, frames pass straight through and no freeze can be told): the faults come after that
+                deadline = time.monotonic() + cfg.startup_timeout_s
+                while op_probe.t_video_converged_ns is None and time.monotonic() < deadline:
+                    time.sleep(0.1)
+                if op_probe.t_video_converged_ns is None:
+                    raise PrescientError(f"no video frame with a converged clock estimate within {cfg.startup_timeout_s:g} s")
+            if not specs or not specs[0].kind.endswith("clock_step"):  # a clock step waits for its own time
+                time.sleep(cfg.settle_s)
             for spec in specs:
                 log(f"faults: {spec.name}")
                 t0 = time.monotonic_ns()
@@ -347,6 +451,8 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
                     t0 = time.monotonic_ns()
                     time.sleep(spec.duration_s)
                     op_probe.session.put(keys.netem_control, json.dumps({"profile": cfg.profile}))
+                elif spec.kind == "none":
+                    time.sleep(spec.duration_s)
                 elif spec.kind == "garbage":
                     items = _garbage(int(spec.params["n"]))
                     t_end_flood = time.monotonic() + spec.duration_s
@@ -367,7 +473,13 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
                     else:
                         procs["operator"] = start_operator(None)
                 t1 = time.monotonic_ns()
+                if spec.kind == "restart" and spec.params["process"] == "robot":
+                    # with cameras the control loop starts a few seconds after the ready line (the render
+                    # process comes up first): settle from its first tick on
+                    _wait_for_tick(robot_probe, t1, cfg.startup_timeout_s)
                 time.sleep(cfg.settle_s)
+                if cfg.policy == "prescient":
+                    _wait_for_compensation(robot_probe, t1, cfg)
                 results.append({"fault": spec.name, "t_start_ns": t0, "t_end_ns": t1, "t_window_end_ns": time.monotonic_ns(),
                                 "injected": asdict(spec)})  # fmt: skip
                 bar.update(1)
@@ -381,8 +493,13 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
             op_probe.close()
     crashes = [{"process": p.name, "exit_code": p.popen.returncode} for p in group.processes
                if p.popen.returncode not in (0, None) or p.popen.pid not in intentional]  # fmt: skip
-    with robot_probe.lock:
-        ticks_l = sorted(robot_probe.ticks)
+    with robot_probe.lock:  # both lists were appended together: sort them by arrival with one order
+        order = sorted(range(len(robot_probe.ticks)), key=lambda i: robot_probe.ticks[i][0])
+        ticks_l = [robot_probe.ticks[i] for i in order]
+        info_l = [robot_probe.tick_info[i] for i in order]
+    with (out_dir / "robot_ticks.jsonl").open("w") as f:  # the policy's facts per tick, for diagnosis
+        for e in info_l:
+            f.write(json.dumps(e) + "\n")
     ticks = np.array([t[0] for t in ticks_l], dtype=np.int64)
     modes = [t[1] for t in ticks_l]
     blend = np.array([t[2] for t in ticks_l], dtype=float)
@@ -390,12 +507,52 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
     arrivals = np.array(sorted(op_probe.arrivals), dtype=np.int64)
     op_stats = [_read(p) for p in stats_files["operator"]]
     robot_stats = [_read(p) for p in stats_files["robot"]]
+    tasks = [str(e.get("task") or "") for e in info_l]
+    reasons = [str(e.get("fallback_reason") or "") for e in info_l]
     saw = [{**e, "t_mono_ns": _operator_to_mono(s, e["t_operator_ns"])} for s in op_stats if s for e in s.get("robot_seen", [])]
+    # the video: every operator process's jitter buffer, from its session recording
+    streams: list[CameraStream] = []
+    video_check = []
+    for k, (path, st) in enumerate(zip(recordings, op_stats), start=1):
+        if st is None or not path.exists():
+            continue
+        own = _camera_streams(path, st)
+        streams += own
+        whole = video_window_figures(own, -(2**62), 2**62)
+        vb = st.get("video", {})
+        video_check.append({
+            "process": f"operator_{k}",
+            "from_recording": {"received": whole.frames_received, "dropped": whole.late_dropped, "lost": whole.frames_lost,
+                               "unresolved_at_end": whole.unresolved, "unscheduled_dropped": whole.unscheduled_dropped,
+                               "duplicates": whole.duplicates, "freezes": whole.freezes,
+                               "longest_freeze_ms": 1e3 * whole.longest_freeze_s},
+            "jitter_buffer": {"received": vb.get("received"),
+                              "dropped": None if vb.get("late_dropped") is None else vb["late_dropped"] + vb.get("overflow_dropped", 0),
+                              "unscheduled_dropped": vb.get("unscheduled_dropped"),
+                              "lost": vb.get("lost"), "duplicates": vb.get("duplicates"), "freezes": vb.get("freezes"),
+                              "longest_freeze_ms": vb.get("longest_freeze_ms")},
+        })  # fmt: skip
+    episodes = [e for s in streams for e in freeze_episodes(s)]
     for r in results:
-        r.update(fault_figures(ticks, modes, blend, r["t_start_ns"], r["t_end_ns"], r["t_window_end_ns"], arrivals))
+        r.update(fault_figures(ticks, modes, blend, r["t_start_ns"], r["t_end_ns"], r["t_window_end_ns"], arrivals,
+                               tasks=tasks if cfg.policy == "prescient" else None,
+                               reasons=reasons if cfg.policy == "prescient" else None))  # fmt: skip
         r["operator_saw"] = [{"t_from_fault_start_s": round((e["t_mono_ns"] - r["t_start_ns"]) * 1e-9, 3), "mode": e["mode"],
                               "estop": e["estop"], "presence": e["presence"]}
                              for e in saw if r["t_start_ns"] - 1e8 <= e["t_mono_ns"] <= r["t_window_end_ns"]]  # fmt: skip
+        if streams:
+            v = _video_figures(streams, r["t_start_ns"], r["t_window_end_ns"])
+            r["video"] = v
+            r["late_dropped_fraction"] = v["late_dropped_fraction"]
+            r["frames_lost"] = v["frames_lost"]
+            r["video_longest_freeze_s"] = v["longest_freeze_s"]
+            r["video_freezes"] = v["freezes"]
+            # what the operator's screen did: each freeze of at least VIDEO_FREEZE_SHOWN_S, with its length
+            r["operator_saw"] += [{"t_from_fault_start_s": round((e.t_start_ns - r["t_start_ns"]) * 1e-9, 3), "video": "frozen",
+                                   "camera": e.camera, "for_s": round(e.duration_ns * 1e-9, 3)}
+                                  for e in episodes if r["t_start_ns"] <= e.t_start_ns < r["t_window_end_ns"]
+                                  and e.duration_ns >= VIDEO_FREEZE_SHOWN_S * 1e9]  # fmt: skip
+            r["operator_saw"].sort(key=lambda e: e["t_from_fault_start_s"])
         r["duration_s"] = (r["t_end_ns"] - r["t_start_ns"]) * 1e-9
     sent = sum(int(s.get("commands_sent", 0)) for s in op_stats if s)
     accepted = sum(int(s["counters"]["commands_accepted"]) for s in robot_stats if s)
@@ -418,11 +575,88 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
         "commands_lost": sent - accepted,
         "commands_rejected": rejected,
         "stats_complete": all(s is not None for s in op_stats + robot_stats),
+        "video_check": video_check,
+        "video_converged_after_operator_start_s": None if op_probe.t_video_converged_ns is None
+        else (op_probe.t_video_converged_ns - t_op_start) * 1e-9,
         "faults": results,
         "planned_s": total_s,
     }
     (out_dir / "faults.json").write_text(json.dumps(figures, indent=2, default=str) + "\n")
     return figures
+
+
+def _wait_for_tick(probe: _Probe, t_after_ns: int, timeout_s: float) -> None:
+    """Wait until a robot tick arriving after ``t_after_ns`` [ns, monotonic] is seen (at most ``timeout_s``)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        with probe.lock:
+            if probe.ticks and probe.ticks[-1][0] > t_after_ns:
+                return
+        time.sleep(0.05)
+    raise PrescientError(f"the restarted robot station published no telemetry within {timeout_s:g} s")
+
+
+def _wait_for_compensation(probe: _Probe, t_end_ns: int, cfg: FaultCampaignConfig) -> None:
+    """Keep watching after ``settle_s`` until the robot compensates again (running, blend weight >= 0.95 after
+    ``t_end_ns``), or ``recognition_grace_s`` has passed since it recognised a motion without compensating, or
+    ``settle_s + compensation_wait_s`` after the fault's end [ns, this machine's monotonic clock]."""
+    deadline = t_end_ns + int((cfg.settle_s + cfg.compensation_wait_s) * 1e9)
+    grace_ns = int(cfg.recognition_grace_s * 1e9)
+    t_recognized: int | None = None
+    i = 0
+    while time.monotonic_ns() < deadline:
+        with probe.lock:
+            new = probe.tick_info[i:]
+        i += len(new)
+        for e in new:
+            if e["t_ns"] < t_end_ns or e["mode"] != "running":
+                continue
+            b = e.get("blend_weight")
+            if isinstance(b, (int, float)) and b >= 0.95:
+                return
+            if e.get("task") and t_recognized is None:
+                t_recognized = int(e["t_ns"])
+        if t_recognized is not None and time.monotonic_ns() - t_recognized > grace_ns:
+            return
+        time.sleep(0.1)
+
+
+def _camera_streams(path: Path, stats: dict[str, Any]) -> list[CameraStream]:
+    """The jitter buffer's input and output per camera from one operator session recording, on this machine's
+    monotonic clock (the operator's offset and steps undone with its statistics)."""
+    from shared.session_recorder import read_session
+
+    rec = read_session(path, with_frames=False)
+    mono = np.vectorize(lambda t: _operator_to_mono(stats, int(t)), otypes=[np.int64])
+    display = rec.messages.get("/display", [])
+    t_last = max([t for xs in rec.messages.values() for t, _ in xs] + [t for xs in rec.frame_index.values() for t, *_ in xs],
+                 default=0)  # fmt: skip
+    out = []
+    for cam in sorted(set(rec.frame_index) | {m["camera"] for _, m in display}):
+        fr = rec.frame_index.get(cam, [])
+        ev = [m for _, m in display if m["camera"] == cam]
+        out.append(CameraStream(
+            camera=cam,
+            arrival_ns=mono(np.array([f[0] for f in fr], dtype=np.int64)) if fr else np.zeros(0, np.int64),
+            arrival_seq=np.array([f[2] for f in fr], dtype=np.int64),
+            event_scheduled_ns=mono(np.array([m["scheduled_ns"] for m in ev], dtype=np.int64)) if ev else np.zeros(0, np.int64),
+            event_kind_freeze=np.array([m["kind"] == "freeze" for m in ev], dtype=bool),
+            event_seq=np.array([m["frame_seq"] for m in ev], dtype=np.int64),
+            event_scheduled=np.array([m.get("latency_ns") is not None for m in ev], dtype=bool),
+            t_stream_end_ns=int(mono(np.array([t_last], dtype=np.int64))[0]),
+        ))  # fmt: skip
+    return out
+
+
+def _video_figures(streams: list[CameraStream], t_start_ns: int, t_end_ns: int) -> dict[str, Any]:
+    """The per-fault video figures (JSON-able) of the window, over every operator process's streams."""
+    v = video_window_figures(streams, t_start_ns, t_end_ns)
+    return {
+        "frames_received": v.frames_received, "frames_shown": v.frames_shown, "late_dropped": v.late_dropped,
+        "unscheduled_dropped": v.unscheduled_dropped, "duplicates": v.duplicates, "frames_lost": v.frames_lost,
+        "late_dropped_fraction": v.late_dropped_fraction, "freezes": v.freezes,
+        "longest_freeze_s": v.longest_freeze_s, "total_freeze_s": v.total_freeze_s,
+    }  # fmt: skip
 
 
 def _operator_to_mono(stats: dict[str, Any], t_operator_ns: int) -> int:
@@ -451,11 +685,16 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="teleop bench faults",
         description="Fault campaign through the emulator and the real robot and operator processes on loopback: "
-        "loss (5 %%, 20 %%, bursts), a 2 s outage, a 2.5 s delay spike, emulator / robot / operator restarts, a +3 s "
-        "step of the operator's clock and a flood of malformed messages, each followed by SETTLE seconds of normal "
+        "a baseline window without a fault, loss (5 %, 20 %, bursts), a 2 s outage, a 2.5 s delay spike, emulator / "
+        "robot / operator restarts, +3 s steps of the operator's and the robot's clocks and a flood of malformed "
+        "messages, each followed by SETTLE seconds of normal "
         "operation. Prints and writes the figures: crashes, bad_commands_executed, time_to_safe_stop_ms and "
         "time_to_stop_decision_ms [ms] from the fault's start, time_to_resume_s [s] from its end, longest_freeze_s "
-        "[s] of what reaches the operator, commands sent/accepted/lost, and what the operator station showed.",
+        "[s] of the telemetry reaching the operator, commands sent/accepted/lost, what the operator station showed, "
+        "and (with the robot's cameras, the default) the operator's video over each fault's window: "
+        "late_dropped_fraction (frames dropped late by the jitter buffer / frames received), frames_lost, the number of "
+        "freezes and the longest [s]; with --policy prescient, time_to_resume_compensation_s and time_to_recognition_s "
+        "[s] from the fault's end.",
     )
     p.add_argument("--json", metavar="PATH", required=True, help="write the figures here (JSON)")
     p.add_argument("--faults", default=",".join(FAULTS), help=f"comma-separated faults in order (default all: {', '.join(FAULTS)})")
@@ -465,12 +704,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--settle-s", type=float, default=4.0, help="normal operation before and after each fault [s] (default 4)")
     p.add_argument("--policy", choices=("delayed", "prescient"), default="delayed", help="robot policy (default delayed)")
     p.add_argument("--library", default=None, metavar="PATH", help="task library for --policy prescient")
+    p.add_argument("--no-cameras", action="store_true",
+                   help="run the robot without cameras (no video figures; lighter on a small machine)")
+    p.add_argument("--operator-rest-s", type=float, default=5.0,
+                   help="rest between the synthetic operator's motions [s] (default 5; must outlast the robot's 2 s "
+                   "end-of-motion rule)")
+    p.add_argument("--compensation-wait-s", type=float, default=20.0,
+                   help="with --policy prescient, watch up to this long beyond SETTLE after a fault for compensation "
+                   "to resume (ends earlier once it has, or 3 s after a recognition without it) [s] (default 20)")
     p.add_argument("--work-dir", default=None, metavar="DIR", help="process logs and statistics (default: beside --json)")
     a = p.parse_args(argv)
     try:
         faults = CI_SUBSET if a.ci else tuple(f for f in a.faults.split(",") if f)
         cfg = FaultCampaignConfig(faults=faults, profile=a.profile, seed=a.seed, settle_s=a.settle_s, policy=a.policy,
-                                  library=a.library)  # fmt: skip
+                                  library=a.library, cameras=not a.no_cameras, operator_rest_s=a.operator_rest_s,
+                                  compensation_wait_s=a.compensation_wait_s)  # fmt: skip
         work = Path(a.work_dir) if a.work_dir else Path(a.json).with_suffix("")
         fig = run_campaign(cfg, work, log=lambda s: print(s, file=sys.stderr))
     except PrescientError as e:
@@ -480,8 +728,12 @@ def main(argv: list[str] | None = None) -> int:
     summary = {k: fig[k] for k in ("crashes", "bad_commands_executed", "commands_sent", "commands_accepted", "commands_lost")}
     print(json.dumps(summary))
     for r in fig["faults"]:
+        video = "" if "video" not in r else (f", video: late-dropped {100 * r['late_dropped_fraction']:.1f} %, lost "
+                                             f"{r['frames_lost']}, {r['video_freezes']} freezes, longest {r['video_longest_freeze_s']:.2f} s")
+        comp = "" if cfg.policy != "prescient" else f", compensating again {r['time_to_resume_compensation_s']} s"
         print(f"{r['fault']:>20}: stop decision {r['time_to_stop_decision_ms']} ms, safe stop {r['time_to_safe_stop_ms']} ms, "
-              f"resume {r['time_to_resume_s']} s, longest freeze {r['longest_freeze_s']:.2f} s, modes {r['modes']}")  # fmt: skip
+              f"resume {r['time_to_resume_s']} s{comp}, longest telemetry gap {r['longest_freeze_s']:.2f} s, modes "
+              f"{r['modes']}{video}")  # fmt: skip
     return 0 if fig["crashes"] == 0 and fig["bad_commands_executed"] == 0 else 1
 
 
