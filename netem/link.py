@@ -8,6 +8,10 @@ this process re-publishes itself is never picked up again) and hands every sampl
 on a condition variable re-publishes each on the other session when it is due, with the same key, priority,
 congestion control and express flag. Keys and payloads are untouched: it is a link, not a rename.
 
+Presence tokens (:mod:`shared.presence`) are outside the forwarded space: a :class:`netem.liveliness_relay.LivelinessRelay`
+per station mirrors its liveliness token on the other side's session (undelayed; withdrawn when the station's
+token goes, and with the emulator's sessions when the emulator stops).
+
 The emulator publishes its statistics on :attr:`Keys.netem_stats` and takes profile switches on
 :attr:`Keys.netem_control` (both outside the forwarded space), on both sessions. A switch payload is JSON:
 ``{"profile": "<name or file>"}`` or a whole profile object (see :mod:`shared.delay_profiles`), optionally
@@ -33,6 +37,7 @@ import numpy as np
 import zenoh
 
 from netem.delay_line import DelayLine
+from netem.liveliness_relay import LivelinessRelay
 from shared.delay_profiles import LinkProfile, load_profile, profile_from_dict
 from shared.errors import ConfigError
 from shared.keys import Keys
@@ -135,6 +140,10 @@ class NetemLink:
             robot_session.declare_subscriber(keys.netem_control, self._on_control, allowed_origin=zenoh.Locality.REMOTE),
         ]
         self._stats_pubs = [s.declare_publisher(keys.netem_stats) for s in (operator_session, robot_session)]
+        self._presence = [
+            LivelinessRelay(robot_session, operator_session, keys.liveliness_robot),
+            LivelinessRelay(operator_session, robot_session, keys.liveliness_operator),
+        ]
         self._threads = [threading.Thread(target=self._release_loop, name="netem-release", daemon=True)]
         self._stats_period_s = float(stats_period_s)
         self._stop = threading.Event()
@@ -160,6 +169,8 @@ class NetemLink:
         self._stop.set()
         for t in self._threads:
             t.join(timeout=2.0)
+        for r in self._presence:
+            r.close()
         for s in self._subs:
             try:
                 s.undeclare()
@@ -293,6 +304,7 @@ class NetemLink:
                 "control_errors": self._control_errors,
             }
             lines = {d: line.stats() for d, line in self._lines.items()}
+        out["presence"] = [r.stats() for r in self._presence]
         for d, st in self._stats.items():
             out[d] = {
                 **lines[d],

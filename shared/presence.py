@@ -6,11 +6,11 @@ seen at once). Zenoh withdraws a token when its session closes or its process di
 link lease expires (about 9 s with the default 10 s lease for a frozen peer): presence is what an operator is
 shown, **not** a deadman -- the robot's own watchdog (:mod:`robot_station.watchdog`) is.
 
-Across the delay emulator the two stations do not share a Zenoh session path for liveliness (the emulator
-forwards the teleoperation key space only), so the token is seen where sessions connect directly (no emulator,
-or a monitoring tool joined to a station's endpoint). The other side's *announcements* (about once a second,
-through the emulator, :class:`shared.messages.Announcement`) are the second source: :class:`PeerView` combines
-both into one displayed state:
+Across the delay emulator the two stations share no Zenoh session path: the emulator mirrors each token on
+the other side's session (:mod:`netem.liveliness_relay`), withdrawn with the station's token and when the
+emulator itself stops. The other side's *announcements* (about once a second, through the emulator's delayed
+link, :class:`shared.messages.Announcement`) are the second source: :class:`PeerView` combines both into one
+displayed state:
 
 - ``"gone"``: the token was withdrawn (and no announcement since);
 - ``"silent"``: no announcement for more than ``silent_after_s`` (3 s by default: longer than a 2 s outage

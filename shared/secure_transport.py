@@ -236,7 +236,8 @@ def access_control_block(
         emulator_keys: also let the operator side switch the emulator's profile and read its statistics.
 
     Declaring subscribers is allowed on the whole teleoperation space in both directions (it moves no data,
-    and the emulator subscribes to all of it); every ``put`` is allowed only in its own direction.
+    and the emulator subscribes to all of it); every ``put`` is allowed only in its own direction. Presence
+    tokens likewise: either side may watch both liveliness keys, but declares only its own side's token.
     """
     if not operator_side and not robot_side:
         raise ConfigError("an access-control block needs at least one allowed neighbour (Zenoh refuses empty subjects)")
@@ -251,17 +252,31 @@ def access_control_block(
          "key_exprs": down + ([keys.netem_stats] if netem else [])},
         {"id": "put_robot_to_operator", "permission": "allow", "flows": ["ingress"], "messages": ["put"], "key_exprs": down},
         {"id": "get_operator_to_robot", "permission": "allow", "flows": ["egress"], "messages": ["put"], "key_exprs": up},
+        # presence (shared.presence): watch both tokens; declare only one's own side's token, receive the other's
+        {"id": "watch_presence", "permission": "allow", "flows": ["ingress", "egress"],
+         "messages": ["declare_liveliness_subscriber", "liveliness_query", "reply"],
+         "key_exprs": [keys.liveliness_operator, keys.liveliness_robot]},
+        {"id": "token_operator", "permission": "allow", "flows": ["ingress"], "messages": ["liveliness_token"],
+         "key_exprs": [keys.liveliness_operator]},
+        {"id": "see_token_robot", "permission": "allow", "flows": ["egress"], "messages": ["liveliness_token"],
+         "key_exprs": [keys.liveliness_robot]},
+        {"id": "token_robot", "permission": "allow", "flows": ["ingress"], "messages": ["liveliness_token"],
+         "key_exprs": [keys.liveliness_robot]},
+        {"id": "see_token_operator", "permission": "allow", "flows": ["egress"], "messages": ["liveliness_token"],
+         "key_exprs": [keys.liveliness_operator]},
     ]  # fmt: skip
     subjects: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
     if operator_side:
         subjects.append({"id": "operator_side", "cert_common_names": list(operator_side)})
         policies.append({"id": "operator_side", "subjects": ["operator_side"],
-                         "rules": ["declare_subscribers", "put_operator_to_robot", "get_robot_to_operator"]})  # fmt: skip
+                         "rules": ["declare_subscribers", "put_operator_to_robot", "get_robot_to_operator",
+                                   "watch_presence", "token_operator", "see_token_robot"]})  # fmt: skip
     if robot_side:
         subjects.append({"id": "robot_side", "cert_common_names": list(robot_side)})
         policies.append({"id": "robot_side", "subjects": ["robot_side"],
-                         "rules": ["declare_subscribers", "put_robot_to_operator", "get_operator_to_robot"]})  # fmt: skip
+                         "rules": ["declare_subscribers", "put_robot_to_operator", "get_operator_to_robot",
+                                   "watch_presence", "token_robot", "see_token_operator"]})  # fmt: skip
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}
 
 

@@ -500,3 +500,28 @@ def test_only_the_operator_may_switch_the_emulators_profile(deployments) -> None
         netem_main(["switch", "--connect", ep_emu.replace("tls/", "tcp/"), "--robot-id", ROBOT_ID, "--profile", "paper"])
         time.sleep(0.3)
         assert emu.profile.name == "none"
+
+
+def test_presence_passes_the_secure_emulator_and_an_intruder_cannot_fake_the_operators(deployments, robot) -> None:  # type: ignore[no-untyped-def]
+    """The stations' liveliness tokens are allowed by the ACLs and relayed by the emulator; a certificate of the
+    same CA without a role in the ACL can neither declare the operator's token nor watch the robot's."""
+    from shared.presence import Presence
+
+    ep_robot, robot_s, _, _ = robot
+    dep_emu, dep_op = _dep(deployments, "emulator"), _dep(deployments, "operator")
+    dep_in = dataclasses.replace(SecureDeployment.load(deployments["main"] / "intruder"), role="operator")
+    ep_emu = _tls_ep()
+    op_side_cfg = secure_transport(dep_emu, TransportConfig(listen=(ep_emu,)), side="emulator_operator_side")
+    rb_side_cfg = secure_transport(dep_emu, TransportConfig(connect=(ep_robot,)), side="emulator_robot_side")
+    clock = time.monotonic_ns
+    with Presence(robot_s, KEYS, "robot", clock) as robot_p, open_secure_session(dep_emu, op_side_cfg) as op_s, \
+            open_secure_session(dep_emu, rb_side_cfg) as rb_s, \
+            NetemLink(op_s, rb_s, KEYS, _emulator_profile(), seed=1, stats_period_s=0):  # fmt: skip
+        with _client(dep_in, ep_emu) as s_in, Presence(s_in, KEYS, "operator", clock) as intruder_p:
+            time.sleep(1.0)
+            assert robot_p.view.token == "unknown"  # the intruder's token did not pass
+            assert intruder_p.view.token == "unknown"  # nor did it see the robot's
+        with _client(dep_op, ep_emu) as s, Presence(s, KEYS, "operator", clock) as op_p:
+            assert _wait(lambda: op_p.view.token == "alive", 5.0)
+            assert _wait(lambda: robot_p.view.token == "alive", 5.0)
+        assert _wait(lambda: robot_p.view.token == "gone", 5.0)  # the operator left
