@@ -1,14 +1,25 @@
-"""``teleop report DIR``: the demo's figures and plots, regenerated from the session recordings alone.
+"""``teleop report PATH``: the demo's figures and plots, regenerated from the session recordings alone.
 
-``DIR`` is what ``teleop demo --out DIR`` wrote: ``runs/compensated/operator.mcap`` and
-``runs/uncompensated/operator.mcap`` (the operator station's recordings, :mod:`shared.session_recorder`) and,
-when present, ``processes.json`` (exit codes and the stations' final statistics). Everything the figures need is
-in the operator's recording: the commands it sent, the robot's 100 Hz telemetry (executed reference and the
-policy's info per tick, robot clock), the display events with the robot state of the frame on screen, the L it
-announced, and the robot's clock estimate.
+``PATH`` is what ``teleop demo --out DIR`` wrote (``runs/<run>/operator.mcap`` and ``runs/<run>/robot.mcap`` for
+the runs ``compensated`` and ``uncompensated``, and ``processes.json``: exit codes and the stations' final
+statistics), one run's directory (``operator.mcap`` and/or ``robot.mcap``), or a single .mcap file of either
+station (:func:`find_recordings`).
 
-Writes ``DIR/report.json`` and ``DIR/plots/*.png``; the definitions of the figures are in
-:mod:`shared.demo_metrics`.
+* The **operator's** recordings (:mod:`shared.session_recorder`) hold the commands it sent, the robot's 100 Hz
+  telemetry (executed reference and the policy's info per tick, robot clock), the display events with the robot
+  state of the frame on screen, the L it announced, and the robot's clock estimate. With both runs they give the
+  demo's two figures, ``compensation_error_cm`` and ``sync_error_cm`` (definitions: :mod:`shared.demo_metrics`),
+  and the plots ``commanded_executed_shown_<run>.png`` and ``hand_error.png``.
+* The **robot's** recording of a run (:mod:`robot_station.recorder`) adds the run's ``robot`` block: the
+  forward delay tau_f it measured (per command, and per tick as the policy used it), its clock offset estimate
+  against theta_true, the commands received / out of order / duplicates / rejected by reason against those the
+  operator sent (lost), the horizon, the fallback reasons, and the frames it captured against those the
+  operator received and displayed (:mod:`shared.report_robot`); and three plots, predicted vs actual, forward
+  delay over time, blend weight and fallback reason over time (:mod:`shared.report_robot_plots`).
+
+What the recordings at hand cannot give (one run only, no operator recording, a robot recording cut by a kill,
+the delayed policy) is listed in ``not_computed`` with the reason and printed. Writes ``report.json`` and
+``plots/*.png`` into PATH (a directory) or ``<stem>_report/`` beside a file, or ``--out``.
 """
 
 from __future__ import annotations
@@ -24,7 +35,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from robot_station.experiments.session import SessionSegment
-from shared.channels import CHANNEL_INDEX, CHANNEL_NAMES, LEFT_HAND, RIGHT_HAND
+from shared.channels import CHANNEL_INDEX, LEFT_HAND, RIGHT_HAND
 from shared.demo_metrics import (
     CommandStream,
     DisplayStream,
@@ -35,7 +46,7 @@ from shared.demo_metrics import (
     summarise_demo,
 )
 from shared.errors import DecodeError, PrescientError
-from shared.report_robot import RobotRunData, is_robot_recording, load_robot_run, robot_section
+from shared.report_robot import RobotRunData, is_robot_recording, load_robot_run, percentiles, robot_section
 from shared.report_robot_plots import write_robot_plots
 from shared.session_recorder import RecordedSession, read_session
 
@@ -157,13 +168,7 @@ def load_run(name: str, rec: RecordedSession, *, reference_camera: str = "head")
     )  # fmt: skip
 
 
-def _pct(x: np.ndarray, scale: float = 1.0) -> dict[str, float | int | None]:
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)] * scale
-    if not x.size:
-        return {"n": 0, "p50": None, "p95": None, "p99": None, "max": None, "mean": None}
-    return {"n": int(x.size), "p50": float(np.median(x)), "p95": float(np.percentile(x, 95)),
-            "p99": float(np.percentile(x, 99)), "max": float(x.max()), "mean": float(x.mean())}  # fmt: skip
+_pct = percentiles  # n, p50, p95, p99, max, mean of the finite values
 
 
 _JB_KEYS = ("received", "shown", "late_dropped", "late_drop_pct", "lost", "duplicates", "overflow_dropped", "freezes",
@@ -414,12 +419,20 @@ def find_recordings(path: str | Path) -> tuple[Path, dict[str, dict[str, Path]]]
     return p, found
 
 
-def regenerate(session: str | Path, out_dir: str | Path | None = None) -> dict[str, Any]:
+def regenerate(session: str | Path, out_dir: str | Path | None = None, *, strict: bool = True) -> dict[str, Any]:
     """Read the recordings under ``session`` (:func:`find_recordings`), write report.json and the plots.
 
     With the operator recordings of both runs (compensated and uncompensated) the report has the demo's two
     figures; the robot recordings add each run's ``robot`` block and figures. Whatever a missing or cut
     recording prevents is listed in ``not_computed`` with the reason.
+
+    Args:
+        strict: raise when the demo's two figures cannot be computed (what the demo wants); False: write what
+            can be computed (what ``teleop report`` does).
+
+    Raises:
+        shared.errors.DecodeError: nothing to read, or ``strict`` and the demo's figures are missing (the
+            message says why).
     """
     default_out, found = find_recordings(session)
     d = Path(out_dir) if out_dir is not None else default_out
@@ -455,6 +468,9 @@ def regenerate(session: str | Path, out_dir: str | Path | None = None) -> dict[s
                f"operator recordings read: {have}")  # fmt: skip
         not_computed["compensation_error_cm"] = not_computed["sync_error_cm"] = why
     if report is None:
+        if strict:
+            raise DecodeError(f"the demo's figures cannot be computed from {session}: "
+                              f"{not_computed['compensation_error_cm']}", reason="incomplete")  # fmt: skip
         report = partial_report(ops, robots, processes)
     report.setdefault("not_computed", {}).update(not_computed)
     report["inputs"] = {name: {st: os.path.relpath(f, d) for st, f in files.items()} for name, files in found.items()}
@@ -587,7 +603,7 @@ def main(argv: list[str] | None = None) -> int:
                    "directory, <stem>_report/ beside a .mcap file)")  # fmt: skip
     a = p.parse_args(argv)
     try:
-        report = regenerate(a.session, a.out)
+        report = regenerate(a.session, a.out, strict=False)
     except (PrescientError, OSError) as e:
         print(f"teleop report: {e}", file=sys.stderr)
         return 1

@@ -24,6 +24,7 @@ def test_robot_figures_of_a_short_prescient_session(tmp_path: Path) -> None:
     from operator_station.inputs.presets import generate_dataset
     from shared.dataset import save_dataset
     from shared.demo import DemoConfig, pick_motions, prepare_model, run_once
+    from shared.errors import DecodeError
     from shared.report import load_run, regenerate
     from shared.report_robot import info_array, load_robot_run
     from shared.session_recorder import read_session
@@ -39,7 +40,9 @@ def test_robot_figures_of_a_short_prescient_session(tmp_path: Path) -> None:
     assert r.exit_codes["robot"] == 0 and r.exit_codes["operator"] == 0, (r.exit_codes, logs)
     run_dir = tmp_path / "runs" / "compensated"
 
-    rep = regenerate(run_dir)
+    with pytest.raises(DecodeError, match="both runs"):  # the demo's figures need both runs
+        regenerate(run_dir)
+    rep = regenerate(run_dir, strict=False)
     assert json.loads((run_dir / "report.json").read_text())["plots"] == rep["plots"]
     for kind in ("predicted_vs_actual", "forward_delay", "blend_fallback"):
         p = f"plots/{kind}_compensated.png"
