@@ -43,6 +43,7 @@ __all__ = [
     "step_blend",
     "BlendConfig",
     "fallback_reason",
+    "std_gate",
     "Blender",
 ]
 
@@ -114,6 +115,12 @@ class BlendConfig:
         divergence_m: hand distance between a received command and what was predicted for its instant above
             which a sample counts as divergent [m].
         divergence_min_count: consecutive divergent samples that trigger the fallback.
+        fallback_profile: shape of the ramp down on a fallback: ``"linear"`` (constant rate 1 / fallback_s)
+            or ``"smoothstep"`` (minimum jerk from the beta it had to 0 in ``fallback_s``: the rate of beta, hence
+            the velocity of the blended reference, changes continuously when the fallback starts).
+        std_gate_m: ``(std_full_m, std_zero_m)``: beta may reach 1 only while the prediction's hand std at the
+            executed instant is at most ``std_full_m`` and is held at 0 from ``std_zero_m`` on [m], minimum-jerk
+            in between (:func:`std_gate`); None: no gate (the schedule alone).
     """
 
     strategy: str = "sigmoid"
@@ -124,6 +131,8 @@ class BlendConfig:
     novelty_threshold: float = 1.0
     divergence_m: float = 0.10
     divergence_min_count: int = 5
+    fallback_profile: Literal["linear", "smoothstep"] = "linear"
+    std_gate_m: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         blend_strategy(self.strategy)
@@ -136,6 +145,13 @@ class BlendConfig:
             raise ConfigError(f"min_confidence must be in [0, 1], got {self.min_confidence!r}")
         if self.divergence_min_count < 1:
             raise ConfigError(f"divergence_min_count must be >= 1, got {self.divergence_min_count!r}")
+        if self.fallback_profile not in ("linear", "smoothstep"):
+            raise ConfigError(f"fallback_profile must be 'linear' or 'smoothstep', got {self.fallback_profile!r}")
+        if self.std_gate_m is not None:
+            g = tuple(float(x) for x in self.std_gate_m)
+            if len(g) != 2 or not 0.0 < g[0] < g[1] or not all(math.isfinite(x) for x in g):
+                raise ConfigError(f"std_gate_m must be (std_full_m, std_zero_m) with 0 < full < zero, got {self.std_gate_m!r}")
+            object.__setattr__(self, "std_gate_m", g)
 
 
 def fallback_reason(
@@ -169,10 +185,33 @@ def fallback_reason(
     return ""
 
 
-class Blender:
-    """The blend weight over time: transitions in with the strategy, falls back with a linear ramp.
+def std_gate(std_m: float | None, gate_m: tuple[float, float]) -> float:
+    """The bound the prediction's confidence puts on beta: 1 at std <= full, 0 at std >= zero, minimum-jerk
+    (smoothstep) in between; 0 for a missing (None / NaN) std.
 
-    Pure: :meth:`step` is given the tick time and whether the prediction may be used.
+    Args:
+        std_m: predicted hand std at the executed instant [m].
+        gate_m: ``(std_full_m, std_zero_m)`` [m].
+    """
+    if std_m is None or not math.isfinite(std_m):
+        return 0.0
+    full, zero = gate_m
+    return 1.0 - smoothstep_blend((float(std_m) - full) / (zero - full))
+
+
+class Blender:
+    """The blend weight over time: transitions in with the strategy, falls back with a ramp.
+
+    beta = min(schedule, cap), both continuous in time:
+
+    - the **schedule** follows the strategy while engaged (from the beta it had when the transition
+      (re)started), never decreasing while engaged, and ramps down to 0 over ``fallback_s`` on a fallback
+      (``fallback_profile``: linear, or the minimum-jerk smoothstep, whose rate starts and ends at 0);
+    - the **cap** is the confidence gate of :func:`std_gate` (1 when no gate is configured); the value used
+      moves towards the gate's value by at most ``1 / fallback_s`` per second, so a sudden change of the
+      predicted std (a re-recognition) cannot make beta jump.
+
+    Pure: :meth:`step` is given the tick time, whether the prediction may be used and its std.
     """
 
     def __init__(self, config: BlendConfig = BlendConfig()) -> None:
@@ -183,39 +222,63 @@ class Blender:
     def reset(self) -> None:
         """beta = 0, no transition running."""
         self.beta = 0.0
+        self._sched = 0.0
+        self._cap = 1.0
         self._engaged = False
         self._t_start_ns = 0
         self._beta_start = 0.0
+        self._t_fall_ns: int | None = None  # when the current fallback started (None while engaged)
+        self._fall_from = 0.0
         self._t_last_ns: int | None = None
 
     @property
     def engaged(self) -> bool:
         return self._engaged
 
-    def step(self, now_ns: int, *, engage: bool, phase: float | None = None) -> float:
+    @property
+    def cap(self) -> float:
+        """The confidence gate's current bound on beta (1 without a gate)."""
+        return self._cap
+
+    def step(self, now_ns: int, *, engage: bool, phase: float | None = None, std_m: float | None = None) -> float:
         """Advance to ``now_ns`` [ns] and return beta.
 
         Args:
             now_ns: tick time [ns] (non-decreasing).
             engage: True when :func:`fallback_reason` is empty (transition towards 1), False to fall back.
             phase: phase of the executed instant in [0, 1] (used with ``progress="phase"``).
+            std_m: the prediction's hand std at the executed instant [m] (used with ``std_gate_m``; None or
+                NaN: no prediction, the gate closes).
         """
         c = self.config
         dt_s = 0.0 if self._t_last_ns is None else max(0.0, (now_ns - self._t_last_ns) * 1e-9)
         self._t_last_ns = int(now_ns)
         if engage:
+            self._t_fall_ns = None
             if not self._engaged:
                 self._engaged = True
                 self._t_start_ns = int(now_ns)
-                self._beta_start = self.beta
+                self._beta_start = self._sched
             if c.progress == "phase":
                 x = 0.0 if phase is None or not math.isfinite(phase) else float(phase)
             else:
                 x = (now_ns - self._t_start_ns) * 1e-9 / c.transition_s
             target = self._beta_start + (1.0 - self._beta_start) * self._strategy(x)
             # never decrease while engaged (phase may step back after a re-recognition)
-            self.beta = max(self.beta, min(1.0, target))
+            self._sched = max(self._sched, min(1.0, target))
         else:
+            if self._t_fall_ns is None:
+                self._t_fall_ns = int(now_ns)
+                self._fall_from = self._sched
             self._engaged = False
-            self.beta = max(0.0, self.beta - dt_s / c.fallback_s)
+            if c.fallback_profile == "smoothstep":
+                x = (now_ns - self._t_fall_ns) * 1e-9 / c.fallback_s
+                self._sched = min(self._sched, self._fall_from * (1.0 - smoothstep_blend(x)))
+            else:
+                self._sched = max(0.0, self._sched - dt_s / c.fallback_s)
+        if c.std_gate_m is not None:
+            gate = std_gate(std_m, c.std_gate_m)
+            step_max = dt_s / c.fallback_s
+            self._cap = min(max(gate, self._cap - step_max), self._cap + step_max)
+        self.beta = min(self._sched, self._cap)
         return self.beta

@@ -66,3 +66,59 @@ def test_blender_transition_fallback_and_resume_are_continuous() -> None:
     assert betas[-1] == 1.0
     # the resumed transition starts from where the fallback left beta
     assert betas[130] >= betas[129]
+
+
+def test_std_gate_is_one_below_full_zero_above_zero_and_monotone() -> None:
+    from robot_station.blending import std_gate
+
+    g = (0.02, 0.06)
+    s = np.linspace(0.0, 0.1, 1001)
+    v = np.array([std_gate(float(x), g) for x in s])
+    assert np.all(v[s <= 0.02] == 1.0) and np.all(v[s >= 0.06] == 0.0)
+    assert np.all(np.diff(v) <= 1e-15)
+    assert std_gate(0.04, g) == pytest.approx(0.5)  # smoothstep is symmetric about the middle
+    assert std_gate(None, g) == 0.0 and std_gate(float("nan"), g) == 0.0
+
+
+def test_beta_stays_under_the_std_gate_and_never_jumps_when_the_std_does() -> None:
+    """beta <= the gate's bound once it has had time to follow it, and |d beta| <= 1 / fallback_s per second
+    plus the schedule's own rise even when the predicted std jumps between ticks (a re-recognition)."""
+    c = BlendConfig(strategy="linear", transition_s=0.5, fallback_s=0.5, std_gate_m=(0.02, 0.06))
+    b = Blender(c)
+    rng = np.random.default_rng(3)
+    std = np.repeat(rng.choice([0.01, 0.03, 0.05, 0.08, np.nan], size=40), 25)  # jumps every 0.25 s
+    betas = np.array([b.step(k * 10 * MS, engage=True, std_m=float(s)) for k, s in enumerate(std)])
+    steps = np.abs(np.diff(betas))
+    assert np.max(steps) <= 0.01 / 0.5 + 0.01 / 0.5 + 1e-12  # cap rate + linear schedule rate, per 10 ms
+    # 0.25 s after each change the cap has moved by up to 0.5: wherever the gate is 0, beta is at most 0.5
+    from robot_station.blending import std_gate
+
+    gate = np.array([std_gate(float(s), c.std_gate_m) for s in std])
+    settled = np.r_[False, np.all([np.roll(gate, k)[1:] == gate[1:] for k in range(1, 25)], axis=0)]
+    assert np.all(betas[settled & (gate == 0.0)] <= 0.5 + 1e-9)
+    assert betas[std == 0.01].max() > 0.9  # a confident prediction is used fully
+
+
+def test_smoothstep_fallback_reaches_zero_in_fallback_s_with_a_continuous_rate() -> None:
+    c = BlendConfig(strategy="linear", transition_s=0.2, fallback_s=0.5, fallback_profile="smoothstep")
+    b = Blender(c)
+    engage = [True] * 40 + [False] * 80
+    betas = np.array([b.step(k * 10 * MS, engage=e) for k, e in enumerate(engage)])
+    assert betas[39] == 1.0
+    fall = betas[40:]  # the first fallback tick is x = 0 of the ramp
+    assert fall[50] == pytest.approx(0.0, abs=1e-12) and np.all(fall[50:] == 0.0)
+    assert np.all(np.diff(fall) <= 1e-15)
+    rate = np.diff(fall) / 0.01
+    # minimum jerk: the rate starts and ends near 0 (a linear ramp would start at -2 /s at once) and its
+    # peak is 15/8 of the mean rate
+    assert abs(rate[0]) < 0.05 and abs(rate[49]) < 0.05
+    assert np.min(rate) == pytest.approx(-15 / 8 / 0.5, rel=0.02)
+    # and its change per tick is bounded (a continuous rate): no velocity step in the blended reference
+    assert np.max(np.abs(np.diff(rate))) < 0.3
+
+
+def test_bad_gate_and_profile_are_rejected() -> None:
+    with pytest.raises(ConfigError, match="std_gate_m"):
+        BlendConfig(std_gate_m=(0.05, 0.02))
+    with pytest.raises(ConfigError, match="fallback_profile"):
+        BlendConfig(fallback_profile="cubic")  # type: ignore[arg-type]
