@@ -316,7 +316,10 @@ def main(argv: list[str] | None = None) -> int:
             camera_mode=a.camera_mode, render_nice=a.render_nice, telemetry=not a.no_telemetry,
         )  # fmt: skip
         stop = threading.Event()
-        signal.signal(signal.SIGTERM, lambda *_: stop.set())
+        # SIGINT too (not only Python's KeyboardInterrupt): a station started in the background of a script
+        # inherits SIGINT ignored, and would then only stop on SIGTERM
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
         out = run(cfg, transport_from_args(a), robot_id=a.robot_id, duration_s=a.duration_s,
                   clock_offset_ns=int(a.clock_offset_ms * 1e6), clock_drift_ppm=a.clock_drift_ppm,
                   stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority,

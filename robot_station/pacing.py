@@ -9,16 +9,17 @@ burst. Time and sleep are injected, so the arithmetic is testable without waitin
 from __future__ import annotations
 
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
+from shared.sample_ring import SampleRing
+
 __all__ = ["Pacer", "PacerStats", "WINDOW"]
 
-#: samples kept for the timing percentiles (one hour at 100 Hz), so a long run uses bounded memory
-WINDOW = 360_000
+#: samples kept for the timing percentiles (the last 10 min at 100 Hz; 480 kB a series, resident from the start)
+WINDOW = 60_000
 
 
 @dataclass
@@ -29,19 +30,21 @@ class PacerStats:
         ticks: ticks run.
         late: ticks whose work ended after the next deadline.
         skipped: deadlines skipped because the loop was more than a period behind.
-        tick_ms: work duration of each tick (start of work to end of work) [ms], the last hour at 100 Hz.
-        start_lateness_ms: how late each tick started relative to its deadline [ms], the last hour at 100 Hz.
+        tick_ms: work duration of each tick (start of work to end of work) [ms], the last :data:`WINDOW` ticks.
+        start_lateness_ms: how late each tick started relative to its deadline [ms], the last :data:`WINDOW` ticks.
+
+    ``ticks``, ``late``, ``skipped`` and ``tick_ms_max`` cover the whole run; the percentiles cover the window.
     """
 
     ticks: int = 0
     late: int = 0
     skipped: int = 0
-    tick_ms: deque[float] = field(default_factory=lambda: deque(maxlen=WINDOW))
-    start_lateness_ms: deque[float] = field(default_factory=lambda: deque(maxlen=WINDOW))
+    tick_ms: SampleRing = field(default_factory=lambda: SampleRing(WINDOW))
+    start_lateness_ms: SampleRing = field(default_factory=lambda: SampleRing(WINDOW))
 
     def summary(self) -> dict[str, float | int]:
-        t = np.asarray(self.tick_ms) if self.tick_ms else np.zeros(1)
-        s = np.asarray(self.start_lateness_ms) if self.start_lateness_ms else np.zeros(1)
+        t = self.tick_ms.values() if len(self.tick_ms) else np.zeros(1)
+        s = self.start_lateness_ms.values() if len(self.start_lateness_ms) else np.zeros(1)
         return {
             "ticks": self.ticks,
             "late_ticks": self.late,
@@ -49,7 +52,7 @@ class PacerStats:
             "late_tick_fraction": self.late / max(1, self.ticks),
             "tick_ms_p50": float(np.percentile(t, 50)),
             "tick_ms_p99": float(np.percentile(t, 99)),
-            "tick_ms_max": float(t.max()),
+            "tick_ms_max": float(self.tick_ms.peak) if len(self.tick_ms) else 0.0,
             "start_lateness_ms_p50": float(np.percentile(s, 50)),
             "start_lateness_ms_p99": float(np.percentile(s, 99)),
         }

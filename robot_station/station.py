@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections import Counter, deque
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Protocol, Sequence
 
@@ -48,6 +48,7 @@ from robot_station.simulation import Simulation, SimulationConfig
 from robot_station.watchdog import CommandWatchdog, ResumeBlend, StopRamp, WatchdogConfig
 from shared.channels import CHANNEL_INDEX, LEFT_HAND, RIGHT_HAND, validate_command_vector
 from shared.errors import ConfigError, ValidationError
+from shared.sample_ring import SampleRing
 
 __all__ = ["StationConfig", "TickResult", "RobotStation", "CommandSource", "run_station", "LoopReport"]
 
@@ -385,15 +386,15 @@ class LoopReport:
 
     pacing: dict
     counters: dict
-    solve_ms: Sequence[float]
+    solve_ms: SampleRing
     cameras: dict
     link: dict
 
     def as_dict(self) -> dict:
         return {
             **self.pacing,
-            "controller_solve_ms_p50": float(np.median(list(self.solve_ms))) if self.solve_ms else 0.0,
-            "controller_solve_ms_p99": float(np.percentile(list(self.solve_ms), 99)) if self.solve_ms else 0.0,
+            "controller_solve_ms_p50": float(np.median(self.solve_ms.values())) if len(self.solve_ms) else 0.0,
+            "controller_solve_ms_p99": float(np.percentile(self.solve_ms.values(), 99)) if len(self.solve_ms) else 0.0,
             "counters": self.counters,
             "cameras": self.cameras,
             "link": self.link,
@@ -446,7 +447,7 @@ def run_station(
     feed = cams.publish_state if isinstance(cams, CameraProcess) else None
     pacer = Pacer(cfg.period_ns)
     n_ticks = None if duration_s is None else int(round(duration_s * cfg.rate_hz))
-    solve_ms: deque[float] = deque(maxlen=WINDOW)
+    solve_ms = SampleRing(WINDOW)
     stop_event = stop_event or threading.Event()
     bar = None
     if progress and n_ticks:

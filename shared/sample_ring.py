@@ -2,6 +2,9 @@
 
 Appending is O(1); :meth:`SampleRing.values` copies the kept samples in one memcpy, so a statistics snapshot
 can be taken under a lock shared with a real-time thread and the percentiles computed after releasing it.
+The array is written once when the ring is created, so its pages are resident from the start: a long run's
+resident memory does not creep up while the ring fills (8 bytes a sample, against about 32 for a deque of
+Python floats). :attr:`SampleRing.peak` is the largest sample since creation, kept or not.
 """
 
 from __future__ import annotations
@@ -23,8 +26,9 @@ class SampleRing:
     def __init__(self, capacity: int) -> None:
         if capacity < 1:
             raise ConfigError(f"capacity={capacity!r} must be >= 1")
-        self._a = np.empty(int(capacity), dtype=np.float64)
+        self._a = np.full(int(capacity), np.nan, dtype=np.float64)  # written: resident from the start
         self._n = 0  # total appended
+        self.peak = -np.inf
 
     def __len__(self) -> int:
         return min(self._n, self._a.shape[0])
@@ -37,6 +41,8 @@ class SampleRing:
     def append(self, x: float) -> None:
         self._a[self._n % self._a.shape[0]] = x
         self._n += 1
+        if x > self.peak:
+            self.peak = float(x)
 
     def values(self) -> np.ndarray:
         """A copy of the kept samples, oldest first, shape (len(self),)."""

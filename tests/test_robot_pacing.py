@@ -47,5 +47,5 @@ def test_an_overrun_is_counted_and_whole_missed_periods_are_skipped_not_burst():
     assert [s - t0 for s in starts] == [0, 10 * MS, 40 * MS, 50 * MS, 60 * MS, 70 * MS]
     assert p.stats.skipped == 2
     assert p.stats.late == 2
-    assert abs(p.stats.start_lateness_ms[2] - 5.0) < 1e-9
-    assert abs(p.stats.start_lateness_ms[5] - 2.0) < 1e-9
+    assert abs(p.stats.start_lateness_ms.values()[2] - 5.0) < 1e-9
+    assert abs(p.stats.start_lateness_ms.values()[5] - 2.0) < 1e-9

@@ -9,18 +9,18 @@ the overdue ticks in a burst, so a stall does not replay stale commands at full 
 from __future__ import annotations
 
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
 import numpy as np
 
 from shared.errors import ConfigError
+from shared.sample_ring import SampleRing
 
 __all__ = ["NowNs", "PacerStats", "Pacer", "LATENESS_WINDOW"]
 
 #: run ticks whose lateness is kept for the statistics (one hour at 100 Hz)
-LATENESS_WINDOW = 360_000
+LATENESS_WINDOW = 60_000
 
 
 class NowNs(Protocol):
@@ -35,19 +35,20 @@ class PacerStats:
         ticks: callbacks run.
         missed: ticks skipped because they were more than one period late.
         lateness_ns: how late the callback started after its deadline, for the last
-            :data:`LATENESS_WINDOW` run ticks (one hour at 100 Hz: bounded memory on long sessions) [ns].
+            :data:`LATENESS_WINDOW` run ticks (10 min at 100 Hz; a fixed-size ring, resident from the start) [ns]
+            (``max`` in the percentiles covers the whole run).
     """
 
     ticks: int = 0
     missed: int = 0
-    lateness_ns: deque[int] = field(default_factory=lambda: deque(maxlen=LATENESS_WINDOW))
+    lateness_ns: SampleRing = field(default_factory=lambda: SampleRing(LATENESS_WINDOW))
 
     def lateness_percentiles_ms(self) -> dict[str, float]:
         """Median, p95 and max lateness [ms]."""
-        if not self.lateness_ns:
+        if not len(self.lateness_ns):
             return {"median": 0.0, "p95": 0.0, "max": 0.0}
-        a = np.asarray(self.lateness_ns, dtype=np.float64) * 1e-6
-        return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(np.max(a))}
+        a = self.lateness_ns.values() * 1e-6
+        return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": self.lateness_ns.peak * 1e-6}
 
 
 class Pacer:
