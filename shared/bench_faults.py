@@ -75,6 +75,9 @@ TICK_INFO_KEYS = ("mode", "blend_weight", "fallback_reason", "uncompensated_reas
 #: with cameras, how much later the clock steps are scheduled (the clock estimate must converge first) [s]
 VIDEO_CONVERGE_ALLOW_S = 10.0
 
+#: extra observation after a clock step: the clock-offset estimate's time to follow it, and its effects [s]
+CLOCK_STEP_FOLLOW_S = 15.0
+
 #: video freezes at least this long are listed in "operator_saw" (all of them are counted in the figures) [s]
 VIDEO_FREEZE_SHOWN_S = 0.2
 
@@ -129,7 +132,10 @@ class FaultCampaignConfig:
         startup_timeout_s: longest wait for a process to be ready [s].
         robot_id: key namespace.
         playout_latency_ms: the video playout latency L the operator announces (the robot's tau_b_hat; the
-            prescient policy compensates only once it is known) [ms]; about the paper profile's backward delay.
+            prescient policy compensates only once it is known) [ms]: the paper profile's 750 ms backward delay
+            plus a margin for rendering, encoding and the hops (capture time is taken before rendering; with
+            cameras the median capture-to-arrival delay was 786 to 807 ms on the shared test machine, so 800 ms
+            dropped a fifth of the frames late without any fault).
         cameras: the robot renders and sends its two cameras and the operator station plays them out through its
             jitter buffer, recording its session (the video figures); False runs the robot with ``--no-cameras``.
         operator_rest_s: rest between two of the synthetic operator's motions [s]; it must outlast the robot's
@@ -150,7 +156,7 @@ class FaultCampaignConfig:
     library: str | None = None
     startup_timeout_s: float = 90.0
     robot_id: str = "icub"
-    playout_latency_ms: float = 800.0
+    playout_latency_ms: float = 900.0
     cameras: bool = True
     operator_rest_s: float = 5.0
     compensation_wait_s: float = 20.0
@@ -169,6 +175,8 @@ class FaultCampaignConfig:
             raise ConfigError(f"policy must be 'delayed' or 'prescient', got {self.policy!r}")
         if self.policy == "prescient" and not self.library:
             raise ConfigError("the prescient policy needs library (a trained task library, teleop train)")
+        if not 0.0 <= self.playout_latency_ms <= 10_000.0:
+            raise ConfigError(f"playout_latency_ms must be in [0, 10000] ms, got {self.playout_latency_ms!r}")
         if not 2.5 <= self.operator_rest_s <= 30.0:
             raise ConfigError(f"operator_rest_s must be in [2.5, 30] s (longer than the robot's 2 s end-of-motion "
                               f"rule), got {self.operator_rest_s!r}")
@@ -359,7 +367,8 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
     # with cameras the robot's clock estimate converges (and the operator's video is played out at L) some
     # seconds after the operator starts: the clock steps come after that
     converge_allow_s = VIDEO_CONVERGE_ALLOW_S if cfg.cameras else 0.0
-    robot_step_at_s = 3 * cfg.settle_s + 15.0 + converge_allow_s  # after the robot's loop starts: beyond the others' start-up
+    # after the robot's loop starts: beyond the others' start-up and the operator clock step's window
+    robot_step_at_s = 3 * cfg.settle_s + 15.0 + converge_allow_s + CLOCK_STEP_FOLLOW_S
     results: list[dict[str, Any]] = []
     intentional: set[int] = set()  # pids stopped on purpose
     stats_files: dict[str, list[Path]] = {"robot": [], "operator": []}
@@ -407,8 +416,8 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
         procs["netem"] = start_netem(1)
         # the operator's clock step is scheduled at launch: it is the first fault when asked for
         step_at = cfg.settle_s + 0.5 + converge_allow_s if clock_steps else None
-        t_op_start = time.monotonic_ns()
         procs["operator"] = start_operator(step_at)
+        t_op_start = time.monotonic_ns()  # the operator counts its clock step from its loop's start (ready line)
         robot_probe = _Probe(ep_robot, keys, record_ticks=True)
         op_probe = _Probe(ep_op, keys, record_ticks=False, watch_video=cfg.cameras)
         n_netem = 1
@@ -473,6 +482,10 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
                     else:
                         procs["operator"] = start_operator(None)
                 t1 = time.monotonic_ns()
+                if spec.kind.endswith("clock_step"):
+                    # the robot's clock-offset estimate takes seconds to follow a step (7 and 14 s after a +3 s
+                    # step of the operator's clock in two runs): watch that long
+                    time.sleep(CLOCK_STEP_FOLLOW_S)
                 if spec.kind == "restart" and spec.params["process"] == "robot":
                     # with cameras the control loop starts a few seconds after the ready line (the render
                     # process comes up first): settle from its first tick on
@@ -510,6 +523,11 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
     tasks = [str(e.get("task") or "") for e in info_l]
     reasons = [str(e.get("fallback_reason") or "") for e in info_l]
     saw = [{**e, "t_mono_ns": _operator_to_mono(s, e["t_operator_ns"])} for s in op_stats if s for e in s.get("robot_seen", [])]
+    op_steps = [int(st["mono_ns"]) for st in ((op_stats[0] or {}).get("operator_clock", {}).get("steps", []) if op_stats else [])]
+    for r in results:  # the operator's clock step when it was made (its own record), not when it was planned
+        if r["injected"]["kind"] == "operator_clock_step" and op_steps:
+            r["t_start_planned_ns"] = r["t_start_ns"]
+            r["t_start_ns"] = r["t_end_ns"] = op_steps[0]
     # the video: every operator process's jitter buffer, from its session recording
     streams: list[CameraStream] = []
     video_check = []
@@ -706,6 +724,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--library", default=None, metavar="PATH", help="task library for --policy prescient")
     p.add_argument("--no-cameras", action="store_true",
                    help="run the robot without cameras (no video figures; lighter on a small machine)")
+    p.add_argument("--playout-latency-ms", type=float, default=900.0,
+                   help="the video playout latency L the operator imposes and announces (the robot's tau_b_hat) [ms] "
+                   "(default 900: the paper profile's 750 ms backward delay + rendering, encoding and the hops)")
     p.add_argument("--operator-rest-s", type=float, default=5.0,
                    help="rest between the synthetic operator's motions [s] (default 5; must outlast the robot's 2 s "
                    "end-of-motion rule)")
@@ -718,6 +739,7 @@ def main(argv: list[str] | None = None) -> int:
         faults = CI_SUBSET if a.ci else tuple(f for f in a.faults.split(",") if f)
         cfg = FaultCampaignConfig(faults=faults, profile=a.profile, seed=a.seed, settle_s=a.settle_s, policy=a.policy,
                                   library=a.library, cameras=not a.no_cameras, operator_rest_s=a.operator_rest_s,
+                                  playout_latency_ms=a.playout_latency_ms,
                                   compensation_wait_s=a.compensation_wait_s)  # fmt: skip
         work = Path(a.work_dir) if a.work_dir else Path(a.json).with_suffix("")
         fig = run_campaign(cfg, work, log=lambda s: print(s, file=sys.stderr))
