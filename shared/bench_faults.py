@@ -75,6 +75,11 @@ TICK_INFO_KEYS = ("mode", "blend_weight", "fallback_reason", "uncompensated_reas
 #: with cameras, how much later the clock steps are scheduled (the clock estimate must converge first) [s]
 VIDEO_CONVERGE_ALLOW_S = 10.0
 
+#: how long a station may take to shut down cleanly after SIGINT before it is terminated (and counted as a
+#: crash) [s]: the robot station with its cameras and the prescient policy took more than 5 s on the loaded
+#: 2-core test machine
+STOP_GRACE_S = 20.0
+
 #: extra observation after a clock step: the clock-offset estimate's time to follow it, and its effects [s]
 CLOCK_STEP_FOLLOW_S = 15.0
 
@@ -472,7 +477,7 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
                     which = spec.params["process"]
                     p = procs[which]
                     intentional.add(p.popen.pid)
-                    p.stop()
+                    p.stop(STOP_GRACE_S)
                     if which == "robot":
                         procs["robot"] = start_robot()
                     elif which == "netem":
@@ -501,7 +506,7 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
             for name in ("operator", "netem", "robot"):
                 if name in procs:
                     intentional.add(procs[name].popen.pid)
-            codes = group.stop_all()
+            codes = group.stop_all(STOP_GRACE_S)
             robot_probe.close()
             op_probe.close()
     crashes = [{"process": p.name, "exit_code": p.popen.returncode} for p in group.processes
