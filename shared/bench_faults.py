@@ -488,8 +488,8 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
                         procs["operator"] = start_operator(None)
                 t1 = time.monotonic_ns()
                 if spec.kind.endswith("clock_step"):
-                    # the robot's clock-offset estimate takes seconds to follow a step (7 and 14 s after a +3 s
-                    # step of the operator's clock in two runs): watch that long
+                    # the robot's clock-offset estimate takes seconds to follow a step (2.8 to 3.6 s after a +3 s
+                    # step of the operator's clock in three runs) and the video longer to recover: watch with room
                     time.sleep(CLOCK_STEP_FOLLOW_S)
                 if spec.kind == "restart" and spec.params["process"] == "robot":
                     # with cameras the control loop starts a few seconds after the ready line (the render
