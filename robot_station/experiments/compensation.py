@@ -634,6 +634,10 @@ def run_online_experiment(
         }
 
     agreement = check("online")
+    # a motion without a single scored tick in an online run (the robot stopped, or its recording ended early)
+    # would silently leave the online figure a mean over fewer motions: such a run does not count as agreeing
+    unscored = {mode: [m.name for m in per_mode[mode] if not np.isfinite(m.comp_incl["hands"])
+                       or not np.isfinite(m.uncomp_incl["hands"])] for mode in per_mode}  # fmt: skip
     th_ns = comp.run.theta_true_ns
     delays: dict[str, Any] = {"fast_drawn": _delay_stats(f_fwd)}
     for name, r in (("online_compensated", comp), ("online_uncompensated", uncomp)):
@@ -663,7 +667,8 @@ def run_online_experiment(
         "fast": _figures(summ["fast"]),
         "replay": _figures(summ["replay"]) if replay_ok else None,
         "agreement": agreement,
-        "agree": all(a["agree"] for a in agreement.values()),
+        "unscored_motions": unscored,
+        "agree": all(a["agree"] for a in agreement.values()) and not unscored["online"] and not unscored["fast"],
         "agreement_replay": check("replay") if replay_ok else None,
         "per_motion": _per_motion(per_mode),
         "forward_delays": delays,
@@ -768,6 +773,8 @@ def main(argv: list[str] | None = None) -> int:
             r = rep.get(k, {}).get("online")
             print(f"  {k}: online {f(v['online'])}, fast {f(v['fast'])} ({'n/a' if rel is None else f'{100 * rel:+.0f} %'})"
                   f" -> {'agree' if v['agree'] else 'DISAGREE'}; fast replayed on the online inputs {f(r)}")
+        if res["unscored_motions"]["online"]:
+            print(f"  NOT a valid comparison: motions without any scored tick online: {res['unscored_motions']['online']}")
         print(f"  results in {a.out / 'results.json'}")
         return 0 if res["agree"] else 1
     res = run_experiment(cfg, a.out, sweep=not a.no_sweep)

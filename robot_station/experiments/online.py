@@ -196,7 +196,10 @@ def run_online(
     e_op = f"tcp/127.0.0.1:{free_tcp_port()}"
     e_robot = f"tcp/127.0.0.1:{free_tcp_port()}"
     duration_s = float(session.t_s[-1]) + tail_s
-    robot_args = ["--listen", e_robot, "--robot-id", robot_id, "--duration-s", f"{duration_s + 15:.1f}", "--no-cameras",
+    # the robot and the emulator are stopped when the operator is done; their own duration is only a backstop,
+    # generous because a loaded host can take a minute to start the robot station (a short one cut the session)
+    backstop_s = duration_s + 300.0
+    robot_args = ["--listen", e_robot, "--robot-id", robot_id, "--duration-s", f"{backstop_s:.1f}", "--no-cameras",
                   "--policy", policy, "--stats-json", str(out_dir / f"robot_{policy}.json")]  # fmt: skip
     rec_path = out_dir / f"robot_{policy}.mcap"
     if record:
@@ -215,7 +218,7 @@ def run_online(
         _wait_for_text(robot.log_path, "running", 90.0, robot)
         em = group.start(f"netem_{policy}", "netem", ["--operator-listen", e_op, "--robot-connect", e_robot, "--robot-id", robot_id,
                                                       "--profile", profile, "--seed", str(seed),
-                                                      "--duration-s", f"{duration_s + 15:.1f}"])  # fmt: skip
+                                                      "--duration-s", f"{backstop_s:.1f}"])  # fmt: skip
         _wait_for_text(em.log_path, "netem: ready", 60.0, em)
         source = SessionSource(session)
         cfg = OperatorStationConfig(
