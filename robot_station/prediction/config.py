@@ -44,6 +44,12 @@ class PrompConfig:
         max_recognition_samples: the observed prefix is subsampled to at most this many samples for eq. 8
             (bounds the cost of a recognition).
         n_mean_table: number of phase points of the precomputed mean trajectory used by recognition.
+        align_demos: warp every training demo onto the task's mean by dynamic time warping before the ridge fit
+            (:mod:`.alignment`) instead of the plain linear length normalisation; off by default (it did not win
+            on Multiple Tasks, docs/predictor.md).
+        align_iterations: alignment passes (template = mean of the aligned demos of the previous pass).
+        align_step_s: resampling step of the alignment [s].
+        align_stay_penalty: cost of a demo sample that does not advance the template [standardised L1 units].
     """
 
     n_basis: int = 20
@@ -60,6 +66,10 @@ class PrompConfig:
     velocity_weight_s: float = 0.5
     max_recognition_samples: int = 60
     n_mean_table: int = 501
+    align_demos: bool = False
+    align_iterations: int = 1
+    align_step_s: float = 0.05
+    align_stay_penalty: float = 0.5
 
     def __post_init__(self) -> None:
         if self.n_basis < 2:
@@ -76,6 +86,11 @@ class PrompConfig:
             raise ConfigError(f"velocity_weight_s must be >= 0, got {self.velocity_weight_s!r}")
         if self.max_recognition_samples < 2 or self.n_mean_table < 11:
             raise ConfigError("max_recognition_samples must be >= 2 and n_mean_table >= 11")
+        if self.align_iterations < 1 or not self.align_step_s > 0 or self.align_stay_penalty < 0:
+            raise ConfigError(
+                f"align_iterations must be >= 1, align_step_s > 0 and align_stay_penalty >= 0, got "
+                f"{self.align_iterations!r}, {self.align_step_s!r}, {self.align_stay_penalty!r}"
+            )
 
 
 @dataclass(frozen=True)

@@ -472,6 +472,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--started-margin-s", type=float, default=None, help="--bound: a phase starting before cut + this [s] "
                     "is kept whole (default: its largest gaze/posture lead, 0.65 s, the strict bound; 0: hands started)")
     ap.add_argument("--future-sd", type=float, default=OnlineConfig().future_sd, help="log-sd of the future rate after the newest sample [-] (0: plain phase)")
+    ap.add_argument("--align-demos", action="store_true", help="warp the training demos onto their task's mean by dynamic "
+                    "time warping before the ProMP fit (robot_station.prediction.alignment) instead of the linear length normalisation")
     ap.add_argument("--speed-spread", type=float, default=OnlineConfig().speed_spread, help="half-width of the speed mixture in log-speed [-] (0: single speed)")
     args = ap.parse_args(argv)
     code = rerun_single_threaded("robot_station.prediction.experiment", argv)  # one BLAS thread, as the robot station runs
@@ -499,7 +501,7 @@ def main(argv: list[str] | None = None) -> int:
         lstm_epochs=10 if args.fast else 20,
         with_lstm=not args.no_lstm,
         online=OnlineConfig(rerecognize_every_s=args.rerecognize_every_s, speed_spread=args.speed_spread, future_sd=args.future_sd),
-        promp=PrompConfig(cov_reg=args.cov_reg, n_basis=args.n_basis),
+        promp=PrompConfig(cov_reg=args.cov_reg, n_basis=args.n_basis, align_demos=args.align_demos),
     )
     res = run(cfg)
     print(json.dumps({k: res[k] for k in ("recognition_accuracy", "horizon_error_cm")}, indent=1))

@@ -12,6 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
+from robot_station.prediction.alignment import aligned_phases
 from robot_station.prediction.basis import rbf_basis
 from robot_station.prediction.config import PrompConfig
 from shared.errors import PredictionError
@@ -107,7 +108,8 @@ def fit_weights(z: np.ndarray, values: np.ndarray, n_basis: int, ridge_lambda: f
 def fit_task_promp(
     task: str, demos: Sequence[tuple[np.ndarray, np.ndarray]], config: PrompConfig
 ) -> TaskPromp:
-    """Estimate a task's ProMP from its demos.
+    """Estimate a task's ProMP from its demos (each resampled linearly onto the task's mean length, or warped
+    onto the task's mean when ``config.align_demos``: :mod:`.alignment`).
 
     Args:
         task: label.
@@ -128,9 +130,15 @@ def fit_task_promp(
             raise PredictionError(f"task {task!r}: demos have different channel counts ({v.shape[1]} != {n_ch})")
     n_samples = int(round(np.mean([t.shape[0] for t, _ in demos])))
     duration_s = float(np.mean([t[-1] - t[0] for t, _ in demos]))
-    w = np.stack(
-        [fit_weights(*length_normalise(t, v, max(n_samples, m)), m, config.ridge_lambda).reshape(-1) for t, v in demos]
-    )  # (n_demos, C m)
+    if config.align_demos and len(demos) >= 2:
+        z = np.linspace(0.0, 1.0, max(n_samples, m))
+        tau = aligned_phases(
+            demos, z, step_s=config.align_step_s, stay_penalty=config.align_stay_penalty, iterations=config.align_iterations
+        )  # (n_demos, s): when each demo reaches each canonical phase
+        normalised = [(z, np.stack([np.interp(t[0] + tau_i, t, v[:, c]) for c in range(n_ch)], axis=1)) for (t, v), tau_i in zip(demos, tau)]
+    else:
+        normalised = [length_normalise(t, v, max(n_samples, m)) for t, v in demos]
+    w = np.stack([fit_weights(z_d, v_d, m, config.ridge_lambda).reshape(-1) for z_d, v_d in normalised])  # (n_demos, C m)
     mu = w.mean(axis=0)
     if w.shape[0] >= 2:
         sigma = np.cov(w, rowvar=False).reshape(n_ch * m, n_ch * m)
