@@ -54,6 +54,11 @@ def test_experiment_writes_results_and_figures(dataset_dir, tmp_path):
     res = run(cfg, progress=False)
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert on_disk["recognition_accuracy"]["synthetic"] == res["recognition_accuracy"]["synthetic"] == 1.0
+    conf = on_disk["recognition_confusion"]["synthetic"]
+    n_total = sum(sum(row.values()) for row in conf.values())
+    n_right = sum(row.get(task, 0) for task, row in conf.items())
+    assert n_total == res["hand_rms_cm"]["synthetic"]["1/2"]["n"]  # every test motion once
+    assert n_right / n_total == res["recognition_accuracy"]["synthetic"]
     hand = res["hand_rms_cm"]["synthetic"]
     assert hand["1/2"]["mean"] < hand["prior"]["mean"]
     assert res["horizon_error_cm"]["synthetic"]["1s"]["promp"]["median"] < res["horizon_error_cm"]["synthetic"]["1s"]["delayed"]["median"]

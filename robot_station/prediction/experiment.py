@@ -43,7 +43,7 @@ from shared.channels import HAND_CHANNELS
 from shared.errors import ConfigError
 from shared.trajectory import Trajectory
 
-__all__ = ["ExperimentConfig", "run", "main", "FRACTIONS", "VARIANTS"]
+__all__ = ["ExperimentConfig", "run", "main", "recognition_confusion", "FRACTIONS", "VARIANTS"]
 
 FRACTIONS: tuple[str, ...] = ("prior", "recognition", "1/4", "1/2", "whole")
 _FRACTION_VALUE = {"recognition": 0.1, "1/4": 0.25, "1/2": 0.5, "whole": 1.0}
@@ -306,6 +306,16 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
     return results
 
 
+def recognition_confusion(motions: Sequence[dict[str, Any]]) -> dict[str, dict[str, int]]:
+    """Confusion counts of the recognition at the recognition point: true task -> recognised task -> number of
+    test motions (every true task listed, its correct count included)."""
+    out: dict[str, dict[str, int]] = {}
+    for m in motions:
+        row = out.setdefault(m["task"], {})
+        row[m["recognised"]] = row.get(m["recognised"], 0) + 1
+    return {t: dict(sorted(r.items(), key=lambda kv: -kv[1])) for t, r in out.items()}
+
+
 def _assemble(cfg, per_motion, f5, seeds_seen, mannwhitneyu) -> dict[str, Any]:
     res: dict[str, Any] = {
         # directories by their last component only: results files travel between machines
@@ -322,6 +332,7 @@ def _assemble(cfg, per_motion, f5, seeds_seen, mannwhitneyu) -> dict[str, Any]:
         "posture_rms_deg_by_variant": {},
         "recognition_accuracy": {},
         "recognition_accuracy_per_seed": {},
+        "recognition_confusion": {},
         "recognition_confidence": {},
         "novelty_rate": {},
         "duration_error_rel": {},
@@ -335,6 +346,7 @@ def _assemble(cfg, per_motion, f5, seeds_seen, mannwhitneyu) -> dict[str, Any]:
         res["recognition_accuracy_per_seed"][preset] = {
             str(s): float(np.mean([m["correct"] for m in motions if m["seed"] == s])) for s in seeds_seen[preset]
         }
+        res["recognition_confusion"][preset] = recognition_confusion(motions)
         conf_ok = [m["confidence"] for m in motions if m["correct"]]
         conf_bad = [m["confidence"] for m in motions if not m["correct"]]
         res["recognition_confidence"][preset] = {
