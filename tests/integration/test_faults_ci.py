@@ -29,7 +29,9 @@ def test_ci_fault_subset(tmp_path: Path) -> None:
     # 0.5 s: the safe stop comes between 0.75 - 0.4 + 0.71 s and 0.75 + 0.5 + 0.71 s (+ ticks and scheduling)
     assert out["time_to_safe_stop_ms"] is not None, out
     assert 1050 <= out["time_to_safe_stop_ms"] <= 2300, out
-    assert out["time_to_stop_decision_ms"] <= out["time_to_safe_stop_ms"] - 490
+    # the deadman's 0.5 s continuation between the decision and the stop; both ticks are stamped on arrival at
+    # the probe, which with the cameras running on 2 cores can lag a tick by tens of ms (469 ms seen once)
+    assert out["time_to_stop_decision_ms"] <= out["time_to_safe_stop_ms"] - 440
     assert "continuing" in out["modes"] and "stopped" in out["modes"]
     assert out["time_to_resume_s"] is not None and out["time_to_resume_s"] < 2.5, out
     assert out["longest_freeze_s"] >= 1.8  # the operator saw the telemetry freeze for the outage
