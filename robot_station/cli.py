@@ -130,6 +130,8 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
             lib = dict(station_config.policy_options).get("library_path")
             recorder = RobotRecorder(str(record_session), {**base_info, "robot_id": robot_id, "library": str(lib or ""),
                                      "python": platform.python_version(), "argv": sys.argv[1:], **(meta or {})})  # fmt: skip
+            # the link's running counters every second: a killed station still leaves its rejections on record
+            recorder.watch_link(link.stats, clock.now_ns)
 
             class _Recorded:
                 """The link as the loop's command source, recording what it hands over."""
