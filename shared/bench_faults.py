@@ -358,7 +358,9 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
     ep_robot = f"tcp/127.0.0.1:{free_tcp_port()}"
     ep_op = f"tcp/127.0.0.1:{free_tcp_port()}"
     specs = [FAULTS[n] for n in cfg.faults]
-    total_s = cfg.settle_s * (len(specs) + 1) + sum(s.duration_s + (8.0 if s.kind == "restart" else 0.0) for s in specs)
+    total_s = cfg.settle_s * (len(specs) + 1) + sum(
+        s.duration_s + (8.0 if s.kind == "restart" else 0.0) + (CLOCK_STEP_FOLLOW_S if s.kind.endswith("clock_step") else 0.0)
+        for s in specs)  # fmt: skip  (without start-up, the wait for a converged clock and the prescient extension)
     n_robot = n_op = 0
     robot_args = ["--listen", ep_robot, "--policy", cfg.policy, "--robot-id", cfg.robot_id]
     if not cfg.cameras:
