@@ -43,14 +43,16 @@ def test_the_rings_pages_are_resident_from_the_start():
         with open("/proc/self/status") as f:
             return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:"))
 
+    # 40 MB: above glibc's largest dynamic mmap threshold (32 MB), so the block is always freshly mapped and
+    # not recycled from memory that earlier tests left resident
     before = rss_kb()
-    ring = SampleRing(1_000_000)  # 8 MB
+    ring = SampleRing(5_000_000)
     after_create = rss_kb()
-    for x in range(1_000_000):
+    for _ in range(1_000_000):  # the first 8 MB of it
         ring.append(0.5)
     after_fill = rss_kb()
-    assert after_create - before > 7_000  # allocated and resident at once
-    assert after_fill - after_create < 1_500  # filling adds (almost) nothing
+    assert after_create - before > 36_000  # allocated and resident at once
+    assert after_fill - after_create < 2_000  # filling adds (almost) nothing
 
 
 def test_capacity_must_be_positive():
