@@ -24,7 +24,13 @@ What the buffer does (GStreamer rtpjitterbuffer in "synced" mode / WebRTC video,
   counts ``freezes`` (episodes), their total and ``longest_freeze_ms``;
 * bounded: at most ``max_frames`` per camera; on overflow the oldest queued frame is evicted
   (``overflow_dropped``);
-* before L is known (clock not converged yet) frames pass through: each is due when it arrives.
+* before L is known (clock not converged yet) frames pass through: each is due when it arrives;
+* a restarted robot (``stream_restarts``): its cameras number frames from 0 again. A frame whose sequence
+  number is not above the last one shown but that was captured more than ``restart_after_ns`` later (operator
+  clock) cannot belong to the same stream, so the stream starts over: sequence state and queue cleared
+  (frames still queued are counted in ``overflow_dropped``), the L in force kept from the new stream's first
+  frame on, counters and statistics kept. Without this every frame of the new run would be dropped as a
+  duplicate or as older than the last one shown until its numbers caught up with the old run's.
 
 The display loop asks :meth:`JitterBuffer.next_due_ns` when to wake, calls :meth:`JitterBuffer.pop_due` and
 reports when it handed each event to the viewer with :meth:`JitterBuffer.record_display`, which gives the
@@ -230,6 +236,8 @@ class JitterBufferConfig:
             detection [frames].
         stats_window: samples kept per percentile statistic, the most recent (at 30 Hz about 9 min); a
             snapshot copies them under the owner's lock, so keep it moderate [samples].
+        restart_after_ns: a frame numbered at or below the last one shown but captured this much later than
+            it starts the stream over (a restarted robot) [ns]; longer than any reordering of one stream.
     """
 
     cameras: tuple[str, ...] = ("head",)
@@ -238,6 +246,7 @@ class JitterBufferConfig:
     default_frame_period_ns: int = 33_333_333
     seen_window: int = 4096
     stats_window: int = 16_384
+    restart_after_ns: int = 1_000_000_000
 
     def __post_init__(self) -> None:
         if not self.cameras or len(set(self.cameras)) != len(self.cameras):
@@ -250,6 +259,8 @@ class JitterBufferConfig:
             raise ConfigError(f"default_frame_period_ns={self.default_frame_period_ns!r} must be > 0 ns")
         if self.seen_window < 1 or self.stats_window < 1:
             raise ConfigError("seen_window and stats_window must be >= 1")
+        if self.restart_after_ns <= 0:
+            raise ConfigError(f"restart_after_ns={self.restart_after_ns!r} must be > 0 ns")
 
 
 @dataclass
@@ -292,6 +303,8 @@ class _Stream:
     occupancy_max: int = 0
     occupancy_sum: int = 0
     occupancy_n: int = 0
+    stream_restarts: int = 0
+    lost_forgotten: int = 0  # lost frames no longer in `skipped` (pruned, or before a stream restart)
     display_error_ms: SampleRing = field(init=False)
     glass_to_glass_ms: SampleRing = field(init=False)
     arrival_margin_ms: SampleRing = field(init=False)
@@ -345,7 +358,28 @@ class _Stream:
             return
         floor = self.last.seq - self.cfg.seen_window
         self.seen = {s for s in self.seen if s >= floor}
-        self.skipped = {s for s in self.skipped if s >= floor}
+        kept = {s for s in self.skipped if s >= floor}
+        self.lost_forgotten += len(self.skipped) - len(kept)
+        self.skipped = kept
+
+    def restart(self) -> None:
+        """Start the sequence over (a restarted sender), keeping the L in force, the counters and statistics."""
+        self.stream_restarts += 1
+        self.lost_forgotten += len(self.skipped)
+        self.overflow_dropped += len(self.queued)
+        current = self.eff_latency[-1]
+        self.eff_seqs, self.eff_latency = [0], [current]
+        self.heap, self.queued = [], {}
+        self.seen, self.skipped = set(), set()
+        self.max_seen_seq = -1
+        self.last = None
+        self.freeze_repeats = 0
+        self.periods_ns.clear()
+        self.period_cache_ns = None
+
+    @property
+    def lost(self) -> int:
+        return len(self.skipped) + self.lost_forgotten
 
 
 class JitterBuffer:
@@ -416,6 +450,9 @@ class JitterBuffer:
         s = self._stream(frame.camera)
         s.received += 1
         seq = int(frame.seq)
+        if (s.last is not None and seq <= s.last.seq
+                and frame.t_capture_operator_ns > s.last.t_capture_operator_ns + self.cfg.restart_after_ns):
+            s.restart()  # a restarted robot numbering from 0 again (module docstring)
         if seq in s.seen:
             s.duplicates += 1
             return PushOutcome.DUPLICATE
@@ -532,10 +569,10 @@ class JitterBuffer:
         """The event counters of one stream (cheap: for an overlay drawn many times a second)."""
         s = self._stream(camera)
         return {
-            "received": s.received, "shown": s.shown, "late_dropped": s.late_dropped, "lost": len(s.skipped),
+            "received": s.received, "shown": s.shown, "late_dropped": s.late_dropped, "lost": s.lost,
             "duplicates": s.duplicates, "overflow_dropped": s.overflow_dropped,
             "unscheduled_dropped": s.unscheduled_dropped, "scheduled_received": s.scheduled_received,
-            "freezes": s.freezes, "freeze_events": s.freeze_events,
+            "freezes": s.freezes, "freeze_events": s.freeze_events, "stream_restarts": s.stream_restarts,
         }  # fmt: skip
 
     def snapshot(self, now_ns: int | None = None) -> "BufferSnapshot":

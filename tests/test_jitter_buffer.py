@@ -261,3 +261,47 @@ def test_freeze_times_follow_the_estimated_frame_period():
     events = _simulate(buf, arrivals, t_end_ns=frames[-1].t_capture_operator_ns + L)
     fz = [e for e in events if e.kind == "freeze"]
     assert len(fz) == 1 and fz[0].scheduled_ns == frames[9].t_capture_operator_ns + L
+
+
+def test_a_restarted_robot_numbering_from_zero_is_shown_at_its_playout_times_and_nothing_is_forgotten():
+    """The robot restarts 5 s after its 300th frame and numbers frames from 0 again: the new run's frames are
+    shown exactly at capture + theta + L (not dropped as duplicates or as older than the last shown), the
+    lost frames of the first run stay counted, and a late copy of an old frame is still just late."""
+    L, theta = 200 * MS, 3 * 10**9
+    buf = JitterBuffer(JitterBufferConfig(), latency_ns=L)
+    first = [f for f in _frames(300, theta) if f.seq != 100]  # frame 100 never arrives: 1 lost
+    t_restart = first[-1].t_capture_ns + 5 * 10**9
+    second = [FrameMeta("head", k, t_restart + k * PERIOD, theta + 2 * MS, payload=("new", k)) for k in range(60)]
+    arrivals = [(f.t_capture_operator_ns + 50 * MS, f) for f in first]
+    arrivals += [(f.t_capture_operator_ns + 50 * MS, f) for f in second]
+    arrivals.append((second[10].t_capture_operator_ns + 60 * MS, first[150]))  # a stale copy of the old run
+    events = _simulate(buf, arrivals, t_end_ns=second[-1].t_capture_operator_ns + L + 1)
+    shown = [e for e in events if e.kind == "frame"]
+    new = [e for e in shown if isinstance(e.frame.payload, tuple)]
+    assert [e.frame.seq for e in new] == list(range(60))
+    for e in new:
+        assert e.scheduled_ns == e.frame.t_capture_operator_ns + L
+    c = buf.counters("head")
+    assert c["stream_restarts"] == 1
+    assert c["lost"] == 1
+    assert c["shown"] == 299 + 60
+    assert c["duplicates"] + c["late_dropped"] == 1  # the stale copy, nothing of the new run
+
+
+def test_reordering_within_one_stream_never_looks_like_a_restart():
+    """Frames arriving up to 600 ms out of order (older numbers, older captures) are late or queued, never a
+    restart."""
+    rng = np.random.default_rng(3)
+    frames = _frames(200, 0)
+    arrivals = [(f.t_capture_ns + int(rng.uniform(0, 600)) * MS, f) for f in frames]
+    buf = JitterBuffer(JitterBufferConfig(), latency_ns=300 * MS)
+    _simulate(buf, arrivals, t_end_ns=frames[-1].t_capture_ns + 10**9)
+    assert buf.counters("head")["stream_restarts"] == 0
+
+
+def test_lost_frames_stay_counted_when_old_sequence_numbers_are_pruned():
+    cfg = JitterBufferConfig(seen_window=16)
+    buf = JitterBuffer(cfg, latency_ns=100 * MS)
+    frames = [f for f in _frames(200, 0) if f.seq % 10 != 5]  # 20 never arrive
+    _simulate(buf, [(f.t_capture_ns + 10 * MS, f) for f in frames], t_end_ns=frames[-1].t_capture_ns + 10**9)
+    assert buf.counters("head")["lost"] == 20
