@@ -108,7 +108,9 @@ class BlendConfig:
         progress: ``"elapsed"`` (x = time since the transition started / ``transition_s``) or ``"phase"``
             (x = phase of the executed instant in the recognised motion).
         transition_s: duration of the delayed-to-compensated transition with ``progress="elapsed"`` [s]
-            (the paper's synchronisation phase lasts about 2 s at 1.5 s round trip).
+            (the paper's synchronisation phase lasts about 2 s at 1.5 s round trip; 0.3 s here: the rate limiter
+            bounds the catch-up anyway, and a 2 s blend kept the lagging delayed command in the reference for
+            about 0.9 s more, docs/compensation/README.md).
         fallback_s: time for beta to ramp from 1 down to 0 on a fallback [s] (> 0: no jump).
         min_confidence: recognition confidence below which the robot falls back [probability].
         novelty_threshold: novelty at or above which the robot falls back [-] (1 = the calibrated threshold).
@@ -125,7 +127,7 @@ class BlendConfig:
 
     strategy: str = "sigmoid"
     progress: Literal["elapsed", "phase"] = "elapsed"
-    transition_s: float = 2.0
+    transition_s: float = 0.3
     fallback_s: float = 0.5
     min_confidence: float = 0.6
     novelty_threshold: float = 1.0

@@ -22,7 +22,8 @@ robot clock + theta) and the operator's announced playout latency L:
 The returned info dict (published every tick) holds: ``task``, ``speed`` (alpha), ``blend_weight``,
 ``tau_f_s``, ``tau_b_hat_s``, ``horizon_s``, ``fallback_reason`` (``""`` when compensating), and more
 (``in_motion``, ``phase``, ``confidence``, ``novelty``, ``compensated``, ``t_target_operator_ns``,
-``max_hand_speed_m_s``, ``max_hand_accel_m_s2``, counters).
+``max_hand_speed_m_s``, ``max_hand_accel_m_s2``, ``prediction_std_m`` (the larger hand's posterior std at
+the executed instant), counters).
 
 Pure apart from the predictor's own computation: time comes in as ``now_ns``, nothing sleeps or reads a clock.
 """
@@ -69,7 +70,10 @@ class PrescientPolicyConfig:
         dt_s: tick length [s] (100 Hz).
         segmentation: onset / end rule.
         blend: blending strategy and fallback rules.
-        online: the predictor's per-tick settings (recognition timing, re-recognition).
+        online: the predictor's per-tick settings (recognition timing, re-recognition). Recognition after
+            0.3 s of received motion by default (the predictor's own default is 1 s): the onset rule fires about
+            0.3 s after the backdated onset, so the robot recognises as soon as it knows a motion started; the
+            calibrated confidence gate (``blend.min_confidence``) keeps unsure early recognitions out.
         limits: velocity / acceleration limits of the executed reference (default: :func:`default_rate_limits`).
         history_samples: most received samples kept (60 s at 100 Hz by default).
         prediction_log_s: how long the predictions issued for future instants are kept for the divergence
@@ -83,7 +87,7 @@ class PrescientPolicyConfig:
     dt_s: float = 0.01
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     blend: BlendConfig = field(default_factory=BlendConfig)
-    online: OnlineConfig = field(default_factory=OnlineConfig)
+    online: OnlineConfig = field(default_factory=lambda: OnlineConfig(recognize_after_s=0.3))
     limits: RateLimits = field(default_factory=default_rate_limits)
     history_samples: int = 6000
     prediction_log_s: float = 10.0
@@ -157,6 +161,8 @@ class PrescientPolicy:
         self._n_divergent = 0
         #: the prediction queried at the last tick (N_CHANNELS,), None when there was none
         self.last_predicted: np.ndarray | None = None
+        #: the predicted hand std at the last tick's horizon [m] (NaN when there was no prediction)
+        self.last_hand_std_m = float("nan")
         self.counts: dict[str, int] = {"predictor_rejected": 0, "prediction_invalid": 0, "onsets": 0, "ends": 0}
 
     # ------------------------------------------------------------------------------------------ per tick
@@ -202,7 +208,8 @@ class PrescientPolicy:
                 self.counts["prediction_invalid"] += 1
                 reason = reason or "invalid_prediction"
                 predicted = delayed
-        beta = self.blender.step(now_ns, engage=reason == "", phase=None if pred is None else pred.phase)
+        hand_std_m = self._hand_std(pred) if recognized else float("nan")
+        beta = self.blender.step(now_ns, engage=reason == "", phase=None if pred is None else pred.phase, std_m=hand_std_m)
         if beta > 0.0 and predicted is delayed:
             # falling back while the prediction is unusable: blend from the last executed reference instead of
             # jumping (the limiter would bound the jump anyway; this keeps the fallback a ramp)
@@ -210,6 +217,7 @@ class PrescientPolicy:
             predicted = delayed if last is None else last
         blended = (1.0 - beta) * delayed + beta * predicted
         self.last_predicted = None if not recognized or pred is None else pred.values.copy()
+        self.last_hand_std_m = hand_std_m
         executed = self.limiter.step(blended)
         if recognized and timing.compensated and pred is not None and reason != "invalid_prediction":
             self._log_prediction(timing.t_target_operator_ns, pred.values)
@@ -356,6 +364,13 @@ class PrescientPolicy:
             diverged=self._diverged,
         )
 
+    def _hand_std(self, pred: Prediction | None) -> float:
+        """The larger of the two hands' posterior std at the queried instant, norm over x, y, z [m]."""
+        if pred is None:
+            return float("nan")
+        s = max(float(np.linalg.norm(pred.std[i])) for i in self._hand_idx)
+        return s if np.isfinite(s) else float("nan")
+
     @staticmethod
     def _plausible(values: np.ndarray) -> bool:
         return bool(np.all(np.isfinite(values)) and np.all(values >= lower_bounds()) and np.all(values <= upper_bounds()))
@@ -377,6 +392,7 @@ class PrescientPolicy:
             "phase": float(pred.phase) if rec and pred is not None else None,
             "confidence": float(pred.confidence) if rec and pred is not None else None,
             "novelty": float(pred.novelty) if rec and pred is not None else None,
+            "prediction_std_m": float(self.last_hand_std_m) if rec and np.isfinite(self.last_hand_std_m) else None,
             "max_hand_speed_m_s": self.limiter.max_hand_speed_m_s,
             "max_hand_accel_m_s2": self.limiter.max_hand_accel_m_s2,
             "n_invalid": self.history.counts["invalid"],
