@@ -292,6 +292,7 @@ class RobotLink:
             return
         values = np.array(values, dtype=np.float64)
         values.setflags(write=False)
+        operator_restarted = False
         with self._lock:
             seq = msg.seq
             if 0 <= seq <= self._newest_seq and self._max_t_operator_ns is not None and msg.t_operator_ns > self._max_t_operator_ns:
@@ -299,6 +300,7 @@ class RobotLink:
                 # send times grow with seq, so this is a restarted operator counting from 0 again (without this,
                 # its first commands would be dropped as duplicates of the previous run)
                 self._n_operator_restarts += 1
+                operator_restarted = True
                 self._seen.clear()
                 self._seen_order.clear()
                 self._newest_seq = -1
@@ -311,6 +313,7 @@ class RobotLink:
                 # replay we can no longer check
                 if self._newest_t_operator_ns is not None and msg.t_operator_ns > self._newest_t_operator_ns:
                     self._n_operator_restarts += 1
+                    operator_restarted = True
                     self._seen.clear()
                     self._seen_order.clear()
                     self._newest_seq = -1
@@ -335,6 +338,13 @@ class RobotLink:
                 self._queue.popleft()
                 self._n_queue_overflow += 1
             self._queue.append(ReceivedCommand(seq, msg.t_operator_ns, values, t_arrival_ns, out_of_order))
+        if operator_restarted:
+            # a new operator process may run on another host or after a clock step: its offset is learnt
+            # afresh (about 2 s, uncompensated meanwhile) instead of the previous run's being used for it
+            with self._clock_lock:
+                self._estimator.reset()
+                self._clock_fit = None
+            log.warning("operator restarted: the clock offset estimate restarts")
         # every command is also a one-way forward sample for the clock estimate (f - theta)
         self._estimator.add_forward_one_way(t_arrival_ns, t_arrival_ns - msg.t_operator_ns)
         fit = self._clock_fit

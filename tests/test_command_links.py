@@ -106,3 +106,33 @@ def test_clock_estimate_announcements_stops_and_frames(pair) -> None:  # type: i
 def test_ping_rate_is_capped() -> None:
     with pytest.raises(ConfigError, match="20"):
         RobotLinkConfig(ping_rate_hz=50.0)
+
+
+@pytest.mark.slow
+def test_a_restarted_operator_on_another_clock_is_learnt_afresh() -> None:
+    """The operator process restarts (sequence from 0 again) on a host whose clock is 3 s ahead of the first
+    one's: once the robot has seen the new run's commands it never again reports a converged offset that is
+    the previous operator's (it would schedule the new operator's video 3 s off), and converges on the new
+    one."""
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    keys = Keys("unit")
+    rc = MonotonicClock()
+    first, second = MonotonicClock(offset_ns=1_000_000_000), MonotonicClock(offset_ns=4_000_000_000)
+    with open_session(TransportConfig(listen=(ep,))) as rs, \
+            RobotLink(rs, keys, rc, config=RobotLinkConfig(ping_rate_hz=20)) as rl:  # fmt: skip
+        for run, oc in enumerate((first, second)):
+            with open_session(TransportConfig(connect=(ep,))) as os_, OperatorLink(os_, keys, oc) as ol:
+                truth = oc.now_ns() - rc.now_ns()
+                deadline = time.monotonic() + 8.0
+                n_correct = 0
+                while time.monotonic() < deadline and n_correct < 50:  # 100 Hz commands
+                    ol.send_command(MID)
+                    time.sleep(0.01)
+                    if rl.stats()["operator_restarts"] < run or rl.stats()["commands_received"] == 0:
+                        continue  # this run's commands have not been seen yet
+                    c = rl.clock_estimate()
+                    if c.converged:
+                        assert abs(c.theta_ns - truth) < 5e6, (run, c.theta_ns, truth)
+                        n_correct += 1
+                assert n_correct == 50, run
+        assert rl.stats()["operator_restarts"] == 1
