@@ -233,3 +233,29 @@ def test_background_recognition_gives_the_same_task_and_a_compensated_reference(
         policy.close()
     assert {i["task"] for i in run.info if i["task"]} == {"ReachHigh"}
     assert run.blend_weight.max() >= 0.95
+
+
+def test_default_policy_recognises_at_the_onset_and_blends_without_a_jump(library) -> None:
+    """The defaults (recognition after 0.3 s of motion, 0.3 s sigmoid blend): the task is recognised within
+    0.25 s of the tick where the onset is detected, beta moves by at most the sigmoid's steepest slope per tick
+    (4.5 / transition_s per second: 0.15 per 10 ms tick) and the executed reference stays within the velocity and
+    acceleration limits while it catches up with the prediction."""
+    cfg = PrescientPolicyConfig(recognition="inline")
+    assert cfg.online.recognize_after_s == pytest.approx(0.3) and cfg.blend.transition_s == pytest.approx(0.3)
+    motion = _demo("ReachHigh", np.random.default_rng(16), speed=1.0)
+    policy, run, t, v = _run(library, motion, config=cfg)
+    k_onset = next(k for k, i in enumerate(run.info) if i["in_motion"])
+    k_rec = next(k for k, i in enumerate(run.info) if i["task"] is not None)
+    assert 0 <= (k_rec - k_onset) * DT <= 0.25
+    assert {i["task"] for i in run.info if i["task"]} == {"ReachHigh"}
+    b = run.blend_weight
+    assert b.max() == 1.0
+    assert np.max(np.abs(np.diff(b))) <= DT * 4.53 / cfg.blend.transition_s + 1e-9
+    x = run.executed[np.all(np.isfinite(run.executed), axis=1)]
+    vel = np.diff(x, axis=0) / DT
+    acc = np.diff(vel, axis=0) / DT
+    assert np.all(np.abs(vel) <= cfg.limits.v_max + 1e-9)
+    assert np.all(np.abs(acc) <= cfg.limits.a_max + 1e-6)
+    # published: the predicted hand std, a positive length while a prediction is executed
+    stds = [i["prediction_std_m"] for i in run.info if i["task"] is not None]
+    assert all(s is not None and 0.0 < s < 1.0 for s in stds)
