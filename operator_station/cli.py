@@ -33,7 +33,7 @@ log = logging.getLogger("operator")
 
 
 def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motions: int = 4,
-                 dataset: str | None = None, split: str = "test", rest_s: float = 2.0) -> InputSource:
+                 dataset: str | None = None, split: str = "test", rest_s: float = 5.0) -> InputSource:
     """The input source named on the command line, always looping (the station stops by duration or Ctrl-C).
 
     ``synthetic``: ``n_motions`` trials of ``task`` from the human operator model, retargeted to the robot and
@@ -90,7 +90,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--motions", type=int, default=4, help="synthetic trials played in a loop (default 4)")
     p.add_argument("--dataset", default=None, help="dataset directory (with --input dataset)")
     p.add_argument("--split", choices=("train", "test"), default="test", help="dataset split (default test)")
-    p.add_argument("--rest-s", type=float, default=2.0, help="rest between motions [s] (default 2)")
+    p.add_argument("--rest-s", type=float, default=5.0,
+                   help="rest between motions [s] (default 5: longer than the robot's end-of-motion rule, hands still "
+                   "for 2 s, so that the prescient robot separates the motions)")
     p.add_argument("--seed", type=int, default=0, help="seed of the synthetic operator (default 0)")
     p.add_argument("--rate-hz", type=float, default=100.0, help="command rate [Hz] (default 100)")
     p.add_argument("--clock-offset-s", type=float, default=0.0,

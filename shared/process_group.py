@@ -56,7 +56,7 @@ class ManagedProcess:
             time.sleep(poll_s)
         raise PrescientError(f"{self.name} did not print {text!r} within {timeout_s:.0f} s:\n{self.tail()}")
 
-    def stop(self, grace_s: float = 5.0) -> int | None:
+    def stop(self, grace_s: float = 15.0) -> int | None:
         """SIGINT, wait ``grace_s``; then SIGTERM, wait 2 s; then SIGKILL. Returns the exit code."""
         if self.popen.poll() is None:
             for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
@@ -117,7 +117,7 @@ class ProcessGroup:
             time.sleep(0.05)
         return None
 
-    def stop_all(self, grace_s: float = 5.0) -> dict[str, int | None]:
+    def stop_all(self, grace_s: float = 15.0) -> dict[str, int | None]:
         codes = {}
         for p in reversed(self.processes):
             codes[p.name] = p.stop(grace_s)
