@@ -9,7 +9,7 @@ tau_b = L = tau/2) and a clock offset theta between the stations. The same sessi
 twice: compensated (L announced) and uncompensated (the robot executes the newest command). Scores are defined
 in :mod:`robot_station.experiments.scoring`.
 
-Online mode (``--mode online``, :func:`run_online_experiment`): a subset (by default one test motion of every
+Online mode (``--mode online``, :func:`run_online_experiment`): a subset (by default two test motions of every
 task) through the real processes (robot station and emulator processes, Zenoh on loopback, the operator station
 in this process), scored the same way, compared with the fast mode on the same session: each compensation error
 figure within 20 % of the fast mode's. The fast mode replayed on exactly the online run's received commands and
@@ -574,13 +574,13 @@ def _figures(summary: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def run_online_experiment(
-    cfg: CompensationExperimentConfig, out_dir: Path, *, n_motions: int = 9, seed: int | None = None,
+    cfg: CompensationExperimentConfig, out_dir: Path, *, n_motions: int = 18, seed: int | None = None,
     lead_in_s: float = 10.0, tolerance_rel: float = 0.20,
 ) -> dict[str, Any]:
     """The online mode and its agreement with the fast mode.
 
     ``n_motions`` test motions of Multiple Tasks (seed ``seed``, default the first of ``cfg.seeds``), taken
-    round-robin over the tasks (:func:`pick_motions`; 9 = one of every task), are played as one session through
+    round-robin over the tasks (:func:`pick_motions`; 18 = two of every task), are played as one session through
     the real processes (:mod:`robot_station.experiments.online`): compensated (``--policy prescient``) and
     uncompensated (``--policy delayed``), each with its own emulator run of the profile, scored like the fast
     mode. Then, on the same session, library and profile:
@@ -719,9 +719,10 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
                    "seed, then the fast mode on the same session and a check that each compensation error figure "
                    "(compensated / uncompensated, after / including the transition) agrees within --tolerance; "
                    "exit code 1 if one does not")
-    p.add_argument("--online-motions", type=int, default=9,
-                   help="test motions played in the online mode, taken round-robin over the tasks (default 9: one of "
-                   "every Multiple Tasks task; about 160 s of session per run, two runs)")
+    p.add_argument("--online-motions", type=int, default=18,
+                   help="test motions played in the online mode, taken round-robin over the tasks (default 18: two of "
+                   "every Multiple Tasks task, so that no single motion decides the comparison; about 290 s of "
+                   "session per run, two runs, about 13 min in all)")
     p.add_argument("--tolerance", type=float, default=0.20,
                    help="online mode: agreement tolerance, a fraction of the fast mode's figure (default 0.20 = 20 %%)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="dataset seeds (default: 0 1 2)")
