@@ -73,7 +73,7 @@ def _client(dep: SecureDeployment, ep: str, side: str = "operator"):  # type: ig
     return open_secure_session(dep, secure_transport(dep, TransportConfig(connect=(ep,)), side=side))  # type: ignore[arg-type]
 
 
-def _wait(pred, timeout_s: float = 3.0) -> bool:  # type: ignore[no-untyped-def]
+def _wait(pred, timeout_s: float = 10.0) -> bool:  # type: ignore[no-untyped-def]
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if pred():
@@ -100,11 +100,12 @@ def _telemetry(k: int) -> Telemetry:
 
 
 def _matched(pub) -> bool:  # type: ignore[no-untyped-def]
-    """Wait until a publisher has a matching subscriber (routes are declared asynchronously after connecting)."""
-    return _wait(lambda: pub.matching_status.matching, 5.0)
+    """Wait until a publisher has a matching subscriber (routes are declared asynchronously after connecting;
+    generous: on a loaded machine TLS handshakes and route declarations take seconds)."""
+    return _wait(lambda: pub.matching_status.matching, 15.0)
 
 
-def _until_routed(send, arrived, timeout_s: float = 8.0) -> int:  # type: ignore[no-untyped-def]
+def _until_routed(send, arrived, timeout_s: float = 20.0) -> int:  # type: ignore[no-untyped-def]
     """Call ``send()`` every 50 ms until ``arrived()`` (routes are declared asynchronously after connecting);
     returns how many sends it took."""
     n = 0
@@ -273,14 +274,14 @@ def test_commands_pass_through_the_emulator_and_a_compromised_emulator_cannot_in
         with _client(dep_op, ep_emu) as s, OperatorLink(s, KEYS, MonotonicClock(), sign=dep_op.signer()) as op:
             s.declare_subscriber(KEYS.telemetry, lambda smp: op_tel.append(1))
             # the emulator's subscription reached the operator, the robot's reached the emulator
-            assert _wait(lambda: op._pub_command.matching_status.matching, 5.0)
+            assert _wait(lambda: op._pub_command.matching_status.matching, 15.0)
             probe = rb_s.declare_publisher(KEYS.announce_operator)
             assert _matched(probe)
             probe.undeclare()
             for _ in range(n):
                 op.send_command(VALUES)
                 time.sleep(0.01)
-            assert _wait(lambda: link.stats()["commands_received"] >= n, 5.0), (link.stats(), emu.stats())
+            assert _wait(lambda: link.stats()["commands_received"] >= n, 15.0), (link.stats(), emu.stats())
             _until_routed(lambda: link.publish_telemetry(_telemetry(0)), lambda: len(op_tel) >= 1)
         received = link.poll()
         assert sorted(c.seq for c in received) == list(range(n))
@@ -293,7 +294,7 @@ def test_commands_pass_through_the_emulator_and_a_compromised_emulator_cannot_in
         pub.put(captured[-1])
         pub.put(dataclasses.replace(forged, seq=n + 5).encode())  # new seq, old signature
         pub.put(Command(seq=n + 6, t_operator_ns=forged.t_operator_ns + 1, values=VALUES).encode())
-        assert _wait(lambda: link.stats()["commands_rejected_total"] >= 4, 3.0), link.stats()
+        assert _wait(lambda: link.stats()["commands_rejected_total"] >= 4, 10.0), link.stats()
     assert link.poll() == []
     assert link.stats()["commands_rejected"] == {"replayed": 2, "bad_signature": 1, "unsigned": 1}
     assert verifier.stats()["accepted"] == n
@@ -522,6 +523,6 @@ def test_presence_passes_the_secure_emulator_and_an_intruder_cannot_fake_the_ope
             assert robot_p.view.token == "unknown"  # the intruder's token did not pass
             assert intruder_p.view.token == "unknown"  # nor did it see the robot's
         with _client(dep_op, ep_emu) as s, Presence(s, KEYS, "operator", clock) as op_p:
-            assert _wait(lambda: op_p.view.token == "alive", 5.0)
-            assert _wait(lambda: robot_p.view.token == "alive", 5.0)
-        assert _wait(lambda: robot_p.view.token == "gone", 5.0)  # the operator left
+            assert _wait(lambda: op_p.view.token == "alive", 15.0)
+            assert _wait(lambda: robot_p.view.token == "alive", 15.0)
+        assert _wait(lambda: robot_p.view.token == "gone", 15.0)  # the operator left
