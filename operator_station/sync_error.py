@@ -124,8 +124,9 @@ class CommandHistory:
 
 
 class SyncErrorTracker:
-    """Collects :class:`SyncError` samples (the most recent ``maxlen``, per camera as numpy rings so a snapshot
-    is a few memcpy) and keeps the newest per camera (not thread-safe; the owner locks)."""
+    """Collects :class:`SyncError` samples: the most recent ``maxlen`` per camera as numpy rings written at
+    creation (a snapshot is a few memcpy, and memory does not grow while they fill), and the newest sample per
+    camera as an object (not thread-safe; the owner locks)."""
 
     FIELDS: tuple[str, ...] = ("sync_error_cm", "left_cm", "right_cm", "tracking_cm", "reference_cm")
 
@@ -133,12 +134,12 @@ class SyncErrorTracker:
         if maxlen < 1:
             raise ConfigError(f"maxlen={maxlen!r} must be >= 1")
         self._maxlen = int(maxlen)
-        self._samples: deque[SyncError] = deque(maxlen=maxlen)
+        self._newest: SyncError | None = None
         self._latest: dict[str, SyncError] = {}
         self._rings: dict[str, dict[str, SampleRing]] = {}
 
     def add(self, e: SyncError) -> None:
-        self._samples.append(e)
+        self._newest = e
         self._latest[e.camera] = e
         rings = self._rings.get(e.camera)
         if rings is None:
@@ -151,15 +152,11 @@ class SyncErrorTracker:
 
     @property
     def latest(self) -> SyncError | None:
-        return self._samples[-1] if self._samples else None
+        return self._newest
 
     def latest_for(self, camera: str) -> SyncError | None:
         """The newest sample of ``camera`` (None if none)."""
         return self._latest.get(camera)
-
-    def samples(self, camera: str | None = None) -> list[SyncError]:
-        """The kept samples as objects, oldest first (O(n): for reports, not for a real-time loop)."""
-        return [s for s in self._samples if camera is None or s.camera == camera]
 
     def arrays(self, camera: str) -> dict[str, np.ndarray]:
         """Copies of one camera's samples: each field of :attr:`FIELDS` [cm] plus "freeze" and "scheduled"

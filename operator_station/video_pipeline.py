@@ -48,7 +48,7 @@ from operator_station.jitter_buffer import (
     PushOutcome,
 )
 from operator_station.playout_latency import PlayoutLatencyChoice, PlayoutLatencyConfig, PlayoutLatencySelector
-from operator_station.sync_error import CommandHistory, SyncError, SyncErrorTracker, sync_error
+from operator_station.sync_error import CommandHistory, SyncErrorTracker, sync_error
 from operator_station.video_recorder import RecordingSummary, VideoRecorder
 from operator_station.view_compositor import OverlayInfo, ViewCompositor, ViewCompositorConfig
 from operator_station.web_view import WebView, gui_available
@@ -559,11 +559,6 @@ class OperatorVideoPipeline:
             recording=self._recording,
             web_url=self.web_url,
         )
-
-    def sync_errors(self) -> list[SyncError]:
-        """Every sync-error sample kept (all cameras), oldest first."""
-        with self._info_lock:
-            return self._sync.samples()
 
     def _stats_json(self) -> dict[str, Any]:
         return self.stats().as_dict()
