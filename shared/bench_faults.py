@@ -669,6 +669,7 @@ def _camera_streams(path: Path, stats: dict[str, Any]) -> list[CameraStream]:
             event_seq=np.array([m["frame_seq"] for m in ev], dtype=np.int64),
             event_scheduled=np.array([m.get("latency_ns") is not None for m in ev], dtype=bool),
             t_stream_end_ns=int(mono(np.array([t_last], dtype=np.int64))[0]),
+            arrival_capture_ns=np.array([f[1] for f in fr], dtype=np.int64),
         ))  # fmt: skip
     return out
 

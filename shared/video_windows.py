@@ -19,6 +19,12 @@ window follow, with the buffer's own definitions:
   the scheduled time of the next shown frame (the buffer's ``total_freeze_ms`` / ``longest_freeze_ms``); an
   episode belongs to the window it starts in; one still open when the stream ends lasts until ``t_stream_end_ns``.
 
+A restarted robot numbers its frames from 0 again and the buffer starts the stream over
+(:meth:`operator_station.jitter_buffer.JitterBuffer.push`): :func:`split_restarts` cuts a stream at the same
+point (an arrival numbered at or below the highest so far but captured more than ``restart_after_ns`` after it,
+robot clock; the display events at the first shown frame numbered below the previous one), and the figures are
+summed over the pieces.
+
 All times on one clock [ns] (the campaign converts the operator's clock to this machine's monotonic clock
 first). Over a whole recording these figures equal the buffer's final counters (``late_dropped`` +
 ``overflow_dropped`` for drops: an eviction is not told apart; tested against the real buffer).
@@ -32,7 +38,8 @@ import numpy as np
 
 from shared.errors import ValidationError
 
-__all__ = ["CameraStream", "FreezeEpisode", "freeze_episodes", "VideoWindowFigures", "video_window_figures"]
+__all__ = ["CameraStream", "FreezeEpisode", "freeze_episodes", "split_restarts", "VideoWindowFigures",
+           "video_window_figures"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +55,8 @@ class CameraStream:
         event_seq: the frame shown (for a freeze: the frame left on screen), shape (m,).
         event_scheduled: True when the event was played out at a fixed latency L (False in pass-through), (m,).
         t_stream_end_ns: when the stream's record ends (the process stopped) [ns].
+        arrival_capture_ns: capture time of every frame pushed (robot clock), shape (n,) [ns]; None: the robot
+            never restarted in this record (no :func:`split_restarts`).
     """
 
     camera: str
@@ -58,6 +67,7 @@ class CameraStream:
     event_seq: np.ndarray
     event_scheduled: np.ndarray
     t_stream_end_ns: int
+    arrival_capture_ns: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n, m = np.shape(self.arrival_ns), np.shape(self.event_scheduled_ns)
@@ -76,6 +86,49 @@ class FreezeEpisode:
     t_start_ns: int
     duration_ns: int
     ended: bool
+
+
+def split_restarts(stream: CameraStream, restart_after_ns: int = 1_000_000_000) -> list[CameraStream]:
+    """The pieces of ``stream`` between robot restarts (module docstring), in order; ``[stream]`` when there is
+    none or ``arrival_capture_ns`` is None."""
+    if stream.arrival_capture_ns is None or len(stream.arrival_seq) == 0:
+        return [stream]
+    seq = np.asarray(stream.arrival_seq, dtype=np.int64)
+    cap = np.asarray(stream.arrival_capture_ns, dtype=np.int64)
+    cuts_a: list[int] = []
+    top_seq, top_cap = int(seq[0]), int(cap[0])
+    for i in range(1, seq.size):
+        q, c = int(seq[i]), int(cap[i])
+        if q <= top_seq and c > top_cap + restart_after_ns:
+            cuts_a.append(i)
+            top_seq, top_cap = q, c
+        elif q > top_seq:
+            top_seq, top_cap = q, c
+    if not cuts_a:
+        return [stream]
+    ev_q = np.asarray(stream.event_seq, dtype=np.int64)
+    ev_fz = np.asarray(stream.event_kind_freeze, dtype=bool)
+    cuts_e: list[int] = []
+    prev: int | None = None
+    for j in range(ev_q.size):
+        if ev_fz[j]:
+            continue
+        if prev is not None and int(ev_q[j]) < prev and len(cuts_e) < len(cuts_a):
+            cuts_e.append(j)
+        prev = int(ev_q[j])
+    cuts_e += [ev_q.size] * (len(cuts_a) - len(cuts_e))  # a restart whose new frames were never shown
+    pieces: list[CameraStream] = []
+    a0 = e0 = 0
+    ev_t = np.asarray(stream.event_scheduled_ns, dtype=np.int64)
+    for a1, e1 in [*zip(cuts_a, cuts_e), (seq.size, ev_q.size)]:
+        end = int(ev_t[e1]) if e1 < ev_q.size else int(stream.t_stream_end_ns)
+        pieces.append(CameraStream(
+            stream.camera, stream.arrival_ns[a0:a1], stream.arrival_seq[a0:a1], stream.event_scheduled_ns[e0:e1],
+            stream.event_kind_freeze[e0:e1], stream.event_seq[e0:e1], stream.event_scheduled[e0:e1],
+            end if (a1, e1) != (seq.size, ev_q.size) else int(stream.t_stream_end_ns), cap[a0:a1],
+        ))  # fmt: skip
+        a0, e0 = a1, e1
+    return pieces
 
 
 def freeze_episodes(stream: CameraStream) -> list[FreezeEpisode]:
@@ -173,7 +226,7 @@ def video_window_figures(streams: list[CameraStream], t_start_ns: int, t_end_ns:
         raise ValidationError(f"window end {t_end_ns} ns is before its start {t_start_ns} ns", reason="range")
     tot = {"received": 0, "late": 0, "unsched": 0, "dup": 0, "unresolved": 0, "lost": 0, "shown": 0}
     episodes: list[FreezeEpisode] = []
-    for s in streams:
+    for s in [piece for st in streams for piece in split_restarts(st)]:
         for k, v in _stream_counts(s, t_start_ns, t_end_ns).items():
             tot[k] += v
         episodes += [e for e in freeze_episodes(s) if t_start_ns <= e.t_start_ns < t_end_ns]

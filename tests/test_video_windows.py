@@ -10,23 +10,31 @@ from hypothesis import strategies as st
 
 from operator_station.jitter_buffer import FrameMeta, JitterBuffer, JitterBufferConfig
 from shared.errors import ValidationError
-from shared.video_windows import CameraStream, freeze_episodes, video_window_figures
+from shared.video_windows import CameraStream, freeze_episodes, split_restarts, video_window_figures
 
 MS = 1_000_000
 PERIOD = 33_333_333
 
 
 def _run_buffer(seed: int, *, latency_ms: float = 800.0, outage: tuple[float, float] = (3.0, 4.5),
-                n_frames: int = 240, pass_through_frames: int = 0):  # fmt: skip
+                n_frames: int = 240, pass_through_frames: int = 0, restart_at: int | None = None):  # fmt: skip
     """A 30 Hz stream with Normal(700, 100) ms delays (some later than L; the last 15 frames 300 ms), a duplicate every 50 frames and an
     outage (frames captured in it never arrive), through the real JitterBuffer stepped every millisecond.
-    Returns the buffer and the logged input and output as a CameraStream."""
+    With ``restart_at`` the robot restarts before that frame: later frames are numbered from 0 again and
+    captured 5 s later. Returns the buffer and the logged input and output as a CameraStream."""
     rng = np.random.default_rng(seed)
     buf = JitterBuffer(JitterBufferConfig(cameras=("head",), frame_period_ns=PERIOD),
                        latency_ns=None if pass_through_frames else int(latency_ms * MS))  # fmt: skip
     arrivals: list[tuple[int, int]] = []
+    gap = 5 * 10**9
+
+    def seq_cap(k: int) -> tuple[int, int]:
+        if restart_at is None or k < restart_at:
+            return k, k * PERIOD
+        return k - restart_at, k * PERIOD + gap
+
     for k in range(n_frames):
-        t_cap = k * PERIOD
+        t_cap = seq_cap(k)[1]
         if outage[0] * 1e9 <= t_cap < outage[1] * 1e9:
             continue
         # the last frames arrive early: every frame is then shown or dropped (none left unresolved at the end)
@@ -35,7 +43,7 @@ def _run_buffer(seed: int, *, latency_ms: float = 800.0, outage: tuple[float, fl
         if k % 50 == 7:
             arrivals.append((t_cap + d + 5 * MS, k))  # a duplicate
     arrivals.sort()
-    log_t, log_q, ev_t, ev_fz, ev_q, ev_s = [], [], [], [], [], []
+    log_t, log_q, log_c, ev_t, ev_fz, ev_q, ev_s = [], [], [], [], [], [], []
     i = 0
     t_end = arrivals[-1][0] + int(2 * latency_ms * MS)
     for now in range(0, t_end, MS):
@@ -43,9 +51,11 @@ def _run_buffer(seed: int, *, latency_ms: float = 800.0, outage: tuple[float, fl
             t_arr, k = arrivals[i]
             if pass_through_frames and k == pass_through_frames:
                 buf.set_latency(int(latency_ms * MS))
-            buf.push(FrameMeta("head", k, k * PERIOD, 0), t_arr)
+            q, t_cap = seq_cap(k)
+            buf.push(FrameMeta("head", q, t_cap, 0), t_arr)
             log_t.append(t_arr)
-            log_q.append(k)
+            log_q.append(q)
+            log_c.append(t_cap)
             i += 1
         for ev in buf.pop_due(now):
             buf.record_display(ev, now)
@@ -54,7 +64,8 @@ def _run_buffer(seed: int, *, latency_ms: float = 800.0, outage: tuple[float, fl
             ev_q.append(ev.frame.seq)
             ev_s.append(ev.latency_ns is not None)
     stream = CameraStream("head", np.array(log_t), np.array(log_q), np.array(ev_t), np.array(ev_fz, dtype=bool),
-                          np.array(ev_q), np.array(ev_s, dtype=bool), t_end)  # fmt: skip
+                          np.array(ev_q), np.array(ev_s, dtype=bool), t_end,
+                          np.array(log_c) if restart_at is not None else None)  # fmt: skip
     return buf, stream, t_end
 
 
@@ -72,6 +83,24 @@ def test_whole_stream_equals_the_buffers_counters(seed: int, latency_ms: float) 
     assert f.freezes == s.freezes
     assert f.longest_freeze_s * 1e3 == pytest.approx(s.longest_freeze_ms, abs=1e-6)
     assert f.total_freeze_s * 1e3 == pytest.approx(s.total_freeze_ms, abs=1e-6)
+    assert f.frames_shown == s.shown
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10_000), restart_at=st.integers(60, 180))
+def test_a_robot_restart_splits_the_stream_as_the_buffer_does(seed: int, restart_at: int) -> None:
+    """Frames numbered from 0 again after a restart: the figures over the pieces equal the buffer's counters."""
+    buf, stream, t_end = _run_buffer(seed, n_frames=300, restart_at=restart_at)
+    s = buf.stats(t_end).stream("head")
+    assert buf.counters("head")["stream_restarts"] == 1
+    assert len(split_restarts(stream)) == 2
+    f = video_window_figures([stream], 0, t_end + 1)
+    assert f.frames_received == s.received
+    assert f.duplicates == s.duplicates
+    assert f.late_dropped + f.unresolved == s.late_dropped + s.overflow_dropped
+    assert f.frames_lost == s.lost
+    assert f.freezes == s.freezes
+    assert f.longest_freeze_s * 1e3 == pytest.approx(s.longest_freeze_ms, abs=1e-6)
     assert f.frames_shown == s.shown
 
 
