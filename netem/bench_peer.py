@@ -5,7 +5,8 @@ video frames that arrive; ``--role robot`` sends :class:`shared.messages.VideoFr
 ``--frame-bytes``) at ``--rate-hz`` and records the commands that arrive. Send and arrival times are
 ``time.monotonic_ns()`` (one machine, one monotonic clock for both processes), so the one-way delay of each
 message is exact. The emulator must run with ``--annotate``: each arrival's intended delay comes from the
-Zenoh attachment. Writes a JSON file with the sent count and one row per arrival.
+Zenoh attachment. Writes a JSON file with the sent count and one row per arrival. With ``--secure DIR`` (the
+role's folder written by ``teleop certs``) it joins the emulator over mutual TLS, as the stations do.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import zenoh
 from shared.channels import COMMAND_CHANNELS
 from shared.errors import DecodeError
 from shared.keys import Keys
-from shared.messages import Command, VideoFrame, decode
+from shared.messages import Command, VideoFrame, decode, new_run_id
 from shared.realtime import try_realtime
 from shared.transport import TransportConfig, open_session
 
@@ -62,6 +63,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robot-id", default="icub")
     p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=False,
                    help="SCHED_FIFO scheduling if permitted")
+    p.add_argument("--secure", metavar="DIR", default=None,
+                   help="the role's folder written by `teleop certs` (operator or robot): mutual TLS to the emulator, "
+                   "endpoints tls/HOST:PORT (default: plain)")
     args = p.parse_args(argv)
 
     keys = Keys(args.robot_id)
@@ -93,16 +97,25 @@ def main(argv: list[str] | None = None) -> int:
         with lock:
             arrivals.append((seq, t_send, t_arr, int(meta.get("intended_delay_ns", -1)), bool(meta.get("duplicate", False))))
 
-    with open_session(TransportConfig(connect=tuple(args.connect))) as s:
+    transport = TransportConfig(connect=tuple(args.connect))
+    if args.secure is not None:
+        from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
+
+        dep = SecureDeployment.load(args.secure)
+        session_cm = open_secure_session(dep, secure_transport(dep, transport, side=args.role))
+    else:
+        session_cm = open_session(transport)
+    with session_cm as s:
         if args.role == "operator":
             s.declare_subscriber(keys.video_all, on_sample)
             pub = s.declare_publisher(
                 keys.command, priority=zenoh.Priority.REAL_TIME, express=True, congestion_control=zenoh.CongestionControl.DROP
             )
             values = np.array([0.5 * (c.lower + c.upper) for c in COMMAND_CHANNELS])
+            run_id = new_run_id()
 
             def make(seq: int, t_ns: int) -> bytes:
-                return Command(seq=seq, t_operator_ns=t_ns, values=values).encode()
+                return Command(seq=seq, t_operator_ns=t_ns, values=values, run_id=run_id).encode()
 
         else:
             s.declare_subscriber(keys.command, on_sample)

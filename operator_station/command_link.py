@@ -9,7 +9,13 @@
 - receives video frames and telemetry into bounded latest-first queues (or hands them to a callback), robot
   announcements, and the robot's clock estimate (carried in every video frame and robot announcement;
   theta = operator clock - robot clock), so both sides convert times with the same number;
-- announces the operator station with its fixed playout latency L (the robot's tau_b_hat).
+- announces the operator station with its fixed playout latency L (the robot's tau_b_hat), and re-announces
+  by itself at least every ``auto_announce_s`` while it sends (the robot executes commands of the run whose
+  announcement arrived last: a link that only sends commands must still be announced).
+
+Every operator process start is a new **run** (:attr:`OperatorLink.run_id`, random, inside the signed part of
+every command, stop, pong and announcement); the robot acknowledges stops by (run tag, seq), so a restarted
+operator never takes the previous run's acknowledgement for its own (:meth:`OperatorLink.estop_acknowledged`).
 
 Every rejected payload is counted by reason and logged at a limited rate; nothing a peer sends can raise
 into the caller.
@@ -17,8 +23,10 @@ into the caller.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -40,8 +48,10 @@ from shared.messages import (
     EmergencyStop,
     Telemetry,
     VideoFrame,
-    decode,
+    check_payload_size,
     decode_as,
+    new_run_id,
+    run_tag,
 )
 
 __all__ = ["OperatorLinkConfig", "OperatorLink", "ReceivedFrame"]
@@ -70,15 +80,20 @@ class OperatorLinkConfig:
         frame_queue_len: most frames held between two polls (the oldest are dropped and counted beyond).
         telemetry_queue_len: most telemetry messages held between two polls.
         log_period_s: shortest interval between two log lines of one rejection reason [s].
+        auto_announce_s: the link re-publishes its last announcement when it sends a command or a pong and
+            has not announced for this long [s].
     """
 
     frame_queue_len: int = 64
     telemetry_queue_len: int = 512
     log_period_s: float = 5.0
+    auto_announce_s: float = 1.0
 
     def __post_init__(self) -> None:
         if self.frame_queue_len < 1 or self.telemetry_queue_len < 1:
             raise ConfigError("frame_queue_len and telemetry_queue_len must be >= 1")
+        if not self.auto_announce_s > 0:
+            raise ConfigError(f"auto_announce_s = {self.auto_announce_s!r} must be > 0 s")
 
 
 class OperatorLink:
@@ -91,7 +106,9 @@ class OperatorLink:
         config: settings.
         on_frame: optional callback run in the Zenoh thread for each valid frame (keep it short); when given,
             frames are not queued.
-        sign: optional function returning (key_id, signature) for a command or stop about to be sent.
+        sign: optional function returning (key_id, signature) for a command, stop, pong or announcement
+            about to be sent (:class:`shared.command_auth.CommandSigner`).
+        run_id: this run's id (default: a fresh random one, :func:`shared.messages.new_run_id`).
     """
 
     def __init__(
@@ -102,7 +119,8 @@ class OperatorLink:
         *,
         config: OperatorLinkConfig | None = None,
         on_frame: Callable[[ReceivedFrame], None] | None = None,
-        sign: Callable[[Command | EmergencyStop], tuple[str, bytes]] | None = None,
+        sign: Callable[[Any], tuple[str, bytes]] | None = None,
+        run_id: str | None = None,
     ) -> None:
         self.config = config or OperatorLinkConfig()
         self.keys = keys
@@ -113,6 +131,12 @@ class OperatorLink:
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()
         self._closed = False
+        self.run_id = run_id or new_run_id()
+        #: the public tag of this run, as the robot names it in acknowledgements
+        self.run_tag = run_tag(self.run_id)
+        self._last_announce: dict[str, Any] = {"playout_latency_ns": None, "playout_effective_seq": None,
+                                               "status": "starting", "info": {}}  # fmt: skip
+        self._t_announced_mono_ns: int | None = None
 
         self._seq = 0
         self._estop_seq = 0
@@ -177,25 +201,34 @@ class OperatorLink:
                 pass
 
     # ------------------------------------------------------------------ outgoing
+    def _signed(self, msg: Any) -> Any:
+        if self._sign is None:
+            return msg
+        key_id, sig = self._sign(msg)
+        return dataclasses.replace(msg, key_id=key_id, signature=sig)
+
+    def _keep_announced(self) -> None:
+        t = self._t_announced_mono_ns
+        if t is None or time.monotonic_ns() - t >= self.config.auto_announce_s * 1e9:
+            self.announce(**self._last_announce)
+
     def send_command(self, values: np.ndarray, *, t_operator_ns: int | None = None) -> Command:
         """Validate and send one command; returns what was sent.
 
         Args:
             values: shape (N_CHANNELS,), :data:`shared.channels.CHANNEL_NAMES` order, SI units, robot frame.
-            t_operator_ns: operator clock when the values were sampled [ns] (default: now).
+            t_operator_ns: operator clock when the command's values were sampled [ns] (default: now).
 
         Raises:
             shared.errors.ValidationError: the values would be refused by the robot (shape, NaN, range).
         """
         v = validate_command_vector(values)
+        self._keep_announced()
         with self._send_lock:
             seq = self._seq
             self._seq += 1
             t = self.clock.now_ns() if t_operator_ns is None else int(t_operator_ns)
-            cmd = Command(seq=seq, t_operator_ns=t, values=v)
-            if self._sign is not None:
-                key_id, sig = self._sign(cmd)
-                cmd = Command(seq=seq, t_operator_ns=t, values=v, key_id=key_id, signature=sig)
+            cmd = self._signed(Command(seq=seq, t_operator_ns=t, values=v, run_id=self.run_id))
             try:
                 self._pub_command.put(cmd.encode())
                 self._n_sent += 1
@@ -205,16 +238,21 @@ class OperatorLink:
         return cmd
 
     def send_estop(self, engage: bool = True) -> EmergencyStop:
-        """Send an emergency stop (``engage=True``) or its explicit reset (``engage=False``)."""
+        """Send an emergency stop (``engage=True``) or its explicit reset (``engage=False``).
+
+        The robot acknowledges it by (run tag, seq): see :meth:`estop_acknowledged`.
+        """
         with self._send_lock:
             seq = self._estop_seq
             self._estop_seq += 1
-            msg = EmergencyStop(seq=seq, t_operator_ns=self.clock.now_ns(), engage=engage)
-            if self._sign is not None:
-                key_id, sig = self._sign(msg)
-                msg = EmergencyStop(seq=seq, t_operator_ns=msg.t_operator_ns, engage=engage, key_id=key_id, signature=sig)
+            msg = self._signed(EmergencyStop(seq=seq, t_operator_ns=self.clock.now_ns(), engage=engage, run_id=self.run_id))
             self._pub_estop.put(msg.encode())
         return msg
+
+    def estop_acknowledged(self, ack_run: Any, ack_seq: Any, seq: int) -> bool:
+        """Whether the robot's acknowledgement (``estop_ack_run``, ``estop_ack_seq`` of its telemetry) covers
+        this run's stop or reset ``seq``: it must name this run and a seq at least as new."""
+        return ack_run == self.run_tag and isinstance(ack_seq, int) and ack_seq >= seq
 
     def announce(
         self,
@@ -224,19 +262,26 @@ class OperatorLink:
         status: str = "running",
         info: dict[str, float | int | str] | None = None,
     ) -> Announcement:
-        """Publish the operator's announcement (its playout latency L [ns] is the robot's tau_b_hat)."""
+        """Publish the operator's announcement (its playout latency L [ns] is the robot's tau_b_hat).
+
+        The first announcement of a run makes it the robot's current run.
+        """
         with self._send_lock:
             seq = self._announce_seq
             self._announce_seq += 1
-        msg = Announcement(
+            self._last_announce = {"playout_latency_ns": playout_latency_ns, "playout_effective_seq": playout_effective_seq,
+                                   "status": status, "info": dict(info or {})}  # fmt: skip
+            self._t_announced_mono_ns = time.monotonic_ns()
+        msg = self._signed(Announcement(
             station="operator",
             seq=seq,
             t_ns=self.clock.now_ns(),
+            run_id=self.run_id,
             playout_latency_ns=None if playout_latency_ns is None else int(playout_latency_ns),
             playout_effective_seq=playout_effective_seq,
             status=status,
             info=dict(info or {}),
-        )
+        ))
         try:
             self._pub_announce.put(msg.encode())
         except Exception as e:
@@ -248,12 +293,16 @@ class OperatorLink:
     def _on_ping(self, sample: zenoh.Sample) -> None:
         t2_ns = self.clock.now_ns()
         try:
+            check_payload_size("clock_ping", len(sample.payload))
             ping = decode_as(ClockPing, sample.payload.to_bytes())
         except DecodeError as e:
             self._rejected.reject(f"ping_{e.reason}", str(e))
             return
-        t3_ns = self.clock.now_ns()  # as late as possible before the put (encoding takes microseconds)
-        pong = ClockPong(seq=ping.seq, t1_ns=ping.t1_ns, t2_ns=t2_ns, t3_ns=max(t3_ns, t2_ns))
+        self._keep_announced()
+        # t3 as late as possible before the put; it is signed, so the signature (about 50 us in secure mode)
+        # passes between t3 and the put, which biases the offset estimate by half of that (about 25 us)
+        t3_ns = self.clock.now_ns()
+        pong = self._signed(ClockPong(seq=ping.seq, t1_ns=ping.t1_ns, t2_ns=t2_ns, t3_ns=max(t3_ns, t2_ns), run_id=self.run_id))
         try:
             self._pub_pong.put(pong.encode())
             with self._lock:
@@ -265,6 +314,7 @@ class OperatorLink:
     def _on_video(self, sample: zenoh.Sample) -> None:
         t_ns = self.clock.now_ns()
         try:
+            check_payload_size("video_frame", len(sample.payload))
             frame = decode_as(VideoFrame, sample.payload.to_bytes())
         except DecodeError as e:
             self._rejected.reject(f"video_{e.reason}", str(e))
@@ -291,6 +341,7 @@ class OperatorLink:
     def _on_telemetry(self, sample: zenoh.Sample) -> None:
         t_ns = self.clock.now_ns()
         try:
+            check_payload_size("telemetry", len(sample.payload))
             msg = decode_as(Telemetry, sample.payload.to_bytes())
         except DecodeError as e:
             self._rejected.reject(f"telemetry_{e.reason}", str(e))
@@ -305,8 +356,9 @@ class OperatorLink:
     def _on_announcement(self, sample: zenoh.Sample) -> None:
         t_ns = self.clock.now_ns()
         try:
-            msg = decode(sample.payload.to_bytes())
-            if not isinstance(msg, Announcement) or msg.station != "robot":
+            check_payload_size("announcement", len(sample.payload))
+            msg = decode_as(Announcement, sample.payload.to_bytes())
+            if msg.station != "robot":
                 raise DecodeError("not a robot announcement on the robot's key", reason="wrong_type")
         except DecodeError as e:
             self._rejected.reject(f"announcement_{e.reason}", str(e))
@@ -357,6 +409,7 @@ class OperatorLink:
             c = self._robot_clock
             out: dict[str, Any] = {
                 "commands_sent": self._n_sent,
+                "run": self.run_tag,
                 "next_seq": self._seq,
                 "pongs_sent": self._n_pongs,
                 "frames_received": self._n_frames,

@@ -14,7 +14,8 @@ The robot's state is shown (logged on every change, kept in the statistics as ``
 emergency-stop state from telemetry, and its presence (:mod:`shared.presence`: liveliness token and
 announcements). An emergency stop (``estop_at_s`` in the config, or :meth:`queue.SimpleQueue.put` of True/False on
 ``estop_requests`` -- the CLI maps signals and typed keys there) is sent at once and repeated every
-``estop_resend_s`` until the robot acknowledges it (its telemetry's ``estop_ack_seq`` reaches the message's seq),
+``estop_resend_s`` until the robot acknowledges it (its telemetry's ``estop_ack_run`` names this run and its
+``estop_ack_seq`` reaches the message's seq),
 so a lost message does not leave the robot running; the acknowledgement time is in ``estops``.
 """
 
@@ -265,7 +266,7 @@ def run(
                 if on_telemetry is not None:
                     on_telemetry(tel, t_arrival_ns)
                 mode, est = tel.info.get("mode"), tel.info.get("estop")
-                ack = tel.info.get("estop_ack_seq")
+                ack_run, ack = tel.info.get("estop_ack_run"), tel.info.get("estop_ack_seq")
                 # the state shown is the newest one: telemetry that arrives after a newer tick's (reordered by
                 # the link) is not shown, or the display would flicker between old and new states
                 newest = seen["t_robot_ns"] is None or tel.t_robot_ns >= seen["t_robot_ns"] or (
@@ -274,7 +275,8 @@ def run(
                     seen["t_robot_ns"] = tel.t_robot_ns
                 if newest and (mode != seen["mode"] or est != seen["estop"]):
                     on_robot_state(t_arrival_ns, mode=mode, estop=est)
-                if pending is not None and isinstance(ack, int) and ack >= pending["seq"]:
+                # only an acknowledgement naming this run counts (a restarted operator's seqs start at 0 again)
+                if pending is not None and link.estop_acknowledged(ack_run, ack, pending["seq"]):
                     estops.append({"engage": pending["engage"], "t_sent_operator_ns": pending["t_sent_ns"],
                                    "t_ack_operator_ns": t_arrival_ns, "ack_ms": (t_arrival_ns - pending["t_sent_ns"]) * 1e-6,
                                    "messages_sent": pending["sent"], "robot_estop": est})  # fmt: skip

@@ -145,7 +145,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
                     return link.poll_estops()
 
             source = _Recorded()
-        shown = {"estop": "clear", "operator_t": -1}
+        shown = {"estop": "clear", "ack": ("", -1), "operator_t": -1}
 
         def context(now_ns: int) -> dict:
             c = link.clock_estimate()
@@ -158,10 +158,11 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
                 link.publish_telemetry(telemetry_message(res, k))
             # the e-stop is acknowledged at once (announcement with its state and the seq acted upon)
             e = str(res.info.get("estop", "clear"))
-            if e != shown["estop"]:
-                shown["estop"] = e
+            ack = (str(res.info.get("estop_ack_run", "")), int(res.info.get("estop_ack_seq", -1)))
+            if e != shown["estop"] or ack != shown["ack"]:
+                shown["estop"], shown["ack"] = e, ack
                 link.publish_announcement(status="running" if e == "clear" else f"estop_{e}",
-                                          info={**base_info, "estop_ack_seq": int(res.info.get("estop_ack_seq", -1))})  # fmt: skip
+                                          info={**base_info, "estop_ack_run": ack[0], "estop_ack_seq": ack[1]})  # fmt: skip
             oa = link.operator_announcement()
             if oa is not None and oa[1] != shown["operator_t"]:
                 shown["operator_t"] = oa[1]

@@ -2,16 +2,25 @@
 
 :class:`RobotLink` wraps one Zenoh session. It
 
-- receives operator commands, decodes them strictly, validates them
-  (:func:`shared.channels.validate_command_vector`, plus an optional ``verify`` hook, e.g. a signature
-  check), drops duplicates by sequence number, stamps the arrival on the robot clock and queues them for
-  :meth:`RobotLink.poll` (bounded; the oldest are dropped and counted if nobody polls);
+- receives operator commands and executes only those of the **current operator run**: the run whose fresh
+  announcement arrived last on the robot's clock (each operator process start has a new run id, inside the
+  signed part of every message; a run once superseded never becomes current again, and no operator timestamp
+  decides it). Every incoming payload is checked cheapest first, so that neither a large message nor a flood
+  reaches the control loop: its key's size limit on the raw payload length (before it is copied), a limited
+  unpacker (:func:`shared.messages.decode_as`), the run id, a bound on timestamps ahead of the operator's clock
+  (once the clock estimate has converged), then the optional ``verify`` hook (signature, replay window and a
+  verification budget: :class:`shared.command_auth.CommandVerifier`); duplicates are dropped by sequence
+  number, the arrival is stamped on the robot clock and valid commands queued for :meth:`RobotLink.poll`
+  (bounded; the oldest are dropped and counted if nobody polls);
 - runs the clock-synchronisation pinger (robot -> operator pings, at most 20 Hz) and owns the offset
   estimate (:mod:`shared.clock_sync`; theta = operator clock - robot clock; every valid command also serves
   as a one-way forward sample), which it shares with the operator
   in every video frame and robot announcement so both sides convert times with the same number;
-- receives the operator's announcements (its fixed playout latency L, which the robot uses as tau_b_hat)
-  and emergency stops;
+- receives the operator's announcements (its fixed playout latency L, which the robot uses as tau_b_hat:
+  accepted only within ``[0, max_playout_latency_s]``, and changed within a run only at a later announced frame
+  boundary ``playout_effective_seq``), clock pongs (verified like commands and of the current run, or they never
+  touch the estimate) and emergency stops: an engaging stop of any run that is not a replay stops the robot
+  (stop always wins); a reset counts only from the current run;
 - publishes video frames without ever blocking the control loop (a latest-only mailbox per camera drained by
   a sender thread, Zenoh DROP congestion control, lower priority than commands), telemetry and its own
   announcements.
@@ -27,7 +36,7 @@ import logging
 import math
 import threading
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -49,11 +58,13 @@ from shared.messages import (
     EmergencyStop,
     Telemetry,
     VideoFrame,
-    decode,
+    check_payload_size,
     decode_as,
+    new_run_id,
+    run_tag,
 )
 
-__all__ = ["ReceivedCommand", "RobotLinkConfig", "RobotLink"]
+__all__ = ["ReceivedCommand", "ReceivedEStop", "RobotLinkConfig", "RobotLink"]
 
 log = logging.getLogger(__name__)
 
@@ -72,6 +83,7 @@ class ReceivedCommand:
             (read-only).
         t_arrival_ns: robot clock at arrival [ns].
         out_of_order: a command with a higher seq had already arrived.
+        run: the public tag of the operator run that sent it (:func:`shared.messages.run_tag`).
     """
 
     seq: int
@@ -79,6 +91,24 @@ class ReceivedCommand:
     values: np.ndarray
     t_arrival_ns: int
     out_of_order: bool
+    run: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class ReceivedEStop:
+    """One emergency stop message as it arrived (each (run, seq) once).
+
+    Attributes:
+        msg: the decoded (and, in secure mode, verified) message.
+        t_arrival_ns: robot clock at arrival [ns].
+        run: public tag of its run (what the acknowledgement names).
+        from_current_run: it came from the current operator run (a reset counts only then).
+    """
+
+    msg: EmergencyStop
+    t_arrival_ns: int
+    run: str
+    from_current_run: bool
 
 
 @dataclass(frozen=True)
@@ -94,6 +124,10 @@ class RobotLinkConfig:
         dedup_window: sequence numbers remembered for duplicate detection.
         log_period_s: shortest interval between two log lines of one rejection reason [s].
         clock_sync: the offset estimator's settings.
+        max_playout_latency_s: largest operator playout latency L accepted [s] (the robot executes L ahead).
+        future_margin_s: once the clock estimate has converged, a command stamped more than this ahead of the
+            robot's estimate of the operator's clock is refused (``future_timestamp``) [s].
+        max_runs_remembered: superseded operator runs remembered (their messages are refused as stale).
     """
 
     ping_rate_hz: float = 20.0
@@ -103,8 +137,17 @@ class RobotLinkConfig:
     dedup_window: int = 8192
     log_period_s: float = 5.0
     clock_sync: ClockSyncConfig = dataclasses.field(default_factory=ClockSyncConfig)
+    max_playout_latency_s: float = 5.0
+    future_margin_s: float = 2.0
+    max_runs_remembered: int = 1024
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.max_playout_latency_s <= 60.0:
+            raise ConfigError(f"max_playout_latency_s = {self.max_playout_latency_s!r} must be in [0, 60] s")
+        if not self.future_margin_s > 0:
+            raise ConfigError(f"future_margin_s = {self.future_margin_s!r} must be > 0 s")
+        if self.max_runs_remembered < 1:
+            raise ConfigError("max_runs_remembered must be >= 1")
         if not 0.0 <= self.ping_rate_hz <= MAX_PING_RATE_HZ:
             raise ConfigError(f"ping_rate_hz = {self.ping_rate_hz!r} must be in [0, {MAX_PING_RATE_HZ}] Hz")
         if not self.ping_timeout_s > 0:
@@ -147,13 +190,14 @@ class RobotLink:
         keys: the key expressions of this robot.
         clock: the robot's clock (all robot-side timestamps come from it).
         config: settings.
-        verify: optional extra check of a decoded command (e.g. its signature); raise
-            :class:`shared.errors.ValidationError` to reject it (``reason`` is counted).
+        verify: optional check of every decoded operator message that is signed in secure mode (commands,
+            clock pongs, operator announcements; e.g. :class:`shared.command_auth.CommandVerifier`): raise
+            :class:`shared.errors.ValidationError` to reject it (``reason`` is counted). It runs after the cheap
+            checks (size, unpacking, run id, timestamp bound), so a flood costs little.
         on_estop: optional callback run in the Zenoh thread for every new emergency stop message (keep it
             short); stops are also queued for :meth:`poll_estops`.
-        verify_estop: optional check of a decoded emergency stop (e.g. its signature, so that a relay cannot
-            forge a reset); raise :class:`shared.errors.ValidationError` to reject it (counted as
-            ``estop_<reason>``).
+        verify_estop: the same check for emergency stops (default: ``verify``); rejections are counted as
+            ``estop_<reason>``.
         on_clock_sample: optional callback run for every completed clock exchange with whether it completed
             a detected step (for recordings and benchmarks).
     """
@@ -175,19 +219,24 @@ class RobotLink:
         self.clock = clock
         self._session = session
         self._verify = verify
-        self._verify_estop = verify_estop
+        self._verify_estop = verify_estop if verify_estop is not None else verify
         self._on_estop = on_estop
         self._on_clock_sample = on_clock_sample
         self._lock = threading.Lock()
         self._closed = threading.Event()
+        self.run_id = new_run_id()  # this robot process's own run (in its announcements)
 
-        # commands
+        # the current operator run: the one whose fresh announcement arrived last (robot clock)
+        self._run_id: str | None = None
+        self._run_tag = ""
+        self._superseded: OrderedDict[str, None] = OrderedDict()
+        self._announce_seq_of_run = -1
+
+        # commands (dedup state of the current run)
         self._queue: deque[ReceivedCommand] = deque()
         self._seen: set[int] = set()
         self._seen_order: deque[int] = deque()
         self._newest_seq = -1
-        self._newest_t_operator_ns: int | None = None
-        self._max_t_operator_ns: int | None = None  # latest send time accepted in this operator run
         self._n_received = 0
         self._n_duplicates = 0
         self._n_out_of_order = 0
@@ -214,8 +263,10 @@ class RobotLink:
         # operator announcements and stops
         self._operator_announcement: Announcement | None = None
         self._t_operator_announcement_ns: int | None = None
-        self._estops: deque[tuple[EmergencyStop, int]] = deque(maxlen=256)
-        self._estop_seen: set[int] = set()
+        self._playout_latency_ns: int | None = None
+        self._playout_effective_seq: int | None = None
+        self._estops: deque[ReceivedEStop] = deque(maxlen=256)
+        self._estop_seen: OrderedDict[tuple[str, int], None] = OrderedDict()
 
         # outgoing
         self._announce_seq = 0
@@ -280,7 +331,16 @@ class RobotLink:
     def _on_command(self, sample: zenoh.Sample) -> None:
         t_arrival_ns = self.clock.now_ns()
         try:
+            check_payload_size("command", len(sample.payload))  # before the payload is copied
             msg = decode_as(Command, sample.payload.to_bytes())
+            with self._lock:
+                run_id, tag = self._run_id, self._run_tag
+            if msg.run_id != run_id:
+                raise ValidationError(
+                    f"command of run {run_tag(msg.run_id)} while the current run is {tag or '(none announced)'}",
+                    reason="not_current_run" if run_id is not None else "unannounced_run",
+                )
+            self._check_timestamp(msg.t_operator_ns, t_arrival_ns)
             values = validate_command_vector(msg.values)
             if self._verify is not None:
                 self._verify(msg)
@@ -292,35 +352,17 @@ class RobotLink:
             return
         values = np.array(values, dtype=np.float64)
         values.setflags(write=False)
-        operator_restarted = False
         with self._lock:
+            if msg.run_id != self._run_id:  # the run changed while this one was being verified
+                self._rejected.reject("not_current_run", "run changed during verification")
+                return
             seq = msg.seq
-            if 0 <= seq <= self._newest_seq and self._max_t_operator_ns is not None and msg.t_operator_ns > self._max_t_operator_ns:
-                # an old sequence number sent later than every accepted command: within one run the operator's
-                # send times grow with seq, so this is a restarted operator counting from 0 again (without this,
-                # its first commands would be dropped as duplicates of the previous run)
-                self._n_operator_restarts += 1
-                operator_restarted = True
-                self._seen.clear()
-                self._seen_order.clear()
-                self._newest_seq = -1
-                self._max_t_operator_ns = None
             if seq in self._seen:
                 self._n_duplicates += 1
                 return
             if self._newest_seq >= 0 and seq < self._newest_seq - self.config.dedup_window:
-                # far older than anything remembered: either an operator restart (its clock moved on) or a
-                # replay we can no longer check
-                if self._newest_t_operator_ns is not None and msg.t_operator_ns > self._newest_t_operator_ns:
-                    self._n_operator_restarts += 1
-                    operator_restarted = True
-                    self._seen.clear()
-                    self._seen_order.clear()
-                    self._newest_seq = -1
-                    self._max_t_operator_ns = None
-                else:
-                    self._rejected.reject("too_old", f"seq {seq} far behind newest {self._newest_seq}")
-                    return
+                self._rejected.reject("too_old", f"seq {seq} far behind newest {self._newest_seq}")
+                return
             self._seen.add(seq)
             self._seen_order.append(seq)
             while len(self._seen_order) > self.config.dedup_window:
@@ -330,21 +372,11 @@ class RobotLink:
                 self._n_out_of_order += 1
             else:
                 self._newest_seq = seq
-                self._newest_t_operator_ns = msg.t_operator_ns
-            if self._max_t_operator_ns is None or msg.t_operator_ns > self._max_t_operator_ns:
-                self._max_t_operator_ns = msg.t_operator_ns
             self._n_received += 1
             if len(self._queue) >= self.config.queue_len:
                 self._queue.popleft()
                 self._n_queue_overflow += 1
-            self._queue.append(ReceivedCommand(seq, msg.t_operator_ns, values, t_arrival_ns, out_of_order))
-        if operator_restarted:
-            # a new operator process may run on another host or after a clock step: its offset is learnt
-            # afresh (about 2 s, uncompensated meanwhile) instead of the previous run's being used for it
-            with self._clock_lock:
-                self._estimator.reset()
-                self._clock_fit = None
-            log.warning("operator restarted: the clock offset estimate restarts")
+            self._queue.append(ReceivedCommand(seq, msg.t_operator_ns, values, t_arrival_ns, out_of_order, self._run_tag))
         # every command is also a one-way forward sample for the clock estimate (f - theta)
         self._estimator.add_forward_one_way(t_arrival_ns, t_arrival_ns - msg.t_operator_ns)
         fit = self._clock_fit
@@ -352,6 +384,41 @@ class RobotLink:
         if theta is not None:
             # tau_f = arrival (robot clock) - send time converted to the robot clock
             self._tau_f_ms.add((t_arrival_ns - (msg.t_operator_ns - theta)) * 1e-6)
+
+    def _check_timestamp(self, t_operator_ns: int, t_arrival_ns: int) -> None:
+        """Refuse an operator time further ahead of the robot's estimate of the operator's clock than the margin.
+
+        Only while the estimate has converged (it restarts after a detected clock step and after an operator
+        restart, and the bound applies again once it has converged again).
+        """
+        fit = self._clock_fit
+        if fit is None:
+            return
+        e = fit.at(t_arrival_ns)
+        if not e.converged:
+            return
+        ahead_ns = t_operator_ns - (t_arrival_ns + e.theta_ns)
+        if ahead_ns > self.config.future_margin_s * 1e9:
+            raise ValidationError(
+                f"operator timestamp {ahead_ns * 1e-9:.3f} s ahead of the robot's estimate of the operator clock "
+                f"(margin {self.config.future_margin_s} s)",
+                reason="future_timestamp",
+            )
+
+    def _switch_run(self, run_id: str) -> None:
+        """Make ``run_id`` the current operator run (caller holds ``self._lock``)."""
+        old = self._run_id
+        if old is not None:
+            self._superseded[old] = None
+            while len(self._superseded) > self.config.max_runs_remembered:
+                self._superseded.popitem(last=False)
+            self._n_operator_restarts += 1
+        self._run_id, self._run_tag = run_id, run_tag(run_id)
+        self._announce_seq_of_run = -1
+        self._seen.clear()
+        self._seen_order.clear()
+        self._newest_seq = -1
+        self._playout_latency_ns = self._playout_effective_seq = None
 
     def poll(self) -> list[ReceivedCommand]:
         """Every new valid command since the last poll, in arrival order (older seqs flagged out_of_order)."""
@@ -388,13 +455,28 @@ class RobotLink:
     def _on_pong(self, sample: zenoh.Sample) -> None:
         t4_ns = self.clock.now_ns()
         try:
+            check_payload_size("clock_pong", len(sample.payload))
             msg = decode_as(ClockPong, sample.payload.to_bytes())
-        except DecodeError as e:
+            with self._lock:
+                current = self._run_id
+                t1 = self._pending_pings.get(msg.seq)
+            if msg.run_id != current:
+                raise ValidationError("clock pong not of the current operator run", reason="not_current_run")
+            if t1 is None or t1 != msg.t1_ns:
+                raise ValidationError("clock pong answers no pending ping", reason="unmatched")
+            if self._verify is not None:
+                self._verify(msg)
+        except (DecodeError, ValidationError) as e:
+            if e.reason == "unmatched":
+                with self._lock:
+                    self._n_pongs_unmatched += 1
             self._rejected_other.reject(f"pong_{e.reason}", str(e))
             return
+        except Exception as e:
+            self._rejected_other.reject("pong_error", repr(e))
+            return
         with self._lock:
-            t1 = self._pending_pings.pop(msg.seq, None)
-            if t1 is None or t1 != msg.t1_ns:
+            if self._pending_pings.pop(msg.seq, None) is None:
                 self._n_pongs_unmatched += 1
                 return
             self._n_pongs += 1
@@ -448,21 +530,82 @@ class RobotLink:
     def _on_announcement(self, sample: zenoh.Sample) -> None:
         t_ns = self.clock.now_ns()
         try:
-            msg = decode(sample.payload.to_bytes())
-            if not isinstance(msg, Announcement) or msg.station != "operator":
+            check_payload_size("announcement", len(sample.payload))
+            msg = decode_as(Announcement, sample.payload.to_bytes())
+            if msg.station != "operator":
                 raise DecodeError("not an operator announcement on the operator's key", reason="wrong_type")
-        except DecodeError as e:
+            with self._lock:
+                stale = msg.run_id in self._superseded
+                old_seq = self._announce_seq_of_run if msg.run_id == self._run_id else -1
+            if stale:
+                raise ValidationError("announcement of a superseded operator run", reason="stale_run")
+            if msg.seq <= old_seq:
+                raise ValidationError(f"announcement seq {msg.seq} not after {old_seq}", reason="old_seq")
+            self._check_playout_latency(msg)
+            if self._verify is not None:
+                self._verify(msg)
+        except (DecodeError, ValidationError) as e:
             self._rejected_other.reject(f"announcement_{e.reason}", str(e))
             return
+        except Exception as e:
+            self._rejected_other.reject("announcement_error", repr(e))
+            return
+        switched = False
         with self._lock:
+            if msg.run_id in self._superseded:  # superseded while being verified
+                return
+            if msg.run_id != self._run_id:
+                switched = self._run_id is not None
+                self._switch_run(msg.run_id)
+            if msg.seq <= self._announce_seq_of_run:
+                return
+            self._announce_seq_of_run = msg.seq
+            if msg.playout_latency_ns is not None and msg.playout_latency_ns != self._playout_latency_ns:
+                self._playout_latency_ns = msg.playout_latency_ns
+                self._playout_effective_seq = msg.playout_effective_seq
             self._operator_announcement = msg
             self._t_operator_announcement_ns = t_ns
+        if switched:
+            # a new operator process may run on another host or after a clock step: its offset is learnt
+            # afresh (about 2 s, uncompensated meanwhile) instead of the previous run's being used for it
+            with self._clock_lock:
+                self._estimator.reset()
+                self._clock_fit = None
+            log.warning("operator restarted (new run %s): only its commands are executed from now on; the clock "
+                        "offset estimate restarts", self._run_tag)  # fmt: skip
+
+    def _check_playout_latency(self, msg: Announcement) -> None:
+        """The announced L must lie in [0, max_playout_latency_s] and, within a run, change only at a later
+        announced frame boundary (``playout_effective_seq``)."""
+        lat = msg.playout_latency_ns
+        if lat is None:
+            return
+        if lat > self.config.max_playout_latency_s * 1e9:
+            raise ValidationError(
+                f"playout latency {lat * 1e-9:.3f} s above the robot's limit of {self.config.max_playout_latency_s} s "
+                "(raise it with the robot's --max-playout-latency-s if the round trip really needs it)",
+                reason="playout_latency_range",
+            )
+        with self._lock:
+            same_run = msg.run_id == self._run_id
+            cur, cur_eff = self._playout_latency_ns, self._playout_effective_seq
+        if same_run and cur is not None and lat != cur:
+            if msg.playout_effective_seq is None or (cur_eff is not None and msg.playout_effective_seq <= cur_eff):
+                raise ValidationError(
+                    f"playout latency change {cur * 1e-9:.3f} -> {lat * 1e-9:.3f} s without a later frame boundary "
+                    f"(playout_effective_seq {msg.playout_effective_seq}, current {cur_eff})",
+                    reason="playout_latency_change",
+                )
 
     def playout_latency_ns(self) -> int | None:
-        """The operator's announced fixed playout latency L [ns] (the robot's tau_b_hat), None until known."""
+        """The current run's announced fixed playout latency L [ns] (the robot's tau_b_hat), None until known."""
         with self._lock:
-            a = self._operator_announcement
-        return None if a is None else a.playout_latency_ns
+            return self._playout_latency_ns
+
+    def current_run(self) -> str:
+        """The public tag of the current operator run ("" before the first announcement)."""
+        with self._lock:
+            return self._run_tag
 
     def operator_announcement(self) -> tuple[Announcement, int] | None:
         """The newest operator announcement and its arrival time (robot clock) [ns], None until one came."""
@@ -474,27 +617,36 @@ class RobotLink:
     def _on_estop_sample(self, sample: zenoh.Sample) -> None:
         t_ns = self.clock.now_ns()
         try:
+            check_payload_size("estop", len(sample.payload))
             msg = decode_as(EmergencyStop, sample.payload.to_bytes())
+            with self._lock:
+                seen = (msg.run_id, msg.seq) in self._estop_seen
+            if seen:
+                return  # a resend of a stop already acted upon
             if self._verify_estop is not None:
                 self._verify_estop(msg)
         except (DecodeError, ValidationError) as e:
             self._rejected_other.reject(f"estop_{e.reason}", str(e))
             return
+        except Exception as e:
+            self._rejected_other.reject("estop_error", repr(e))
+            return
         with self._lock:
-            if msg.seq in self._estop_seen:
+            if (msg.run_id, msg.seq) in self._estop_seen:
                 return
-            self._estop_seen.add(msg.seq)
-            if len(self._estop_seen) > 4096:
-                self._estop_seen = set(sorted(self._estop_seen)[-2048:])
-            self._estops.append((msg, t_ns))
+            self._estop_seen[(msg.run_id, msg.seq)] = None
+            while len(self._estop_seen) > 4096:
+                self._estop_seen.popitem(last=False)
+            item = ReceivedEStop(msg, t_ns, run_tag(msg.run_id), msg.run_id == self._run_id)
+            self._estops.append(item)
         if self._on_estop is not None:
             try:
                 self._on_estop(msg, t_ns)
             except Exception as e:
                 log.error("emergency stop callback failed: %r", e)
 
-    def poll_estops(self) -> list[tuple[EmergencyStop, int]]:
-        """New emergency stop messages (each once, with its arrival time on the robot clock [ns])."""
+    def poll_estops(self) -> list[ReceivedEStop]:
+        """New emergency stop messages (each (run, seq) once, with its arrival time on the robot clock)."""
         with self._lock:
             items = list(self._estops)
             self._estops.clear()
@@ -553,7 +705,8 @@ class RobotLink:
             status_now, info_now = self._announce_status, dict(self._announce_info)
         c = self.clock_estimate()
         info_now.update(clock_theta_ns=c.theta_ns, clock_theta_std_ns=c.theta_std_ns, clock_converged=int(c.converged))
-        msg = Announcement(station="robot", seq=seq, t_ns=self.clock.now_ns(), status=status_now, info=info_now)
+        msg = Announcement(station="robot", seq=seq, t_ns=self.clock.now_ns(), run_id=self.run_id, status=status_now,
+                           info=info_now)  # fmt: skip
         try:
             self._pub_announce.put(msg.encode())
         except Exception as e:
@@ -598,6 +751,7 @@ class RobotLink:
                 "commands_out_of_order": self._n_out_of_order,
                 "commands_queue_overflow": self._n_queue_overflow,
                 "operator_restarts": self._n_operator_restarts,
+                "operator_run": self._run_tag,
                 "newest_seq": self._newest_seq,
                 "other_rejected": self._rejected_other.counts(),
                 "pings_sent": self._n_pings,
@@ -605,9 +759,7 @@ class RobotLink:
                 "pongs_unmatched": self._n_pongs_unmatched,
                 "clock_steps_detected": self._n_clock_steps,
                 "clock_samples": 0 if self._clock_fit is None else self._clock_fit.n_samples,
-                "playout_latency_ns": (
-                    None if self._operator_announcement is None else self._operator_announcement.playout_latency_ns
-                ),
+                "playout_latency_ns": self._playout_latency_ns,
                 "frames_sent": self._n_frames_sent,
                 "frames_superseded": self._mailbox.superseded,
                 "telemetry_sent": self._n_telemetry_sent,

@@ -9,9 +9,12 @@ executed. A reset is accepted only once the stop is complete (actuators disabled
 the deceleration is refused and counted, so an operator cannot cancel a stop halfway by accident. After a reset
 the actuators are powered again, the robot holds its posture and resumes smoothly on fresh commands.
 
-Every message handled is acknowledged: :attr:`EStop.ack_seq` is the sequence number of the newest e-stop
-message acted upon and :attr:`EStop.state` the state, which the robot sends back (announcement and telemetry)
-so the operator sees that the stop was received and when it is complete.
+Every message handled is acknowledged by its operator run and sequence number: :attr:`EStop.ack_run` (the run's
+public tag) and :attr:`EStop.ack_seq` name the newest e-stop message acted upon, and :attr:`EStop.state` the
+state, which the robot sends back (announcement and telemetry) so the operator sees that *its* stop was
+received and when it is complete. An engaging stop of any run stops the robot: stop always wins, whatever run
+it comes from (a restarted operator's stop included). A reset is honoured only from the current operator run
+(:attr:`EStop.resets_refused` otherwise), so a stale run can never release a stop.
 
 States (:data:`ESTOP_STATES`): ``"clear"``, ``"stopping"`` (decelerating, actuators on), ``"disabled"``
 (standing still, actuators off).
@@ -29,13 +32,14 @@ class EStop:
 
     def __init__(self) -> None:
         self.state = "clear"
+        self.ack_run = ""
         self.ack_seq = -1
         self.t_engaged_ns: int | None = None
         self.t_disabled_ns: int | None = None
         self.engaged_count = 0
         self.resets = 0
         self.resets_refused = 0
-        self._last_seq: int | None = None
+        self._newest: dict[str, int] = {}  # run tag -> newest seq handled
 
     @property
     def engaged(self) -> bool:
@@ -46,15 +50,24 @@ class EStop:
     def actuators_enabled(self) -> bool:
         return self.state != "disabled"
 
-    def on_message(self, seq: int, engage: bool, now_ns: int) -> bool:
-        """Handle one e-stop message received at robot time ``now_ns`` [ns]; returns True when it changed the
-        state. Messages are acknowledged (``ack_seq``) whether or not they change it."""
-        self.ack_seq = max(self.ack_seq, int(seq))
+    def on_message(self, seq: int, engage: bool, now_ns: int, *, run: str = "", from_current_run: bool = True) -> bool:
+        """Handle one e-stop message of operator run ``run`` (its public tag) received at robot time ``now_ns``
+        [ns]; returns True when it changed the state. Messages are acknowledged (``ack_run``, ``ack_seq``: the
+        run and the newest seq of that run handled) whether or not they change it."""
+        newest = max(self._newest.get(run, -1), int(seq))
+        self._newest[run] = newest
+        if len(self._newest) > 64:
+            self._newest.pop(next(iter(self._newest)))
+        self.ack_run, self.ack_seq = run, newest
         if engage:
             if self.state == "clear":
                 self.state, self.t_engaged_ns, self.t_disabled_ns = "stopping", int(now_ns), None
                 self.engaged_count += 1
                 return True
+            return False
+        if not from_current_run:
+            if self.state != "clear":
+                self.resets_refused += 1
             return False
         if self.state == "disabled":
             self.state = "clear"

@@ -38,12 +38,14 @@ class IncomingCommand:
         t_operator_ns: operator clock when sampled [ns].
         values: (N_CHANNELS,) CHANNEL_NAMES order, robot frame, SI units.
         t_arrival_ns: robot clock at arrival [ns].
+        run: public tag of the operator run that sent it ("" when unknown).
     """
 
     seq: int
     t_operator_ns: int
     values: np.ndarray
     t_arrival_ns: int
+    run: str = ""
 
 
 @dataclass(frozen=True)

@@ -174,7 +174,7 @@ class RobotStation:
         # station and the policy see one increasing sequence (otherwise they would take its commands for stale)
         self._seq_offset = 0
         self._raw_newest_seq = -1
-        self._max_t_operator_ns: int | None = None
+        self._run: str | None = None
         self.operator_restarts = 0
         self.stops = 0
         self.resumes = 0
@@ -191,18 +191,16 @@ class RobotStation:
                 continue
             self.accepted += 1
             self.watchdog.on_arrival(c.t_operator_ns, c.t_arrival_ns)
-            if c.seq <= self._raw_newest_seq and self._max_t_operator_ns is not None and c.t_operator_ns > self._max_t_operator_ns:
-                # an old seq sent later than everything so far: within one run send times grow with seq, so
-                # this is a restarted operator (the same rule as the link's, robot_station/command_link.py)
+            if c.run != self._run and self._run is not None:
+                # a new operator run (the link executes only the current run's commands) counts from 0 again
                 self._seq_offset, self._raw_newest_seq = self._newest_seq + 1, -1
                 self.operator_restarts += 1
-                log.warning("operator restarted (seq %d after %d): its commands continue the sequence", c.seq,
-                            self._newest_seq - self._seq_offset + 1)  # fmt: skip
+                log.warning("operator restarted (run %s, seq %d): its commands continue the sequence at %d",
+                            c.run or "?", c.seq, self._seq_offset + c.seq)  # fmt: skip
+            self._run = c.run
             self._raw_newest_seq = max(self._raw_newest_seq, c.seq)
-            if self._max_t_operator_ns is None or c.t_operator_ns > self._max_t_operator_ns:
-                self._max_t_operator_ns = c.t_operator_ns
             seq = c.seq + self._seq_offset
-            valid.append(IncomingCommand(seq, c.t_operator_ns, values, c.t_arrival_ns))
+            valid.append(IncomingCommand(seq, c.t_operator_ns, values, c.t_arrival_ns, c.run))
             if seq > self._newest_seq:
                 self._newest_seq = seq
                 fresh += 1
@@ -211,7 +209,7 @@ class RobotStation:
     # -- one tick --------------------------------------------------------------------------------------------
     def tick(self, now_ns: int, commands: Sequence[IncomingCommand] = (), *, theta_ns: int | None = None,
              theta_converged: bool = False, playout_latency_ns: int | None = None,
-             clock: Callable[[], int] | None = None, estops: Sequence[tuple[int, bool]] = ()) -> TickResult:  # fmt: skip
+             clock: Callable[[], int] | None = None, estops: Sequence[tuple] = ()) -> TickResult:  # fmt: skip
         """Run one control tick at robot time ``now_ns``.
 
         Args:
@@ -221,15 +219,18 @@ class RobotStation:
             theta_converged: whether theta may be used.
             playout_latency_ns: the operator's fixed playout latency L [ns], or None until announced.
             clock: robot clock read after physics to stamp the captured state (defaults to ``now_ns``).
-            estops: emergency stop messages received since the previous tick, as (seq, engage), in arrival order.
+            estops: emergency stop messages received since the previous tick, in arrival order, as (seq, engage,
+                run, from_current_run) (``run``: the operator run's public tag; a reset counts only from the
+                current run) or (seq, engage) for a single-run source.
         """
         n_rej0 = sum(self.rejected.values())
         valid, fresh = self._accept(commands)
         overdue = self.watchdog.check(now_ns)
         info: dict[str, float | int | str] = {}
 
-        for seq, engage in estops:  # the emergency stop comes first (category 1), whatever the mode
-            if not self.estop.on_message(seq, engage, now_ns):
+        for e in estops:  # the emergency stop comes first (category 1), whatever the mode and the run
+            seq, engage, run, current = (*e, "", True) if len(e) == 2 else e
+            if not self.estop.on_message(seq, engage, now_ns, run=run, from_current_run=current):
                 continue
             if engage:
                 if self._ramp is None:
@@ -341,6 +342,7 @@ class RobotStation:
             deadman=self.deadman.state,
             estop=self.estop.state,
             estop_ack_seq=self.estop.ack_seq,
+            estop_ack_run=self.estop.ack_run,
         )
         return TickResult(now_ns, self.mode, executed, source, seq, control, self.sim.joint_positions(), l_hand,
                           r_hand, com, sum(self.rejected.values()) - n_rej0, info)  # fmt: skip
@@ -468,9 +470,10 @@ def run_station(
             pacer.wait()
             now = clock()
             commands = source.poll() if source is not None else []
-            incoming = [IncomingCommand(c.seq, c.t_operator_ns, c.values, c.t_arrival_ns) for c in commands]
+            incoming = [IncomingCommand(c.seq, c.t_operator_ns, c.values, c.t_arrival_ns, getattr(c, "run", ""))
+                        for c in commands]  # fmt: skip
             poll_estops = getattr(source, "poll_estops", None)
-            estops = [(m.seq, m.engage) for m, _t in poll_estops()] if poll_estops is not None else []
+            estops = [_estop_tuple(m) for m in poll_estops()] if poll_estops is not None else []
             res = station.tick(now, incoming, clock=clock, estops=estops,
                                **(context(now) if context is not None else {}))  # fmt: skip
             if feed is not None:
@@ -508,6 +511,15 @@ def run_station(
                 "height": c.height,
             }
     return LoopReport(pacer.stats.summary(), station.counters(), solve_ms, cam_report, {})
+
+
+def _estop_tuple(item: Any) -> tuple:
+    """(seq, engage, run, from_current_run) of a :class:`robot_station.command_link.ReceivedEStop`, or of a
+    (message, arrival) pair from a single-run source."""
+    if isinstance(item, tuple):
+        msg = item[0]
+        return (msg.seq, msg.engage)
+    return (item.msg.seq, item.msg.engage, item.run, item.from_current_run)
 
 
 def _set_realtime(priority: int) -> None:

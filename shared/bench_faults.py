@@ -322,8 +322,9 @@ class _Probe:
 def _garbage(n: int) -> list[tuple[str, bytes]]:
     """``n`` malformed messages over the operator's keys (decodable-but-invalid and undecodable)."""
     from shared.channels import lower_bounds, upper_bounds
-    from shared.messages import ClockPong, Command
+    from shared.messages import ClockPong, Command, new_run_id
 
+    run_id = new_run_id()  # a run the robot never saw announced: refused before its values are even looked at
     mid = 0.5 * (lower_bounds() + upper_bounds())
     nan = mid.copy()
     nan[4] = np.nan
@@ -331,10 +332,10 @@ def _garbage(n: int) -> list[tuple[str, bytes]]:
     far[4] = GARBAGE_MARKER
     kinds = [
         ("command", b"not msgpack \xc1"),
-        ("command", Command(seq=10**9, t_operator_ns=0, values=nan).encode()),
-        ("command", Command(seq=10**9 + 1, t_operator_ns=0, values=far).encode()),
+        ("command", Command(seq=10**9, t_operator_ns=0, values=nan, run_id=run_id).encode()),
+        ("command", Command(seq=10**9 + 1, t_operator_ns=0, values=far, run_id=run_id).encode()),
         ("command", b"\x93\x01\x02"),  # msgpack, but not a message
-        ("command", ClockPong(seq=1, t1_ns=0, t2_ns=0, t3_ns=0).encode()),  # wrong type
+        ("command", ClockPong(seq=1, t1_ns=0, t2_ns=0, t3_ns=0, run_id=run_id).encode()),  # wrong type
         ("estop", b"\xc1\xc1"),
         ("clock_pong", b"\x00" * 64),
         ("announce_operator", b"{}"),

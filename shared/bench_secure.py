@@ -25,7 +25,7 @@ from shared.certs import CertsConfig, build_deployment, write_deployment
 from shared.channels import lower_bounds, upper_bounds
 from shared.command_auth import CommandSigner, CommandVerifier, Keyring, SigningKey
 from shared.keys import Keys
-from shared.messages import Command
+from shared.messages import Command, new_run_id
 from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
 from shared.transport import TransportConfig, free_tcp_port, open_session
 
@@ -43,9 +43,10 @@ def bench_signatures(n_commands: int) -> dict[str, dict[str, float]]:
     signer = CommandSigner(key, robot_id="bench")
     verifier = CommandVerifier(Keyring({"op": key.public_key}), robot_id="bench")
     values = 0.5 * (lower_bounds() + upper_bounds())
+    run_id = new_run_id()
     sign_us, verify_us = [], []
     for seq in tqdm(range(n_commands), desc="sign+verify", unit="cmd", leave=False):
-        cmd = Command(seq=seq, t_operator_ns=seq, values=values)
+        cmd = Command(seq=seq, t_operator_ns=seq, values=values, run_id=run_id)
         t0 = time.perf_counter_ns()
         signed = signer.sign(cmd)
         t1 = time.perf_counter_ns()
@@ -71,6 +72,7 @@ def bench_delivery(n_messages: int, rate_hz: float, deployment_dir: Path | None)
         open_client = lambda: open_secure_session(od, secure_transport(od, TransportConfig(connect=(ep,)), side="operator"))  # noqa: E731
     signer = CommandSigner(SigningKey.generate(), robot_id="bench")
     values = 0.5 * (lower_bounds() + upper_bounds())
+    run_id = new_run_id()
     t_put: dict[int, int] = {}
     delays_us: list[float] = []
     done = threading.Event()
@@ -93,7 +95,7 @@ def bench_delivery(n_messages: int, rate_hz: float, deployment_dir: Path | None)
             time.sleep(0.01)
         period_s = 1.0 / rate_hz
         for seq in tqdm(range(n_messages), desc="delivery " + ep.split("/")[0], unit="msg", leave=False):
-            payload = signer.sign(Command(seq=seq, t_operator_ns=seq, values=values)).encode()
+            payload = signer.sign(Command(seq=seq, t_operator_ns=seq, values=values, run_id=run_id)).encode()
             with lock:
                 t_put[seq] = time.monotonic_ns()
             pub.put(payload)

@@ -1,20 +1,24 @@
-"""End-to-end authentication of operator commands: Ed25519 signatures and a replay window.
+"""End-to-end authentication of what the operator sends: Ed25519 signatures and a replay window.
 
 TLS and the access-control lists protect one hop at a time: a relay (a router, the delay emulator) decrypts
-and re-encrypts, so a compromised relay could inject or replay commands. The operator therefore signs every
-command with its own key, and the robot executes a command only if
+and re-encrypts, so a compromised relay could inject or replay messages. The operator therefore signs every
+command, emergency stop, clock pong and announcement with its own key (the pongs and the announcement's
+playout latency are timing inputs of the robot), and the robot acts on one only if
 
 1. it is signed (when signatures are required) by a key in its :class:`Keyring` (``unknown_key`` otherwise),
-2. the Ed25519 signature verifies over the command's content, sequence number and key id
-   (:meth:`shared.messages.Command.signed_content`) bound to the robot id (``bad_signature``), and
-3. its sequence number has not been executed before (:class:`ReplayWindow`: ``replayed``, ``too_old``,
-   ``stale_run``).
+2. its (run id, sequence number) has not been accepted before (:class:`ReplayWindow`: ``replayed``,
+   ``too_old``),
+3. the verification budget of its type and key id is not exhausted (``rate_limited``: dropped unverified), and
+4. the Ed25519 signature verifies over the whole message but the signature
+   (:meth:`shared.messages._Message.signed_content`), bound to the robot id (``bad_signature``).
 
+The cheap checks come first so that a flood of forged messages costs a look-up each, not a signature check.
 On the paper's profile (forward delay Normal(750, 100) ms at 100 Hz) about half of adjacent commands arrive out
 of order: those are not replays, so the window accepts any sequence number not yet seen within ``size`` of the
 newest one, the scheme of IPsec's anti-replay window (RFC 4303, section 3.4.3).
 
-Everything here is pure: no I/O, no clock (keys are generated from the OS's randomness by ``cryptography``).
+Everything here is pure apart from the budget's clock (injectable): no I/O (keys are generated from the OS's
+randomness by ``cryptography``).
 """
 
 from __future__ import annotations
@@ -23,8 +27,10 @@ import dataclasses
 import enum
 import hashlib
 import threading
+import time
+from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Mapping, Union
+from typing import Callable, Mapping, Union
 
 import msgpack
 from cryptography.exceptions import InvalidSignature
@@ -32,34 +38,38 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric import ed25519
 
 from shared.errors import ConfigError, ValidationError
-from shared.messages import WIRE_VERSION, Command, EmergencyStop
+from shared.messages import Announcement, ClockPong, Command, EmergencyStop
+from shared.token_bucket import BucketConfig, TokenBucket
 
 __all__ = [
     "Rejection",
     "SigningKey",
     "Keyring",
     "ReplayWindow",
+    "VerifyBudget",
+    "SIGNED_TYPES",
     "CommandSigner",
     "CommandVerifier",
     "signed_bytes",
     "key_id_of",
 ]
 
-Signed = Union[Command, EmergencyStop]
+Signed = Union[Command, EmergencyStop, Announcement, ClockPong]
+SIGNED_TYPES = (Command, EmergencyStop, Announcement, ClockPong)
 
 #: domain separation: a signature made for a Prescient command cannot be reused for anything else
-_DOMAIN = b"prescient-signed-message-v1\x00"
+_DOMAIN = b"prescient-signed-message-v2\x00"
 
 
 class Rejection(str, enum.Enum):
-    """Why a command was refused (the value is the counter key in the robot's statistics)."""
+    """Why a message was refused (the value is the counter key in the robot's statistics)."""
 
     UNSIGNED = "unsigned"  #: no signature while signatures are required
     UNKNOWN_KEY = "unknown_key"  #: signed by a key the robot does not trust
     BAD_SIGNATURE = "bad_signature"  #: the signature does not verify (content altered, forged, other robot)
-    REPLAYED = "replayed"  #: this sequence number was already accepted
+    REPLAYED = "replayed"  #: this (run, sequence number) was already accepted
     TOO_OLD = "too_old"  #: older than the replay window: cannot be told apart from a replay
-    STALE_RUN = "stale_run"  #: from an earlier run of the operator (before its newest restart)
+    RATE_LIMITED = "rate_limited"  #: beyond the verification budget of its key or key id: dropped unverified
 
 
 def key_id_of(public_key: ed25519.Ed25519PublicKey) -> str:
@@ -71,18 +81,13 @@ def key_id_of(public_key: ed25519.Ed25519PublicKey) -> str:
 def signed_bytes(msg: Signed, robot_id: str) -> bytes:
     """The bytes a signature covers: a domain tag, the robot id and the message without its signature.
 
-    For a :class:`Command` that is :meth:`Command.signed_content` (version, type, seq, t_operator_ns, values,
-    channel set, key id); an :class:`EmergencyStop` is covered the same way (version, type, seq, t_operator_ns,
-    engage, key id). Binding the robot id stops a command for one robot being replayed to another that trusts
-    the same operator key.
+    The message part is :meth:`shared.messages._Message.signed_content` (version, type and every field but the
+    signature, the key id and the run id included). Binding the robot id stops a message for one robot being
+    replayed to another that trusts the same operator key.
     """
-    if isinstance(msg, Command):
-        body = msg.signed_content()
-    elif isinstance(msg, EmergencyStop):
-        body = msgpack.packb([WIRE_VERSION, msg.TYPE, msg.seq, msg.t_operator_ns, msg.engage, msg.key_id], use_bin_type=True)
-    else:
-        raise TypeError(f"only commands and emergency stops are signed, not {type(msg).__name__}")
-    return _DOMAIN + msgpack.packb(robot_id, use_bin_type=True) + body
+    if not isinstance(msg, SIGNED_TYPES):
+        raise TypeError(f"only commands, stops, pongs and announcements are signed, not {type(msg).__name__}")
+    return _DOMAIN + msgpack.packb(robot_id, use_bin_type=True) + msg.signed_content()
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,21 +173,13 @@ class Keyring:
 
 
 class ReplayWindow:
-    """Sequence numbers already accepted from one sender, with out-of-order arrivals allowed.
+    """Sequence numbers already accepted from one sender run, with out-of-order arrivals allowed.
 
-    State: the highest accepted sequence number ``h``, a bitmap of which of ``h - size + 1 .. h`` were accepted,
-    the largest accepted send time ``t_max`` and a floor ``t_floor`` (the ``t_max`` of the operator's previous
-    run). A new ``(seq, t)`` is
-
-    - ``stale_run`` if ``t <= t_floor`` (sent before the operator's newest restart),
-    - accepted as the *first command of a new run* if ``seq <= h`` and ``t > t_max``: one run's send times do not
-      decrease with its sequence numbers (they come from the operator's monotonic clock), so an older or equal
-      sequence number with a newer time can only be a restarted operator counting from 0 again; since ``t`` is
-      covered by the signature a relay cannot fake it. The window restarts and ``t_floor`` becomes the old
-      ``t_max``, so nothing of the earlier run is accepted afterwards;
-    - ``replayed`` if ``seq`` was accepted before (in the window),
-    - ``too_old`` if ``seq <= h - size`` (no longer remembered: refused rather than risk a replay),
-    - accepted otherwise.
+    State: the highest accepted sequence number ``h`` and a bitmap of which of ``h - size + 1 .. h`` were
+    accepted. A new ``seq`` is ``replayed`` if it was accepted before (in the window), ``too_old`` if
+    ``seq <= h - size`` (no longer remembered: refused rather than risk a replay), accepted otherwise.
+    One window covers one operator run (:attr:`shared.messages.Command.run_id`): a restarted operator counts
+    from 0 again in a new window, so no timestamp decides what is a restart.
 
     Args:
         size: how many sequence numbers below the highest one are remembered (at 100 Hz, 1024 = 10.24 s; it
@@ -196,25 +193,16 @@ class ReplayWindow:
         self._mask = (1 << self.size) - 1
         self._highest: int | None = None
         self._bits = 0  # bit i set <=> seq (highest - i) accepted
-        self._t_max: int | None = None
-        self._t_floor: int | None = None
-        self.n_restarts = 0
 
     @property
     def highest(self) -> int | None:
-        """The highest accepted sequence number of the current run (None before the first)."""
+        """The highest accepted sequence number (None before the first)."""
         return self._highest
 
-    def check(self, seq: int, t_operator_ns: int) -> Rejection | None:
+    def check(self, seq: int) -> Rejection | None:
         """What :meth:`accept` would decide, without changing the state (None: would accept)."""
-        if self._t_floor is not None and t_operator_ns <= self._t_floor:
-            return Rejection.STALE_RUN
         h = self._highest
-        if h is None:
-            return None
-        if seq <= h and self._t_max is not None and t_operator_ns > self._t_max:
-            return None  # a restarted operator
-        if seq > h:
+        if h is None or seq > h:
             return None
         offset = h - seq
         if offset >= self.size:
@@ -223,17 +211,12 @@ class ReplayWindow:
             return Rejection.REPLAYED
         return None
 
-    def accept(self, seq: int, t_operator_ns: int) -> Rejection | None:
-        """Decide on ``(seq, t_operator_ns)`` and record it if accepted; returns None or the rejection."""
-        verdict = self.check(seq, t_operator_ns)
+    def accept(self, seq: int) -> Rejection | None:
+        """Decide on ``seq`` and record it if accepted; returns None or the rejection."""
+        verdict = self.check(seq)
         if verdict is not None:
             return verdict
         h = self._highest
-        if h is not None and seq <= h and self._t_max is not None and t_operator_ns > self._t_max:
-            self._t_floor = self._t_max
-            self._highest, self._bits, self._t_max = None, 0, None
-            self.n_restarts += 1
-            h = None
         if h is None:
             self._highest, self._bits = seq, 1
         elif seq > h:
@@ -242,8 +225,27 @@ class ReplayWindow:
             self._highest = seq
         else:
             self._bits |= 1 << (h - seq)
-        self._t_max = t_operator_ns if self._t_max is None else max(self._t_max, t_operator_ns)
         return None
+
+
+@dataclass(frozen=True)
+class VerifyBudget:
+    """How many signature checks per second the robot spends, per message type and per key id.
+
+    A message that passes the cheap checks (signed, trusted key id, not a replay) but finds its type's or its
+    key id's bucket empty is dropped unverified (``rate_limited``): a flood of forged messages costs at most
+    this many Ed25519 verifications per second. The defaults are several times what a genuine operator sends
+    (100 commands, 20 pongs, 1 announcement and at most 5 stops per second), with bursts for an outage's backlog.
+
+    Attributes:
+        per_type: message type -> bucket.
+        per_key_id: one bucket per trusted key id, over all types.
+    """
+
+    per_type: Mapping[str, BucketConfig] = dataclasses.field(default_factory=lambda: {
+        "command": BucketConfig(400.0, 400.0), "estop": BucketConfig(50.0, 50.0),
+        "announcement": BucketConfig(20.0, 20.0), "clock_pong": BucketConfig(100.0, 60.0)})  # fmt: skip
+    per_key_id: BucketConfig = BucketConfig(600.0, 600.0)
 
 
 class CommandSigner:
@@ -271,11 +273,13 @@ class CommandSigner:
 
 
 class CommandVerifier:
-    """Checks signatures and replays on the robot (pass it as ``RobotLink(verify=...)``). Thread-safe.
+    """Checks signatures and replays on the robot (pass it as ``RobotLink(verifier=...)``). Thread-safe.
 
-    Commands and emergency stops have separate sequence numbers, so each (key id, message type) has its own
-    :class:`ReplayWindow`. A message is recorded in the window only after its signature verified, so forged
-    messages cannot poison the window.
+    Each (key id, message type, run id) has its own :class:`ReplayWindow` (commands, stops, announcements and
+    pongs have separate sequence numbers; a restarted operator has a new run id). The checks run cheapest
+    first, so that a flood costs little: unsigned, unknown key id, replayed or too old (a window look-up),
+    then the verification budget (:class:`VerifyBudget`), and only then the Ed25519 signature. A message is
+    recorded in its window only after its signature verified, so forged messages cannot poison the window.
 
     Args:
         keyring: trusted operator keys.
@@ -283,21 +287,33 @@ class CommandVerifier:
         window_size: see :class:`ReplayWindow`.
         require_signature: refuse unsigned messages (``unsigned``); when False they pass unchecked (a
             migration aid only: then a relay can inject unsigned commands).
+        budget: signature checks per second (None: the defaults).
+        now_s: monotonic time source for the budget [s] (injectable for tests).
+        max_windows: most (key id, type, run) windows remembered; the least recently used is forgotten beyond.
     """
 
-    def __init__(self, keyring: Keyring, *, robot_id: str, window_size: int = 1024, require_signature: bool = True) -> None:
+    def __init__(self, keyring: Keyring, *, robot_id: str, window_size: int = 1024, require_signature: bool = True,
+                 budget: VerifyBudget | None = None, now_s: Callable[[], float] = time.monotonic,
+                 max_windows: int = 64) -> None:  # fmt: skip
         self.keyring = keyring
         self.robot_id = robot_id
         self.window_size = int(window_size)
         ReplayWindow(self.window_size)  # validates the size
         self.require_signature = require_signature
-        self._windows: dict[tuple[str, str], ReplayWindow] = {}
+        self.budget = budget or VerifyBudget()
+        self._now_s = now_s
+        self._max_windows = int(max_windows)
+        self._windows: OrderedDict[tuple[str, str, str], ReplayWindow] = OrderedDict()
+        t = now_s()
+        self._type_buckets = {k: TokenBucket(c, t) for k, c in self.budget.per_type.items()}
+        self._key_buckets = {kid: TokenBucket(self.budget.per_key_id, t) for kid in keyring.key_ids}
         self._lock = threading.Lock()
         self._counts: dict[str, int] = {}
         self._n_accepted = 0
+        self._n_verified = 0
 
     def check(self, msg: Signed) -> Rejection | None:
-        """Verify ``msg``; record it as seen if accepted. Returns None (execute it) or why it was refused."""
+        """Verify ``msg``; record it as seen if accepted. Returns None (accept it) or why it was refused."""
         verdict = self._check(msg)
         with self._lock:
             if verdict is None:
@@ -306,36 +322,53 @@ class CommandVerifier:
                 self._counts[verdict.value] = self._counts.get(verdict.value, 0) + 1
         return verdict
 
+    def _window(self, msg: Signed) -> ReplayWindow:
+        key = (msg.key_id, msg.TYPE, msg.run_id)
+        w = self._windows.get(key)
+        if w is None:
+            w = self._windows[key] = ReplayWindow(self.window_size)
+            while len(self._windows) > self._max_windows:
+                self._windows.popitem(last=False)
+        else:
+            self._windows.move_to_end(key)
+        return w
+
     def _check(self, msg: Signed) -> Rejection | None:
         if not msg.signature and not msg.key_id:
             return Rejection.UNSIGNED if self.require_signature else None
         public = self.keyring.get(msg.key_id)
         if public is None:
             return Rejection.UNKNOWN_KEY
+        with self._lock:
+            verdict = self._window(msg).check(msg.seq)
+            if verdict is not None:
+                return verdict
+            now = self._now_s()
+            type_bucket = self._type_buckets.get(msg.TYPE)
+            if (type_bucket is not None and not type_bucket.take(now)) or not self._key_buckets[msg.key_id].take(now):
+                return Rejection.RATE_LIMITED
+            self._n_verified += 1
         try:
             public.verify(msg.signature, signed_bytes(msg, self.robot_id))
         except InvalidSignature:
             return Rejection.BAD_SIGNATURE
         with self._lock:
-            w = self._windows.get((msg.key_id, msg.TYPE))
-            if w is None:
-                w = self._windows[(msg.key_id, msg.TYPE)] = ReplayWindow(self.window_size)
-            return w.accept(msg.seq, msg.t_operator_ns)
+            return self._window(msg).accept(msg.seq)
 
     def __call__(self, msg: Signed) -> None:
-        """The ``RobotLink`` verify hook: raises :class:`shared.errors.ValidationError` (``reason`` = the
-        :class:`Rejection` value) when ``msg`` must not be executed."""
+        """The verify hook: raises :class:`shared.errors.ValidationError` (``reason`` = the
+        :class:`Rejection` value) when ``msg`` must not be acted upon."""
         verdict = self.check(msg)
         if verdict is not None:
             who = self.keyring.name_of(msg.key_id) or msg.key_id or "(unsigned)"
             raise ValidationError(f"{msg.TYPE} seq {msg.seq} from {who} refused: {verdict.value}", reason=verdict.value)
 
     def stats(self) -> dict[str, object]:
-        """Accepted count, rejections by reason and operator restarts seen (JSON-serialisable)."""
+        """Accepted count, rejections by reason, signatures checked (JSON-serialisable)."""
         with self._lock:
             return {
                 "accepted": self._n_accepted,
                 "rejected": dict(self._counts),
-                "operator_restarts": sum(w.n_restarts for w in self._windows.values()),
+                "signatures_checked": self._n_verified,
+                "rate_limited_by_type": {k: b.refused for k, b in self._type_buckets.items()},
             }
-

@@ -40,9 +40,18 @@ __all__ = [
     "MESSAGE_TYPES",
     "decode",
     "decode_as",
+    "check_payload_size",
+    "new_run_id",
+    "run_tag",
+    "RUN_ID_HEX",
 ]
 
-WIRE_VERSION = 1
+#: 2: operator run ids (``run_id``) in commands, stops, pongs and announcements; pongs and operator
+#: announcements signed like commands. A version-1 payload is refused with ``reason="version"``.
+WIRE_VERSION = 2
+
+#: length of a run id: 32 lowercase hex digits (128 random bits, :func:`new_run_id`)
+RUN_ID_HEX = 32
 
 #: identifies the command channel set (names and units, in order): a command built for another set is refused
 CHANNEL_SET_ID: str = "cmd%d-%08x" % (
@@ -55,7 +64,8 @@ _MAX_STR = 256
 _MAX_INFO_ITEMS = 64
 _MAX_JOINTS = 64
 
-#: largest accepted payload per message type [bytes]; anything larger is refused before unpacking
+#: largest accepted payload per message type [bytes]; a receiver checks it on the raw payload length (before
+#: copying or unpacking, :func:`check_payload_size`), and :func:`decode` again before unpacking
 MAX_PAYLOAD_BYTES: Mapping[str, int] = {
     "command": 4096,
     "clock_ping": 512,
@@ -66,6 +76,43 @@ MAX_PAYLOAD_BYTES: Mapping[str, int] = {
     "estop": 1024,
 }
 _MAX_ANY = max(MAX_PAYLOAD_BYTES.values())
+
+#: msgpack container limits per message type (array items, map items): what the largest valid message needs,
+#: so a small payload cannot declare a huge container (the unpacker refuses it before allocating)
+_MAX_ARRAY_ITEMS: Mapping[str, int] = {"command": 256, "clock_ping": 0, "clock_pong": 0, "video_frame": 64,
+                                       "telemetry": 64, "announcement": 0, "estop": 0}  # fmt: skip
+_MAX_MAP_ITEMS = 64
+
+
+def new_run_id() -> str:
+    """A fresh operator run id: 32 hex digits from the OS's randomness (one per operator process start)."""
+    import secrets
+
+    return secrets.token_hex(RUN_ID_HEX // 2)
+
+
+def run_tag(run_id: str) -> str:
+    """A public tag of a run id (16 hex digits of its SHA-256): what the robot sends back in acknowledgements.
+
+    The run id itself travels only operator -> robot, so a host that sees only the robot's output (telemetry,
+    video) cannot make messages of the current run; the tag still lets the operator recognise its own run.
+    """
+    import hashlib
+
+    return hashlib.sha256(run_id.encode()).hexdigest()[:16] if run_id else ""
+
+
+def check_payload_size(kind: str, n_bytes: int) -> None:
+    """Refuse a payload of ``n_bytes`` on the key of message type ``kind`` before it is copied or unpacked.
+
+    Call it with ``len(sample.payload)`` (the length of Zenoh's buffer, without copying it).
+
+    Raises:
+        DecodeError: ``reason="oversized"``.
+    """
+    limit = MAX_PAYLOAD_BYTES[kind]
+    if n_bytes > limit:
+        raise DecodeError(f"{kind} payload of {n_bytes} bytes exceeds its limit of {limit}", reason="oversized")
 
 
 # ---------------------------------------------------------------- field checkers (wire value -> python value)
@@ -122,6 +169,12 @@ def _bytes(max_len: int) -> Callable[[str, Any], bytes]:
         return bytes(v)
 
     return check
+
+
+def _run_id(name: str, v: Any) -> str:
+    if not isinstance(v, str) or len(v) != RUN_ID_HEX or v.strip("0123456789abcdef"):
+        raise DecodeError(f"field {name!r} must be {RUN_ID_HEX} lowercase hex digits (a run id)", reason="run_id")
+    return v
 
 
 def _vec(n: int | None, max_len: int = 1024, lo: float = -1e6, hi: float = 1e6) -> Callable[[str, Any], np.ndarray]:
@@ -206,6 +259,12 @@ def _to_wire(v: Any) -> Any:
     return v
 
 
+def _canonical(v: Any) -> Any:
+    if isinstance(v, dict):
+        return [[k, int(x) if isinstance(x, bool) else _canonical(x)] for k, x in sorted(v.items())]
+    return _to_wire(v)
+
+
 M = TypeVar("M", bound="_Message")
 
 
@@ -217,6 +276,12 @@ class _Message:
 
     def _wire_fields(self) -> dict[str, Any]:
         return {f.name: _to_wire(getattr(self, f.name)) for f in fields(self)}  # type: ignore[arg-type]
+
+    def signed_content(self) -> bytes:
+        """The bytes a signature covers: version, type and every field but ``signature``, canonically packed
+        (maps as sorted key/value pairs, booleans inside maps as 0/1, as the receiver decodes them)."""
+        body = [[f.name, _canonical(getattr(self, f.name))] for f in fields(self) if f.name != "signature"]  # type: ignore[arg-type]
+        return msgpack.packb([WIRE_VERSION, self.TYPE, body], use_bin_type=True)
 
     def encode(self) -> bytes:
         """The msgpack payload of this message (checked by decoding rules on the receiving side)."""
@@ -243,10 +308,7 @@ class _Message:
     @classmethod
     def decode(cls: type[M], payload: bytes) -> M:
         """Decode a payload that must be of this type; raises DecodeError otherwise."""
-        msg = decode(payload)
-        if not isinstance(msg, cls):
-            raise DecodeError(f"expected a {cls.TYPE!r} message, got {msg.TYPE!r}", reason="wrong_type")
-        return msg
+        return decode_as(cls, payload)
 
 
 def _arr(n: int) -> Any:
@@ -262,6 +324,8 @@ class Command(_Message):
         seq: sequence number, increasing by one per command from the operator's start.
         t_operator_ns: operator clock when the command's values were sampled [ns].
         values: shape (N_CHANNELS,), :data:`shared.channels.CHANNEL_NAMES` order, SI units, robot frame.
+        run_id: the operator run that sent it (:func:`new_run_id` at the operator's start; signed): the robot
+            executes commands of the current run only (the run whose announcement arrived last).
         channel_set: :data:`CHANNEL_SET_ID` of the sender (a different channel set is refused).
         key_id: identifier of the key that signed the command ("" when unsigned).
         signature: end-to-end signature over the command's content and sequence number (b"" when unsigned).
@@ -271,6 +335,7 @@ class Command(_Message):
     seq: int
     t_operator_ns: int
     values: np.ndarray
+    run_id: str
     channel_set: str = CHANNEL_SET_ID
     key_id: str = ""
     signature: bytes = b""
@@ -279,6 +344,7 @@ class Command(_Message):
         "seq": _int(),
         "t_operator_ns": _int(-_INT64_MAX, _INT64_MAX),
         "values": _vec(None, max_len=256),
+        "run_id": _run_id,
         "channel_set": _str(64),
         "key_id": _str(64),
         "signature": _bytes(512),
@@ -293,12 +359,6 @@ class Command(_Message):
                 reason="channels",
             )
 
-    def signed_content(self) -> bytes:
-        """The bytes a signature covers: everything but the signature itself."""
-        return msgpack.packb(
-            [WIRE_VERSION, self.TYPE, self.seq, self.t_operator_ns, _to_wire(self.values), self.channel_set, self.key_id],
-            use_bin_type=True,
-        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -317,18 +377,26 @@ class ClockPing(_Message):
 @dataclass(frozen=True, eq=False)
 class ClockPong(_Message):
     """NTP-style answer (operator -> robot): the ping's ``t1_ns`` echoed, ``t2_ns`` operator clock at receipt,
-    ``t3_ns`` operator clock at send. The robot adds ``t4_ns`` (robot clock at receipt)."""
+    ``t3_ns`` operator clock at send. The robot adds ``t4_ns`` (robot clock at receipt). ``run_id``, ``key_id``
+    and ``signature`` as for :class:`Command`: a pong that is not signed by a trusted operator key (secure mode)
+    or not of the current run never touches the robot's clock estimate."""
 
     TYPE: ClassVar[str] = "clock_pong"
     seq: int
     t1_ns: int
     t2_ns: int
     t3_ns: int
+    run_id: str
+    key_id: str = ""
+    signature: bytes = b""
     SCHEMA: ClassVar[Mapping[str, Callable[[str, Any], Any]]] = {
         "seq": _int(),
         "t1_ns": _int(-_INT64_MAX, _INT64_MAX),
         "t2_ns": _int(-_INT64_MAX, _INT64_MAX),
         "t3_ns": _int(-_INT64_MAX, _INT64_MAX),
+        "run_id": _run_id,
+        "key_id": _str(64),
+        "signature": _bytes(512),
     }
 
     def _check(self) -> None:
@@ -492,24 +560,34 @@ class Announcement(_Message):
         playout_effective_seq: (operator) first frame sequence number (head camera) shown with this L.
         status: short state ("starting", "running", "stopping", ...).
         info: other facts (versions, profile, ...).
+        run_id: the sender's run (a new one at each process start). An operator announcement makes its run
+            the robot's current run (commands of other runs are refused from then on).
+        key_id, signature: (operator) end-to-end signature as for :class:`Command`: the playout latency is a
+            timing input of the robot, so a relay must not be able to forge it.
     """
 
     TYPE: ClassVar[str] = "announcement"
     station: str
     seq: int
     t_ns: int
+    run_id: str
     playout_latency_ns: int | None = None
     playout_effective_seq: int | None = None
     status: str = "running"
     info: dict[str, float | int | str] = field(default_factory=dict)
+    key_id: str = ""
+    signature: bytes = b""
     SCHEMA: ClassVar[Mapping[str, Callable[[str, Any], Any]]] = {
         "station": _str(16, ("operator", "robot")),
         "seq": _int(),
         "t_ns": _int(-_INT64_MAX, _INT64_MAX),
+        "run_id": _run_id,
         "playout_latency_ns": _optional(_int(0, 60 * 10**9)),
         "playout_effective_seq": _optional(_int()),
         "status": _str(32),
         "info": _info,
+        "key_id": _str(64),
+        "signature": _bytes(512),
     }
 
 
@@ -521,6 +599,8 @@ class EmergencyStop(_Message):
         seq: sequence number.
         t_operator_ns: operator clock [ns].
         engage: True to stop (category 1), False to reset after a stop.
+        run_id: the operator run that sent it. An engaging stop of any run stops the robot (stop always wins);
+            a reset is honoured only from the current run.
         key_id, signature: end-to-end signature, as for :class:`Command`.
     """
 
@@ -528,12 +608,14 @@ class EmergencyStop(_Message):
     seq: int
     t_operator_ns: int
     engage: bool
+    run_id: str
     key_id: str = ""
     signature: bytes = b""
     SCHEMA: ClassVar[Mapping[str, Callable[[str, Any], Any]]] = {
         "seq": _int(),
         "t_operator_ns": _int(-_INT64_MAX, _INT64_MAX),
         "engage": _bool,
+        "run_id": _run_id,
         "key_id": _str(64),
         "signature": _bytes(512),
     }
@@ -552,14 +634,27 @@ def decode(payload: bytes | bytearray | memoryview) -> _Message:
 
     Raises:
         DecodeError: with ``reason`` in {"oversized", "malformed", "version", "unknown_type", "missing",
-            "unknown_field", "type", "nan", "range", "shape", "channels", "not_jpeg", "wrong_type"}.
+            "unknown_field", "type", "nan", "range", "shape", "channels", "not_jpeg", "wrong_type", "run_id"}.
     """
-    data = bytes(payload)
-    if len(data) > _MAX_ANY:
-        raise DecodeError(f"payload of {len(data)} bytes exceeds the largest message ({_MAX_ANY})", reason="oversized")
+    return _decode(bytes(payload), None)
+
+
+def _decode(data: bytes, expected: str | None) -> _Message:
+    """Decode ``data``; with ``expected`` (a type name) the unpacker is limited to that type's sizes."""
+    limit = MAX_PAYLOAD_BYTES[expected] if expected is not None else _MAX_ANY
+    if len(data) > limit:
+        what = f"{expected} payload" if expected is not None else "payload"
+        raise DecodeError(f"{what} of {len(data)} bytes exceeds its limit of {limit}", reason="oversized")
+    arrays = _MAX_ARRAY_ITEMS[expected] if expected is not None else max(_MAX_ARRAY_ITEMS.values())
     try:
-        body = msgpack.unpackb(data, raw=False, strict_map_key=True, use_list=True)
+        # container and string limits: a declared length beyond them is refused before anything is allocated;
+        # nesting deeper than msgpack's fixed stack raises StackError (a ValueError)
+        body = msgpack.unpackb(data, raw=False, strict_map_key=True, use_list=True, max_array_len=arrays,
+                               max_map_len=_MAX_MAP_ITEMS, max_str_len=min(limit, 4096), max_bin_len=limit,
+                               max_ext_len=0)  # fmt: skip
     except (ValueError, msgpack.UnpackException, TypeError, RecursionError) as e:
+        if "exceeds max_" in str(e):
+            raise DecodeError(f"payload declares a container or string too large: {e}", reason="oversized") from e
         raise DecodeError(f"payload is not valid msgpack: {e}", reason="malformed") from e
     if not isinstance(body, dict):
         raise DecodeError("payload is not a msgpack map", reason="malformed")
@@ -583,5 +678,8 @@ def decode(payload: bytes | bytearray | memoryview) -> _Message:
 
 
 def decode_as(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
-    """Decode a payload that must be of type ``cls``."""
-    return cls.decode(bytes(payload))
+    """Decode a payload that must be of type ``cls`` (the unpacker limited to that type's sizes)."""
+    msg = _decode(bytes(payload), cls.TYPE)
+    if not isinstance(msg, cls):
+        raise DecodeError(f"expected a {cls.TYPE!r} message, got {msg.TYPE!r}", reason="wrong_type")
+    return msg

@@ -17,9 +17,10 @@ from hypothesis import strategies as st
 from shared.channels import lower_bounds, upper_bounds
 from shared.command_auth import CommandSigner, CommandVerifier, Keyring, Rejection, ReplayWindow, SigningKey, key_id_of
 from shared.errors import ConfigError, ValidationError
-from shared.messages import Command, EmergencyStop, decode
+from shared.messages import Announcement, ClockPong, Command, EmergencyStop, decode, new_run_id
 
 VALUES = 0.5 * (lower_bounds() + upper_bounds())
+RUN = new_run_id()
 
 
 class SetModel:
@@ -28,73 +29,50 @@ class SetModel:
     def __init__(self, size: int) -> None:
         self.size = size
         self.accepted: set[int] = set()
-        self.t_max: int | None = None
-        self.t_floor: int | None = None
 
-    def accept(self, seq: int, t: int) -> Rejection | None:
-        if self.t_floor is not None and t <= self.t_floor:
-            return Rejection.STALE_RUN
+    def accept(self, seq: int) -> Rejection | None:
         if self.accepted:
             h = max(self.accepted)
-            if seq <= h and t > self.t_max:  # type: ignore[operator]
-                self.t_floor = self.t_max
-                self.accepted = {seq}
-                self.t_max = t
-                return None
             if seq <= h - self.size:  # forgotten by the window, even if the model still knows it
                 return Rejection.TOO_OLD
             if seq in self.accepted:
                 return Rejection.REPLAYED
         self.accepted.add(seq)
-        self.t_max = t if self.t_max is None else max(self.t_max, t)
         return None
 
 
 @st.composite
-def arrivals(draw: st.DrawFn) -> tuple[int, list[tuple[int, int]]]:
-    """(window size, [(seq, t_operator_ns)]): runs of commands sent with t = base + 10 * seq, shuffled locally,
-    with duplicates, stragglers and restarts (a new run counts from 0 again with later times)."""
+def arrivals(draw: st.DrawFn) -> tuple[int, list[int]]:
+    """(window size, [seq]): one run's commands, shuffled locally, with duplicates and far stragglers."""
     size = draw(st.integers(1, 40))
-    out: list[tuple[int, int]] = []
-    t_base = 0
-    for _ in range(draw(st.integers(1, 3))):
-        n = draw(st.integers(1, 80))
-        sent = [(s, t_base + 10 * s) for s in range(n)]
-        order = list(range(n))
-        # local reordering: each message may swap with one up to `depth` later
-        depth = draw(st.integers(0, 50))
-        for i in range(n):
-            j = min(n - 1, i + draw(st.integers(0, depth)))
-            order[i], order[j] = order[j], order[i]
-        run = [sent[i] for i in order]
-        # duplicates and replays of earlier messages (also of earlier runs) inserted anywhere
-        history = out + run
-        for _ in range(draw(st.integers(0, 15))):
-            k = draw(st.integers(0, len(history) - 1))
-            pos = draw(st.integers(0, len(run)))
-            run.insert(pos, history[k])
-        out.extend(run)
-        t_base += 10 * n + draw(st.integers(1, 1000))
-    return size, out
+    n = draw(st.integers(1, 120))
+    order = list(range(n))
+    depth = draw(st.integers(0, 50))  # local reordering: each message may swap with one up to `depth` later
+    for i in range(n):
+        j = min(n - 1, i + draw(st.integers(0, depth)))
+        order[i], order[j] = order[j], order[i]
+    for _ in range(draw(st.integers(0, 15))):  # duplicates and replays inserted anywhere
+        order.insert(draw(st.integers(0, len(order))), order[draw(st.integers(0, len(order) - 1))])
+    return size, order
 
 
 @settings(max_examples=150, deadline=None)
 @given(arrivals())
-def test_replay_window_matches_the_set_model(case: tuple[int, list[tuple[int, int]]]) -> None:
-    size, seq_ts = case
+def test_replay_window_matches_the_set_model(case: tuple[int, list[int]]) -> None:
+    size, seqs = case
     w, m = ReplayWindow(size), SetModel(size)
-    for seq, t in seq_ts:
-        expected = m.accept(seq, t)
-        assert w.check(seq, t) == expected, (seq, t)
-        assert w.accept(seq, t) == expected, (seq, t)
+    for seq in seqs:
+        expected = m.accept(seq)
+        assert w.check(seq) == expected, seq
+        assert w.accept(seq) == expected, seq
 
 
 @settings(max_examples=100, deadline=None)
 @given(arrivals())
-def test_no_message_is_accepted_twice(case: tuple[int, list[tuple[int, int]]]) -> None:
-    size, seq_ts = case
+def test_no_message_is_accepted_twice(case: tuple[int, list[int]]) -> None:
+    size, seqs = case
     w = ReplayWindow(size)
-    accepted = [(s, t) for s, t in seq_ts if w.accept(s, t) is None]
+    accepted = [s for s in seqs if w.accept(s) is None]
     assert len(accepted) == len(set(accepted))
 
 
@@ -103,8 +81,8 @@ def test_no_message_is_accepted_twice(case: tuple[int, list[tuple[int, int]]]) -
 def test_reordering_shallower_than_the_window_loses_nothing(order: list[int], size: int) -> None:
     """Any permutation of a run is accepted in full when the window covers the whole run."""
     w = ReplayWindow(size)
-    assert all(w.accept(s, 10 * s) is None for s in order)
-    assert all(w.accept(s, 10 * s) is Rejection.REPLAYED for s in order)
+    assert all(w.accept(s) is None for s in order)
+    assert all(w.accept(s) is Rejection.REPLAYED for s in order)
 
 
 def test_paper_profile_reordering_is_accepted() -> None:
@@ -117,20 +95,15 @@ def test_paper_profile_reordering_is_accepted() -> None:
     swapped = np.mean(np.diff(order) < 0)
     assert 0.3 < swapped < 0.6
     w = ReplayWindow(1024)
-    assert all(w.accept(int(s), int(s) * 10_000_000) is None for s in order)
+    assert all(w.accept(int(s)) is None for s in order)
 
 
-def test_too_old_and_restart_rules() -> None:
+def test_too_old_rule() -> None:
     w = ReplayWindow(8)
-    assert w.accept(100, 1000) is None
-    assert w.accept(92, 920) is Rejection.TOO_OLD  # 100 - 8
-    assert w.accept(93, 930) is None  # the oldest remembered
-    assert w.accept(100, 1000) is Rejection.REPLAYED
-    # the operator restarts: seq from 0, later times; the old run is refused from then on
-    assert w.accept(0, 5000) is None and w.n_restarts == 1
-    assert w.accept(99, 990) is Rejection.STALE_RUN
-    assert w.accept(1, 5010) is None
-    assert w.accept(0, 5000) is Rejection.REPLAYED
+    assert w.accept(100) is None
+    assert w.accept(92) is Rejection.TOO_OLD  # 100 - 8
+    assert w.accept(93) is None  # the oldest remembered
+    assert w.accept(100) is Rejection.REPLAYED
 
 
 def test_window_size_is_checked() -> None:
@@ -147,23 +120,24 @@ def keys() -> tuple[SigningKey, CommandSigner, CommandVerifier]:
 
 def test_signed_command_survives_the_wire_and_verifies(keys) -> None:  # type: ignore[no-untyped-def]
     _, signer, verifier = keys
-    cmd = signer.sign(Command(seq=3, t_operator_ns=123, values=VALUES))
+    cmd = signer.sign(Command(seq=3, t_operator_ns=123, values=VALUES, run_id=RUN))
     wire = decode(cmd.encode())
     assert wire.key_id == signer.key_id and len(wire.signature) == 64  # type: ignore[attr-defined]
     assert verifier.check(wire) is None  # type: ignore[arg-type]
     assert verifier.check(wire) is Rejection.REPLAYED  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize("field", ["seq", "t_operator_ns", "values", "key_id", "signature"])
+@pytest.mark.parametrize("field", ["seq", "t_operator_ns", "values", "key_id", "signature", "run_id"])
 def test_changing_any_signed_field_breaks_the_signature(keys, field: str) -> None:  # type: ignore[no-untyped-def]
     k, signer, verifier = keys
-    cmd = signer.sign(Command(seq=3, t_operator_ns=123, values=VALUES))
+    cmd = signer.sign(Command(seq=3, t_operator_ns=123, values=VALUES, run_id=RUN))
     changed = {
         "seq": 4,
         "t_operator_ns": 124,
         "values": VALUES + np.eye(len(VALUES))[5] * 1e-9,
         "key_id": key_id_of(SigningKey.generate().public_key),
         "signature": bytes(64),
+        "run_id": new_run_id(),
     }[field]
     bad = decode(dataclasses.replace(cmd, **{field: changed}).encode())
     expected = Rejection.UNKNOWN_KEY if field == "key_id" else Rejection.BAD_SIGNATURE
@@ -174,10 +148,10 @@ def test_changing_any_signed_field_breaks_the_signature(keys, field: str) -> Non
 
 def test_other_robot_unsigned_and_foreign_keys_are_refused(keys) -> None:  # type: ignore[no-untyped-def]
     k, _, verifier = keys
-    for_bob = CommandSigner(k, robot_id="bob").sign(Command(seq=1, t_operator_ns=1, values=VALUES))
+    for_bob = CommandSigner(k, robot_id="bob").sign(Command(seq=1, t_operator_ns=1, values=VALUES, run_id=RUN))
     assert verifier.check(for_bob) is Rejection.BAD_SIGNATURE
-    assert verifier.check(Command(seq=2, t_operator_ns=2, values=VALUES)) is Rejection.UNSIGNED
-    mallory = CommandSigner(SigningKey.generate(), robot_id="icub").sign(Command(seq=3, t_operator_ns=3, values=VALUES))
+    assert verifier.check(Command(seq=2, t_operator_ns=2, values=VALUES, run_id=RUN)) is Rejection.UNSIGNED
+    mallory = CommandSigner(SigningKey.generate(), robot_id="icub").sign(Command(seq=3, t_operator_ns=3, values=VALUES, run_id=RUN))
     assert verifier.check(mallory) is Rejection.UNKNOWN_KEY
     with pytest.raises(ValidationError) as e:
         verifier(mallory)
@@ -188,13 +162,13 @@ def test_other_robot_unsigned_and_foreign_keys_are_refused(keys) -> None:  # typ
 def test_unsigned_commands_pass_only_when_signatures_are_optional(keys) -> None:  # type: ignore[no-untyped-def]
     k, _, _ = keys
     lax = CommandVerifier(Keyring({"alice": k.public_key}), robot_id="icub", require_signature=False)
-    assert lax.check(Command(seq=2, t_operator_ns=2, values=VALUES)) is None
+    assert lax.check(Command(seq=2, t_operator_ns=2, values=VALUES, run_id=RUN)) is None
 
 
 def test_estops_have_their_own_sequence_space_and_are_signed_too(keys) -> None:  # type: ignore[no-untyped-def]
     _, signer, verifier = keys
-    cmd = signer.sign(Command(seq=0, t_operator_ns=10, values=VALUES))
-    stop = signer.sign(EmergencyStop(seq=0, t_operator_ns=11, engage=True))
+    cmd = signer.sign(Command(seq=0, t_operator_ns=10, values=VALUES, run_id=RUN))
+    stop = signer.sign(EmergencyStop(seq=0, t_operator_ns=11, engage=True, run_id=RUN))
     assert verifier.check(cmd) is None and verifier.check(decode(stop.encode())) is None  # type: ignore[arg-type]
     reset_forged = dataclasses.replace(stop, seq=1, engage=False)  # turn a stop into a reset
     assert verifier.check(reset_forged) is Rejection.BAD_SIGNATURE
@@ -211,3 +185,56 @@ def test_keys_round_trip_through_pem() -> None:
         SigningKey.from_pem(b"not a key")
     with pytest.raises(ConfigError):
         Keyring({})
+
+
+def test_a_new_run_has_its_own_window_and_old_runs_stay_replay_checked(keys) -> None:  # type: ignore[no-untyped-def]
+    _, signer, verifier = keys
+    run2 = new_run_id()
+    a = signer.sign(Command(seq=0, t_operator_ns=10, values=VALUES, run_id=RUN))
+    b = signer.sign(Command(seq=0, t_operator_ns=5, values=VALUES, run_id=run2))  # restart: seq 0, any time
+    assert verifier.check(a) is None and verifier.check(b) is None
+    assert verifier.check(a) is Rejection.REPLAYED and verifier.check(b) is Rejection.REPLAYED
+    # a command stamped far in the future does not make later runs stale (no timestamp decides a run)
+    future = signer.sign(Command(seq=1, t_operator_ns=2**62, values=VALUES, run_id=run2))
+    assert verifier.check(future) is None
+    assert verifier.check(signer.sign(Command(seq=0, t_operator_ns=1, values=VALUES, run_id=new_run_id()))) is None
+
+
+def test_pongs_and_announcements_are_signed_and_checked(keys) -> None:  # type: ignore[no-untyped-def]
+    _, signer, verifier = keys
+    pong = signer.sign(ClockPong(seq=4, t1_ns=1, t2_ns=2, t3_ns=3, run_id=RUN))
+    ann = signer.sign(Announcement(station="operator", seq=0, t_ns=1, run_id=RUN, playout_latency_ns=900_000_000,
+                                   info={"flag": True, "x": 1.5}))  # fmt: skip
+    assert verifier.check(decode(pong.encode())) is None  # type: ignore[arg-type]
+    assert verifier.check(decode(ann.encode())) is None  # type: ignore[arg-type]
+    forged = dataclasses.replace(ann, seq=1, playout_latency_ns=60 * 10**9)
+    assert verifier.check(forged) is Rejection.BAD_SIGNATURE
+    forged_pong = dataclasses.replace(pong, seq=5, t2_ns=10**12, t3_ns=10**12)
+    assert verifier.check(forged_pong) is Rejection.BAD_SIGNATURE
+    assert verifier.check(Announcement(station="operator", seq=2, t_ns=1, run_id=RUN)) is Rejection.UNSIGNED
+
+
+def test_budget_bounds_signature_checks_and_refills() -> None:
+    """A flood of forged but well-formed messages costs at most the budget's signature checks; genuine ones pass
+    again once the budget refills."""
+    from shared.command_auth import VerifyBudget
+    from shared.token_bucket import BucketConfig
+
+    k = SigningKey.generate()
+    signer = CommandSigner(k, robot_id="icub")
+    now = [0.0]
+    budget = VerifyBudget(per_type={"command": BucketConfig(100.0, 50.0)}, per_key_id=BucketConfig(1000.0, 1000.0))
+    v = CommandVerifier(Keyring({"alice": k.public_key}), robot_id="icub", budget=budget, now_s=lambda: now[0])
+    forged = [dataclasses.replace(signer.sign(Command(seq=s, t_operator_ns=s, values=VALUES, run_id=RUN)),
+                                  signature=bytes(64)) for s in range(1000)]  # fmt: skip
+    verdicts = [v.check(m) for m in forged]
+    assert verdicts.count(Rejection.BAD_SIGNATURE) == 50
+    assert verdicts.count(Rejection.RATE_LIMITED) == 950
+    assert v.stats()["signatures_checked"] == 50
+    # replays and unknown keys never reach the budget
+    good = signer.sign(Command(seq=2000, t_operator_ns=1, values=VALUES, run_id=RUN))
+    assert v.check(good) is Rejection.RATE_LIMITED  # the budget is exhausted for everyone: that is the bound
+    now[0] += 1.0
+    assert v.check(good) is None
+    assert v.check(good) is Rejection.REPLAYED
+    assert v.stats()["signatures_checked"] == 51

@@ -43,13 +43,15 @@ def pair():  # type: ignore[no-untyped-def]
 @pytest.mark.slow
 def test_duplicates_dropped_old_seqs_flagged_rejections_counted(pair) -> None:  # type: ignore[no-untyped-def]
     rl, ol, os_, keys, _, oc = pair
+    ol.announce()
+    assert _wait(lambda: rl.current_run() == ol.run_tag)
     t = oc.now_ns()
     order = [0, 1, 2, 5, 3, 3, 4, 5, 6]  # 3 and 5 duplicated, 3 and 4 arrive after 5
     for seq in order:
-        os_.put(keys.command, Command(seq=seq, t_operator_ns=t + seq, values=MID).encode())
+        os_.put(keys.command, Command(seq=seq, t_operator_ns=t + seq, values=MID, run_id=ol.run_id).encode())
     bad = MID.copy()
     bad[0] = 5.0  # com_x far outside its plausible range
-    os_.put(keys.command, Command(seq=7, t_operator_ns=t, values=bad).encode())
+    os_.put(keys.command, Command(seq=7, t_operator_ns=t, values=bad, run_id=ol.run_id).encode())
     os_.put(keys.command, b"\xc1")
     assert _wait(lambda: rl.stats()["commands_received"] >= 7 and rl.stats()["commands_rejected_total"] >= 2)
     got = rl.poll()
@@ -89,8 +91,9 @@ def test_clock_estimate_announcements_stops_and_frames(pair) -> None:  # type: i
     ol.send_estop(True)
     stops: list = []
     assert _wait(lambda: bool(stops.extend(rl.poll_estops()) or stops))
-    (stop, _), = stops
-    assert isinstance(stop, EmergencyStop) and stop.engage
+    (stop,) = stops
+    assert isinstance(stop.msg, EmergencyStop) and stop.msg.engage
+    assert stop.run == ol.run_tag and stop.from_current_run
     for i in range(20):  # published faster than sent: latest-only, never blocking
         rl.publish_frame(VideoFrame(seq=i, camera="head", t_capture_ns=rc.now_ns(), width=1, height=1, jpeg=b"\xff\xd8x"))
     assert _wait(lambda: ol.stats()["frames_received"] >= 1)

@@ -97,12 +97,12 @@ def test_a_long_gap_stops_at_timeout_plus_continuation():
 
 
 def test_after_an_operator_restart_its_commands_resume_the_stopped_robot():
-    """The restarted operator counts from seq 0 again (later send times): the robot resumes and executes them."""
+    """The restarted operator (a new run) counts from seq 0 again: the robot resumes and executes them."""
     st = RobotStation(StationConfig(scene="table_only", cameras=()))
     ref0 = st.controller.current_reference()
     t = 10**12
     for k in range(100):
-        st.tick(t, [IncomingCommand(1000 + k, t - 750 * MS, ref0, t)])
+        st.tick(t, [IncomingCommand(1000 + k, t - 750 * MS, ref0, t, "run-a")])
         t += 10 * MS
     for _ in range(150):  # the operator is gone: continuation, then the stop
         r = st.tick(t)
@@ -112,11 +112,11 @@ def test_after_an_operator_restart_its_commands_resume_the_stopped_robot():
     moved[RH] = moved[RH] + np.array([0.0, 0.0, 0.03])
     modes = []
     for k in range(100):  # the new run: seq from 0, sent later
-        r = st.tick(t, [IncomingCommand(k, t - 750 * MS, moved, t)])
+        r = st.tick(t, [IncomingCommand(k, t - 750 * MS, moved, t, "run-b")])
         modes.append(r.mode)
         t += 10 * MS
     assert modes[0] == "resuming" and modes[-1] == "running" and st.operator_restarts == 1
     np.testing.assert_allclose(r.reference[RH], moved[RH], atol=1e-6)
     # an out-of-order command of the same run (lower seq, earlier send time) is no restart
-    st.tick(t, [IncomingCommand(50, t - 2000 * MS, ref0, t)])
+    st.tick(t, [IncomingCommand(50, t - 2000 * MS, ref0, t, "run-b")])
     assert st.operator_restarts == 1

@@ -32,6 +32,7 @@ from shared.messages import (
 I64 = st.integers(-(2**63) + 1, 2**63 - 1)
 U64 = st.integers(0, 2**63 - 1)
 SMALL_STR = st.text(max_size=20)
+RUN_IDS = st.text(alphabet="0123456789abcdef", min_size=32, max_size=32)
 
 
 def vec(n: int, lo: float = -10.0, hi: float = 10.0) -> st.SearchStrategy[np.ndarray]:
@@ -43,6 +44,7 @@ commands = st.builds(
     seq=U64,
     t_operator_ns=I64,
     values=st.tuples(*[st.floats(float(a), float(b)) for a, b in zip(lower_bounds(), upper_bounds())]).map(np.array),
+    run_id=RUN_IDS,
     key_id=st.text(max_size=64),
     signature=st.binary(max_size=512),
 )
@@ -69,13 +71,14 @@ telemetry = st.integers(0, 40).flatmap(
 announcements = st.builds(
     Announcement, station=st.sampled_from(["operator", "robot"]), seq=U64, t_ns=I64,
     playout_latency_ns=st.one_of(st.none(), st.integers(0, 60 * 10**9)),
-    playout_effective_seq=st.one_of(st.none(), U64), status=st.text(max_size=32), info=info,
+    playout_effective_seq=st.one_of(st.none(), U64), status=st.text(max_size=32), info=info, run_id=RUN_IDS,
+    key_id=st.text(max_size=64), signature=st.binary(max_size=512),
 )
 pings = st.builds(ClockPing, seq=U64, t1_ns=I64)
-pongs = st.tuples(U64, I64, st.integers(-(2**62), 2**62), st.integers(0, 10**12)).map(
-    lambda x: ClockPong(seq=x[0], t1_ns=x[1], t2_ns=x[2], t3_ns=x[2] + x[3])
+pongs = st.tuples(U64, I64, st.integers(-(2**62), 2**62), st.integers(0, 10**12), RUN_IDS).map(
+    lambda x: ClockPong(seq=x[0], t1_ns=x[1], t2_ns=x[2], t3_ns=x[2] + x[3], run_id=x[4])
 )
-estops = st.builds(EmergencyStop, seq=U64, t_operator_ns=I64, engage=st.booleans(), key_id=st.text(max_size=64),
+estops = st.builds(EmergencyStop, seq=U64, t_operator_ns=I64, engage=st.booleans(), run_id=RUN_IDS, key_id=st.text(max_size=64),
                    signature=st.binary(max_size=512))
 TOP_LEVEL = st.one_of(commands, frames, telemetry, announcements, pings, pongs, estops)
 
@@ -149,8 +152,11 @@ def _body(msg) -> dict:  # type: ignore[no-untyped-def]
     return msgpack.unpackb(msg.encode(), raw=False)
 
 
+RUN = "0123456789abcdef" * 2
+
+
 def _cmd() -> Command:
-    return Command(seq=1, t_operator_ns=5, values=0.5 * (lower_bounds() + upper_bounds()))
+    return Command(seq=1, t_operator_ns=5, values=0.5 * (lower_bounds() + upper_bounds()), run_id=RUN)
 
 
 @pytest.mark.parametrize(
@@ -168,6 +174,9 @@ def _cmd() -> Command:
         (lambda b: b["values"].__setitem__(0, float("inf")), "nan"),
         (lambda b: b.update(values=b["values"][:-1]), "channels"),
         (lambda b: b.update(channel_set="cmd19-deadbeef"), "channels"),
+        (lambda b: b.update(run_id="ABC"), "run_id"),
+        (lambda b: b.update(run_id=RUN.upper()), "run_id"),
+        (lambda b: b.pop("run_id"), "missing"),
     ],
 )
 def test_command_rejections_have_their_reason(mutate, reason: str) -> None:  # type: ignore[no-untyped-def]
@@ -208,7 +217,7 @@ def test_frame_must_be_jpeg_and_pong_ordered() -> None:
         decode(f.encode())
     assert e.value.reason == "not_jpeg"
     with pytest.raises(DecodeError):
-        decode(ClockPong(seq=0, t1_ns=0, t2_ns=10, t3_ns=5).encode())
+        decode(ClockPong(seq=0, t1_ns=0, t2_ns=10, t3_ns=5, run_id=RUN).encode())
 
 
 def test_decode_as_wrong_type() -> None:
@@ -222,3 +231,47 @@ def test_decoded_arrays_are_read_only() -> None:
     assert isinstance(out, Command)
     with pytest.raises(ValueError):
         out.values[0] = 1.0
+
+
+def test_version_1_payload_is_refused_with_how_to_fix() -> None:
+    b = _body(_cmd())
+    b["v"] = 1
+    b.pop("run_id")
+    with pytest.raises(DecodeError) as e:
+        decode_as(Command, msgpack.packb(b, use_bin_type=True))
+    assert e.value.reason == "version"
+    assert "same Prescient version" in str(e.value)
+
+
+def test_each_key_has_its_own_limit_on_the_raw_length() -> None:
+    from shared.messages import check_payload_size
+
+    check_payload_size("command", MAX_PAYLOAD_BYTES["command"])
+    for kind in ("command", "estop", "clock_pong", "announcement"):
+        with pytest.raises(DecodeError) as e:
+            check_payload_size(kind, MAX_PAYLOAD_BYTES[kind] + 1)
+        assert e.value.reason == "oversized"
+    # decode_as applies the type's limit before unpacking, not only the global 4 MiB one
+    big = msgpack.packb({"v": WIRE_VERSION, "type": "command", "pad": [[]] * 5000}, use_bin_type=True)
+    with pytest.raises(DecodeError) as e:
+        decode_as(Command, big)
+    assert e.value.reason == "oversized"
+
+
+@pytest.mark.parametrize("header", [b"\xdd\xff\xff\xff\xff", b"\xdf\xff\xff\xff\xff", b"\xdb\xff\xff\xff\xff",
+                                    b"\xc6\xff\xff\xff\xff"])
+def test_declared_huge_containers_are_refused_before_allocation(header: bytes) -> None:
+    """A 4-byte header declaring 4 G items (array, map, str, bin) inside a small command payload."""
+    payload = msgpack.packb({"v": WIRE_VERSION, "type": "command"}, use_bin_type=True)[:-0 or None]
+    payload = b"\x83" + payload[1:] + msgpack.packb("x") + header
+    with pytest.raises(DecodeError) as e:
+        decode_as(Command, payload)
+    assert e.value.reason in ("oversized", "malformed")
+
+
+def test_signed_content_is_canonical_across_decode() -> None:
+    a = Announcement(station="operator", seq=3, t_ns=7, run_id=RUN, playout_latency_ns=900_000_000,
+                     info={"b": True, "a": 1.5, "c": "x"})
+    out = decode_as(Announcement, a.encode())
+    assert out.signed_content() == a.signed_content()
+    assert _cmd().signed_content() == decode_as(Command, _cmd().encode()).signed_content()
