@@ -12,8 +12,11 @@
 #   deploy/netns.sh down [PREFIX]         delete them
 #   deploy/netns.sh exec ROLE [PREFIX] -- COMMAND...   run COMMAND in ROLE's namespace (op, em or rb)
 #   deploy/netns.sh addr ROLE [PREFIX] [N]             print ROLE's address(es)
+#   deploy/netns.sh certs DIR [PREFIX] [N]  teleop certs for these namespaces (--host: every listening address)
 #   deploy/netns.sh demo [PREFIX] [N]     up, then emulator + operator station + robot-side probe for 20 s, down
 #
+# The namespaces' addresses are not loopback: a station listening there runs with --secure (certificates from
+# `certs`, tls/ endpoints), as on real hosts; a plain one is refused unless given --insecure.
 # Only addresses in 10.199.0.0/16 are used, on interfaces created here. Zenoh shared memory must stay off
 # between namespaces (the Prescient defaults): it would pass payloads through /dev/shm around the link.
 set -euo pipefail
@@ -58,6 +61,12 @@ up() {
   echo "netns.sh: $p-op ($(addr op "$n")) <-> $p-em ($(addr em "$n")) <-> $p-rb ($(addr rb "$n"))"
 }
 
+certs() {  # certs DIR N: one deployment whose certificates name the emulator's and the robot's addresses
+  local dir=$1 n=$2
+  local PY=${PYTHON:-python3}
+  "$PY" -m shared.certs --out "$dir" --host "10.199.$n.2" --host "10.199.$((n + 1)).2" --host "10.199.$((n + 1)).1"
+}
+
 down() {
   need_root
   local p=$1
@@ -68,6 +77,7 @@ case "$cmd" in
   up) up "${1:-pt}" "${2:-0}" ;;
   down) down "${1:-pt}" ;;
   addr) addr "${1:?role}" "${3:-0}" ;;
+  certs) certs "${1:?output directory}" "${3:-0}" ;;
   exec)
     need_root
     role=${1:?role}; shift
@@ -84,18 +94,20 @@ case "$cmd" in
     em_op="10.199.$n.2"; em_rb="10.199.$((n + 1)).2"
     PY=${PYTHON:-python3}
     out=$(mktemp -d)
-    ip netns exec "$p-em" "$PY" -m netem --operator-listen "tcp/$em_op:7447" --robot-listen "tcp/$em_rb:7448" \
-      --profile paper --duration-s 25 &
+    # the emulator listens on the namespaces' addresses (beyond loopback): every hop in secure mode
+    certs "$out/secure" "$n" >/dev/null
+    ip netns exec "$p-em" "$PY" -m netem --secure "$out/secure/emulator" --operator-listen "tls/$em_op:7447" \
+      --robot-listen "tls/$em_rb:7448" --profile paper --duration-s 25 &
     sleep 2
-    ip netns exec "$p-op" "$PY" -m operator_station --connect "tcp/$em_op:7447" --clock-offset-s 3.2 \
-      --clock-drift-ppm 50 --playout-latency-ms 900 --duration-s 22 &
-    ip netns exec "$p-rb" "$PY" -m shared.bench_clock --probe --connect "tcp/$em_rb:7448" --duration-s 20 \
-      --out "$out/probe.json"
+    ip netns exec "$p-op" "$PY" -m operator_station --secure "$out/secure/operator" --connect "tls/$em_op:7447" \
+      --clock-offset-s 3.2 --clock-drift-ppm 50 --playout-latency-ms 900 --duration-s 22 &
+    ip netns exec "$p-rb" "$PY" -m shared.bench_clock --probe --secure "$out/secure/robot" --connect "tls/$em_rb:7448" \
+      --duration-s 20 --out "$out/probe.json"
     wait
     "$PY" -c "import json,sys; s=json.load(open(sys.argv[1]))['stats']; print('robot side:', s['commands_received'], 'commands, tau_f mean %.1f ms,' % s['tau_f_ms']['mean'], 'theta %.3f s' % (s['clock']['theta_ns'] * 1e-9))" "$out/probe.json"
     ;;
   *)
-    sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//'
+    sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'
     exit 2
     ;;
 esac

@@ -22,7 +22,7 @@ from shared.delay_profiles import BUILTIN_PROFILES, LinkProfile, load_profile, p
 from shared.errors import ConfigError, PrescientError
 from shared.keys import Keys
 from shared.realtime import try_realtime
-from shared.transport import TransportConfig, open_session
+from shared.transport import TransportConfig, check_exposure, open_session
 
 __all__ = ["NetemConfig", "run", "main"]
 
@@ -131,12 +131,17 @@ def run(cfg: NetemConfig, *, duration_s: float | None = None, stop: threading.Ev
 
 
 def _side(args: argparse.Namespace, side: str) -> TransportConfig:
-    return TransportConfig(
+    """One side's settings; without --secure, one reachable from other hosts is refused unless --insecure."""
+    cfg = TransportConfig(
         mode=getattr(args, f"{side}_mode"),
         listen=tuple(getattr(args, f"{side}_listen")),
         connect=tuple(getattr(args, f"{side}_connect")),
         config_file=getattr(args, f"{side}_zenoh_config"),
+        insecure=args.insecure,
     )
+    if args.secure is None:
+        check_exposure(cfg, warn=False)  # early: the session itself checks (and warns) again when it opens
+    return cfg
 
 
 def _run_parser() -> argparse.ArgumentParser:
@@ -170,6 +175,10 @@ def _run_parser() -> argparse.ArgumentParser:
                    help="secure mode with the emulator folder written by `teleop certs`: TLS with mutual "
                    "authentication on both sides (endpoints tls/HOST:PORT), access control on a listening side "
                    "(default: plain)")
+    p.add_argument("--insecure", action="store_true",
+                   help="allow either side to listen beyond loopback (e.g. tcp/0.0.0.0:7447) without --secure: no TLS, "
+                   "no access control, anyone who reaches the port can command the robot (lab networks only; logged "
+                   "as a warning). Without it such a plain session is refused")
     p.add_argument("--log-level", default="INFO", help="logging level (default INFO)")
     return p
 

@@ -95,6 +95,9 @@ def _probe(argv: list[str]) -> int:
     p.add_argument("--out", required=True)
     p.add_argument("--robot-id", default="icub")
     p.add_argument("--realtime", action="store_true", help="SCHED_FIFO scheduling if permitted")
+    p.add_argument("--secure", metavar="DIR", default=None,
+                   help="the robot folder written by `teleop certs`: mutual TLS to the emulator, endpoints "
+                   "tls/HOST:PORT (default: plain)")
     args = p.parse_args(argv)
 
     from robot_station.command_link import RobotLink, RobotLinkConfig
@@ -117,7 +120,15 @@ def _probe(argv: list[str]) -> int:
     def on_sample(cs, stepped: bool) -> None:  # type: ignore[no-untyped-def]
         samples.append((cs.t_robot_ns, cs.offset_ns, cs.round_trip_ns, stepped))
 
-    with open_session(TransportConfig(connect=tuple(args.connect))) as s:
+    transport = TransportConfig(connect=tuple(args.connect))
+    if args.secure is not None:
+        from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
+
+        dep = SecureDeployment.load(args.secure)
+        session_cm = open_secure_session(dep, secure_transport(dep, transport, side="robot"))
+    else:
+        session_cm = open_session(transport)
+    with session_cm as s:
         with RobotLink(s, Keys(args.robot_id), clock, config=RobotLinkConfig(ping_rate_hz=args.ping_rate_hz),
                        on_clock_sample=on_sample) as link:
             t0 = time.monotonic_ns()

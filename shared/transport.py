@@ -4,11 +4,17 @@ Defaults are the safe ones for emulated hosts: multicast and gossip scouting off
 each other behind the emulator's back), shared memory off (it would bypass any emulator on one machine),
 explicit endpoints. A Zenoh JSON5 file can be given for everything else; our settings are applied on top of
 it as minimal overrides.
+
+Secure by default: a session listens only on the endpoints asked for (``--listen`` or the Zenoh file; never
+Zenoh's defaults, which are every interface), and a plain session (not the mutual TLS of ``--secure``) that
+would be reachable from another host is refused unless ``insecure`` is set (``--insecure``), in which case a
+warning is logged (:mod:`shared.listen_policy`).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import socket
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,8 +23,18 @@ from typing import Literal, Sequence
 import zenoh
 
 from shared.errors import ConfigError, TransportError
+from shared.listen_policy import ZENOH_DEFAULT_LISTEN, Exposure, endpoints_for_mode, exposure_of_config
 
-__all__ = ["TransportConfig", "open_session", "free_tcp_port", "add_transport_arguments", "transport_from_args"]
+__all__ = [
+    "TransportConfig",
+    "open_session",
+    "check_exposure",
+    "free_tcp_port",
+    "add_transport_arguments",
+    "transport_from_args",
+]
+
+log = logging.getLogger("shared.transport")
 
 Mode = Literal["peer", "client", "router"]
 
@@ -36,6 +52,9 @@ class TransportConfig:
         shared_memory: allow Zenoh shared memory (never when hosts are emulated on one machine).
         multicast_scouting: allow multicast discovery.
         gossip_scouting: allow gossip discovery (peers learning other peers through a common peer).
+        insecure: allow a plain session to be reachable from other hosts (listening beyond loopback, or
+            scouting), with a warning; False (default): such a session is refused (``--secure`` is the way to
+            listen beyond loopback).
     """
 
     mode: Mode | None = "peer"
@@ -46,6 +65,7 @@ class TransportConfig:
     multicast_scouting: bool = False
     gossip_scouting: bool = False
     extra_json5: tuple[tuple[str, str], ...] = field(default=())
+    insecure: bool = False
 
     def __post_init__(self) -> None:
         if self.mode is not None and self.mode not in ("peer", "client", "router"):
@@ -75,8 +95,9 @@ class TransportConfig:
             ("scouting/gossip/enabled", json.dumps(self.gossip_scouting)),
             ("transport/shared_memory/enabled", json.dumps(self.shared_memory)),
         ]
-        if self.listen:
-            settings.append(("listen/endpoints", json.dumps(list(self.listen))))
+        listen = self._listen_endpoints(conf)
+        if listen is not None:
+            settings.append(("listen/endpoints", json.dumps(list(listen))))
         if self.connect:
             settings.append(("connect/endpoints", json.dumps(list(self.connect))))
         settings.extend(self.extra_json5)
@@ -87,11 +108,76 @@ class TransportConfig:
                 raise ConfigError(f"Zenoh rejected setting {key} = {value}: {e}") from e
         return conf
 
+    def _listen_endpoints(self, conf: zenoh.Config) -> tuple[str, ...] | None:
+        """The listen endpoints to pin: ``listen``, else the Zenoh file's for this mode, else none at all.
+
+        Zenoh listens on its defaults (every interface) when nothing is named; pinning the list stops that. A
+        file whose endpoints equal Zenoh's defaults is taken as naming none (the two cannot be told apart).
+        None: the file's value cannot be read (it is left as it is, and counted as not loopback).
+        """
+        if self.listen:
+            return self.listen
+        if not self.config_file:
+            return ()
+        try:
+            raw = json.loads(conf.get_json("listen/endpoints"))
+            mode = self.mode or json.loads(conf.get_json("mode")) or "peer"
+        except Exception:  # zenoh's ZError, or not JSON
+            return None
+        if raw == ZENOH_DEFAULT_LISTEN:
+            return ()
+        return endpoints_for_mode(raw, str(mode))
+
+    def exposure(self) -> Exposure:
+        """How a session opened with these settings would be reachable from other hosts (empty: it would not)."""
+        return exposure_of_config(self.to_zenoh())
+
+
+_FIX = ("use --secure DIR with the folder made by `teleop certs --out DIR --host <address>` for every address the "
+        "robot and the emulator are reached at (tls/ endpoints; deploy/secure/README.md), listen on 127.0.0.1 only, "
+        "or pass --insecure explicitly (TransportConfig(insecure=True) in code) on a lab network you trust")  # fmt: skip
+
+
+def check_exposure(cfg: TransportConfig, conf: zenoh.Config | None = None, *, warn: bool = True) -> Exposure:
+    """Refuse a plain session that would be reachable from other hosts unless ``cfg.insecure`` (then warn).
+
+    Args:
+        cfg: the session's settings.
+        conf: ``cfg.to_zenoh()`` if already built.
+        warn: log the warning for an allowed insecure session (once per opened session).
+
+    Returns:
+        The exposure (empty for a loopback-only or a mutually authenticated session).
+
+    Raises:
+        ConfigError: reachable beyond this host without ``insecure``; the message says how to fix it.
+    """
+    exp = exposure_of_config(cfg.to_zenoh() if conf is None else conf)
+    if not exp.exposed:
+        return exp
+    what = f"a plain Zenoh session ({cfg.mode or 'mode of ' + str(cfg.config_file)}) that {exp.describe()}"
+    if not cfg.insecure:
+        raise ConfigError(f"refusing {what}: without TLS, access control or signed commands, anyone who reaches it "
+                          f"could command the robot or watch its cameras; {_FIX}")  # fmt: skip
+    if warn:
+        log.warning("INSECURE (--insecure): %s, with no TLS, no access control and no command signatures: anyone "
+                    "who reaches it can command the robot and watch its cameras; lab networks only, use --secure DIR "
+                    "(teleop certs) anywhere else", what)  # fmt: skip
+    return exp
+
 
 def open_session(cfg: TransportConfig) -> zenoh.Session:
-    """Open a Zenoh session (use it with ``with``)."""
+    """Open a Zenoh session (use it with ``with``).
+
+    Raises:
+        ConfigError: invalid settings, or a plain session reachable from other hosts without ``cfg.insecure``
+            (:func:`check_exposure`).
+        TransportError: Zenoh could not open it.
+    """
+    conf = cfg.to_zenoh()
+    check_exposure(cfg, conf)
     try:
-        return zenoh.open(cfg.to_zenoh())
+        return zenoh.open(conf)
     except ConfigError:
         raise
     except Exception as e:
@@ -121,17 +207,33 @@ def add_transport_arguments(parser, *, default_mode: Mode = "peer") -> None:  # 
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
     g.add_argument("--zenoh-config", default=None, metavar="FILE", help="Zenoh JSON5 file applied before these options")
+    g.add_argument("--insecure", action="store_true",
+                   help="allow listening beyond loopback (e.g. tcp/0.0.0.0:7448) without --secure: no TLS, no access "
+                   "control, no command signatures, anyone who reaches the port can command the robot (lab networks "
+                   "only; logged as a warning). Without it such a plain session is refused")  # fmt: skip
 
 
 def transport_from_args(args) -> TransportConfig:  # type: ignore[no-untyped-def]
+    """The TransportConfig of parsed :func:`add_transport_arguments` options.
+
+    Without ``--secure`` (``args.secure`` None or absent), a session reachable from other hosts is refused here
+    already (:func:`check_exposure`) unless ``--insecure``: before a station spends seconds starting up.
+
+    Raises:
+        ConfigError: bad settings, or exposure without ``--insecure``.
+    """
     mode = args.mode
     if mode is None and not args.zenoh_config:
         mode = getattr(args, "_default_zenoh_mode", "peer")
-    return TransportConfig(
+    cfg = TransportConfig(
         mode=mode,
         listen=tuple(args.listen),
         connect=tuple(args.connect),
         config_file=args.zenoh_config,
+        insecure=bool(getattr(args, "insecure", False)),
     )
+    if getattr(args, "secure", None) is None:
+        check_exposure(cfg, warn=False)
+    return cfg
 
 

@@ -39,3 +39,31 @@ def test_estop_acknowledged_disables_and_needs_the_reset(tmp_path: Path) -> None
     assert t_run > reset["t_sent_operator_ns"] > t_dis
     c = rs["counters"]
     assert c["estops"] == 1 and c["estop_resets"] == 1 and c["stops"] == 0
+
+
+@pytest.mark.slow
+def test_a_restarted_operators_estop_stops_the_robot_and_is_acknowledged_for_its_run(tmp_path: Path) -> None:
+    """Operator run 1 stops and resets the robot (e-stop seqs 0 and 1); run 2, a new process counting its stops
+    from 0 again, presses its e-stop: the robot stops and acknowledges run 2's stop (the robot used to keep run
+    1's highest acknowledged seq, ignore run 2's stop as seen, and run 2 took run 1's acknowledgement for its own)."""
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with ProcessGroup(tmp_path / "logs") as group:
+        robot = group.start("robot", "robot_station", ["--listen", ep, "--no-cameras", "--stats-json",
+                                                       str(tmp_path / "robot.json")])  # fmt: skip
+        robot.wait_for_line("running: scene", timeout_s=90.0)
+        for run, args in ((1, ["--duration-s", "7", "--estop-at", "2", "--estop-reset-at", "4.5"]),
+                          (2, ["--duration-s", "6", "--estop-at", "3"])):  # fmt: skip
+            op = group.start(f"operator{run}", "operator_station", ["--connect", ep, *args, "--stats-json",
+                                                                     str(tmp_path / f"op{run}.json")])  # fmt: skip
+            assert group.wait_for(op, 60) == 0, op.tail()
+        robot.stop()
+    op1, op2 = (json.loads((tmp_path / f"op{r}.json").read_text()) for r in (1, 2))
+    rs = json.loads((tmp_path / "robot.json").read_text())
+    assert [e["engage"] for e in op1["estops"]] == [True, False]
+    (stop,) = op2["estops"]
+    assert stop["engage"] and stop["ack_ms"] > 0 and stop["robot_estop"] in ("stopping", "disabled")
+    assert op2["estop_unacknowledged"] is None
+    assert ("disabled", "disabled") in [(e["mode"], e["estop"]) for e in op2["robot_seen"]]
+    c = rs["counters"]
+    assert c["estops"] == 2 and c["estop_resets"] == 1
+    assert rs["link"]["operator_restarts"] == 1

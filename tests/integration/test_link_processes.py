@@ -20,7 +20,7 @@ import pytest
 from shared.bench_clock import truth_theta_ns
 from shared.channels import lower_bounds, upper_bounds
 from shared.keys import Keys
-from shared.messages import Command, VideoFrame
+from shared.messages import Command, VideoFrame, new_run_id
 from shared.transport import TransportConfig, open_session
 
 PROFILE = {
@@ -66,7 +66,7 @@ def test_emulator_and_stations_deliver_the_profile_and_survive_garbage(
         nan_values[3] = np.nan
         garbage_to_robot = [
             (keys.command, b"not msgpack \xc1"),
-            (keys.command, Command(seq=10**9, t_operator_ns=0, values=nan_values).encode()),
+            (keys.command, Command(seq=10**9, t_operator_ns=0, values=nan_values, run_id=new_run_id()).encode()),
             (keys.command, b"\x82\xa1v\x63\xa4type\xa7command"),  # version 99
             (keys.clock_pong, b"\x00\x01"),
             (keys.announce_operator, b"\xff" * 64),

@@ -1,6 +1,10 @@
 """Three network namespaces (operator, emulator, robot) built by deploy/netns.sh: messages cross them both
 ways through the emulator process, and there is no other path between operator and robot.
 
+The emulator listens on the namespaces' addresses, beyond loopback, so every hop runs in secure mode (as on
+real hosts): certificates from ``teleop certs`` with the emulator's two addresses as ``--host``, mutual TLS and
+the emulator's access control on both sides.
+
 Needs root and ``ip netns``; skipped otherwise (CI runs as root). Uses only 10.199.0.0/16 on interfaces it
 creates, and deletes the namespaces afterwards.
 """
@@ -66,17 +70,25 @@ def test_messages_cross_three_namespaces_only_through_the_emulator(tmp_path: Pat
         )
         assert direct.returncode != 0 and ("unreachable" in direct.stderr or "timed out" in direct.stderr), direct.stderr
 
-        start("em", "netem", ["-m", "netem", "--operator-listen", f"tcp/{em_op}:7447", "--robot-listen",
-                              f"tcp/{em_rb}:7448", "--profile", "fig7_rtt_500ms", "--annotate", "--duration-s", "20"])
+        # the emulator listens beyond loopback: secure mode, certificates naming the addresses it is reached at
+        certs = subprocess.run([sys.executable, "-m", "shared.certs", "--out", str(tmp_path / "secure"),
+                                "--host", em_op, "--host", em_rb], cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+        assert certs.returncode == 0, certs.stderr
+        sec = tmp_path / "secure"
+        start("em", "netem", ["-m", "netem", "--secure", str(sec / "emulator"), "--operator-listen", f"tls/{em_op}:7447",
+                              "--robot-listen", f"tls/{em_rb}:7448", "--profile", "fig7_rtt_500ms", "--annotate",
+                              "--duration-s", "20"])  # fmt: skip
         deadline = time.monotonic() + 20
         while b"netem: ready" not in (tmp_path / "netem.log").read_bytes():
             assert time.monotonic() < deadline and procs[0].poll() is None, (tmp_path / "netem.log").read_text()
             time.sleep(0.05)
         common = ["--duration-s", "3", "--drain-s", "1.5", "--warmup-s", "1.5"]
-        op = start("op", "operator", ["-m", "netem.bench_peer", "--role", "operator", "--connect", f"tcp/{em_op}:7447",
-                                      "--rate-hz", "100", "--out", str(tmp_path / "op.json"), *common])
-        rb = start("rb", "robot", ["-m", "netem.bench_peer", "--role", "robot", "--connect", f"tcp/{em_rb}:7448",
-                                   "--rate-hz", "30", "--out", str(tmp_path / "rb.json"), *common])
+        op = start("op", "operator", ["-m", "netem.bench_peer", "--role", "operator", "--secure", str(sec / "operator"),
+                                      "--connect", f"tls/{em_op}:7447", "--rate-hz", "100",
+                                      "--out", str(tmp_path / "op.json"), *common])  # fmt: skip
+        rb = start("rb", "robot", ["-m", "netem.bench_peer", "--role", "robot", "--secure", str(sec / "robot"),
+                                   "--connect", f"tls/{em_rb}:7448", "--rate-hz", "30",
+                                   "--out", str(tmp_path / "rb.json"), *common])  # fmt: skip
         assert op.wait(timeout=30) == 0, (tmp_path / "operator.log").read_text()
         assert rb.wait(timeout=30) == 0, (tmp_path / "robot.log").read_text()
         op_out = json.loads((tmp_path / "op.json").read_text())

@@ -25,7 +25,7 @@ zenoh = pytest.importorskip("zenoh")
 cv2 = pytest.importorskip("cv2")
 
 from shared.keys import Keys  # noqa: E402
-from shared.messages import Command, Telemetry, VideoFrame, decode  # noqa: E402
+from shared.messages import Announcement, Command, Telemetry, VideoFrame, decode, new_run_id  # noqa: E402
 from shared.transport import TransportConfig, free_tcp_port, open_session  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -74,12 +74,17 @@ def test_station_process_publishes_frames_and_telemetry_and_counts_rejected_comm
             seq = 0
             absurd = rest.copy()
             absurd[3] = 5.0  # l_hand_x 5 m ahead
-            pub.put(Command(seq=10_000, t_operator_ns=time.monotonic_ns(), values=absurd).encode())
+            # the robot executes commands of the announced operator run only
+            run_id = new_run_id()
+            session.put(keys.announce_operator, Announcement(station="operator", seq=0, t_ns=time.monotonic_ns(),
+                                                             run_id=run_id).encode())  # fmt: skip
+            time.sleep(0.5)
+            pub.put(Command(seq=10_000, t_operator_ns=time.monotonic_ns(), values=absurd, run_id=run_id).encode())
             pub.put(b"not a command")
             while proc.poll() is None and seq < 300:
                 v = rest.copy()
                 v[6] += 0.03 * np.sin(seq / 20)  # r_hand_x moves gently
-                pub.put(Command(seq=seq, t_operator_ns=time.monotonic_ns(), values=v).encode())
+                pub.put(Command(seq=seq, t_operator_ns=time.monotonic_ns(), values=v, run_id=run_id).encode())
                 seq += 1
                 time.sleep(0.01)
             out, _ = proc.communicate(timeout=60)
