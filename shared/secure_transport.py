@@ -1,13 +1,19 @@
 """The secure deployment's Zenoh settings: TLS with mutual authentication and deny-by-default access control.
 
-A deployment folder written by ``teleop certs`` (:mod:`shared.certs`) holds one hop's certificate and key, the
-CA certificate and a ``deployment.json`` naming every hop. From it, :func:`secure_transport` turns a station's
-plain :class:`shared.transport.TransportConfig` into the secure one:
+A deployment folder written by ``teleop certs`` (:mod:`shared.certs`) holds one hop's certificate (with its
+role's intermediate CA) and key, the root CA certificate, one trust file per session of the role and a
+``deployment.json`` naming every hop. From it, :func:`secure_transport` turns a station's plain
+:class:`shared.transport.TransportConfig` into the secure one:
 
 - only ``tls/`` (or ``quic/``) endpoints, and ``transport/link/protocols`` limited to them, so plain tcp/udp
   links are refused in both directions;
-- mutual TLS: ``root_ca_certificate`` = the deployment's CA only, the hop's certificate as listen *and* connect
-  certificate, ``enable_mtls: true`` (Zenoh 1.10 sends no client certificate without it, on either side);
+- mutual TLS bound to roles: a session either listens or connects, and its ``root_ca_certificate`` is its
+  trust file, which holds only the intermediate CAs of the roles it expects as peers (:data:`shared.certs.SESSIONS`:
+  the operator accepts only an emulator or a robot as its server, the emulator's robot side only the robot,
+  the robot's router only the operator and the emulator as clients, ...), never the root; the hop's
+  certificate as listen *or* connect certificate, ``enable_mtls: true`` (Zenoh 1.10 sends no client
+  certificate without it, on either side); only robot and emulator certificates may serve (EKU serverAuth),
+  so a certificate of another role is refused at the handshake whatever its names;
 - scouting off, static endpoints, shared memory off (as always in this project), and client/router modes only:
   a session that listens is a router, one that only connects is a client, so no two hops can meet directly
   and bypass the access control enforced by the router between them (zenoh issue #2137);
@@ -15,21 +21,22 @@ plain :class:`shared.transport.TransportConfig` into the secure one:
   that lets only the hop's expected neighbours, identified by certificate common name, use the teleoperation
   keys in their own direction: the operator (or the emulator forwarding for it) may publish commands, stops,
   clock pongs and operator announcements and receive video, telemetry, pings and robot announcements; the
-  robot the reverse (when it connects to the emulator). Everyone else, including a valid certificate of the
-  same CA, gets nothing.
+  robot the reverse (when it connects to the emulator). A certificate of an admitted role under another
+  common name gets nothing.
 
 TLS and ACLs are per hop; commands are also signed end to end (:mod:`shared.command_auth`).
 
 When authentication fails Zenoh reports only "Unable to connect" (client) or nothing (the listening side logs
 the reason): :func:`open_secure_session` adds a list of what to check, with what it can check itself
-(certificate chain, validity, key match, the connect address among the certificates' names) done first by
-:meth:`SecureDeployment.preflight`.
+(certificate chain up to the root, role, usages, validity, key match, trust files, the connect address among
+the server certificates' names) done first by :meth:`SecureDeployment.preflight`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime as dt
+import ipaddress
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,8 +46,10 @@ import zenoh
 from cryptography import x509
 from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives import serialization
+from cryptography.x509 import verification
 from cryptography.x509.oid import NameOID
 
+from shared.certs import DEPLOYMENT_VERSION, SIDE_ROLE, role_of_ca
 from shared.command_auth import CommandSigner, CommandVerifier, Keyring, SigningKey
 from shared.errors import ConfigError, TransportError
 from shared.keys import Keys
@@ -49,7 +58,9 @@ from shared.transport import TransportConfig, open_session
 __all__ = [
     "Side",
     "SIDES",
+    "Direction",
     "SECURE_PROTOCOLS",
+    "TrustFile",
     "SecureDeployment",
     "access_control_block",
     "tls_block",
@@ -66,8 +77,9 @@ SIDES: tuple[str, ...] = ("robot", "operator", "emulator_operator_side", "emulat
 #: the only link protocols a secure session accepts
 SECURE_PROTOCOLS: tuple[str, ...] = ("tls", "quic")
 
-_ROLE_OF_SIDE = {"robot": "robot", "operator": "operator", "emulator_operator_side": "emulator",
-                 "emulator_robot_side": "emulator", "router": "robot"}  # fmt: skip
+_ROLE_OF_SIDE: Mapping[str, str] = SIDE_ROLE
+#: a session either listens (router) or connects (client)
+Direction = Literal["listen", "connect"]
 
 
 def _load_cert(path: Path) -> x509.Certificate:
@@ -75,6 +87,37 @@ def _load_cert(path: Path) -> x509.Certificate:
         return x509.load_pem_x509_certificate(path.read_bytes())
     except ValueError as e:
         raise ConfigError(f"{path} is not a PEM certificate: {e}") from e
+
+
+def _load_certs(path: Path) -> list[x509.Certificate]:
+    try:
+        return x509.load_pem_x509_certificates(path.read_bytes())
+    except ValueError as e:
+        raise ConfigError(f"{path} is not a file of PEM certificates ({e}): copy this host's folder again") from e
+
+
+def _subject(host: str) -> verification.Subject:
+    try:
+        return verification.IPAddress(ipaddress.ip_address(host))
+    except ValueError:
+        return verification.DNSName(host)
+
+
+_RERUN = ("run `teleop certs` again (same names and --host options) and copy each host its new folder: a "
+          "folder of the new run works only with folders of the same run")  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TrustFile:
+    """The trust file of one session: who it accepts as its TLS peer.
+
+    Attributes:
+        path: the PEM bundle (Zenoh's ``root_ca_certificate``): the intermediate CAs of ``peer_roles``.
+        peer_roles: the roles whose certificates the session accepts.
+    """
+
+    path: Path
+    peer_roles: tuple[str, ...]
 
 
 def _cn(cert: x509.Certificate) -> str:
@@ -88,12 +131,17 @@ class SecureDeployment:
 
     Attributes:
         directory: the folder.
-        role: "robot", "operator", "emulator" (or an extra name).
+        role: "robot", "operator", "emulator" (or an extra name): the folder, and which sides may use it.
         common_name: this hop's certificate common name.
         robot_id: the robot whose keys the ACLs open.
         common_names: role -> common name of every hop ("emulator" may be None).
-        hosts: the addresses and names in the certificates (where the robot and emulator may be reached).
-        ca_file, cert_file, key_file: paths of the CA certificate, this hop's certificate and key.
+        hosts: the addresses and names in the server certificates (where the robot and emulator are reached).
+        ca_file: the root CA certificate (for the chain checks and the fingerprint; no session trusts it).
+        cert_file: this hop's certificate followed by its role's intermediate CA.
+        key_file: this hop's private key.
+        certificate_role: the role the certificate was issued for (``extra`` for an extra certificate).
+        server_hosts: server role -> the names in its certificate.
+        sessions: (side, direction) -> the trust file of each session this folder is for.
     """
 
     directory: Path
@@ -105,6 +153,9 @@ class SecureDeployment:
     ca_file: Path
     cert_file: Path
     key_file: Path
+    certificate_role: str = ""
+    server_hosts: Mapping[str, tuple[str, ...]] = dataclasses.field(default_factory=dict)
+    sessions: Mapping[tuple[str, str], TrustFile] = dataclasses.field(default_factory=dict)
 
     @classmethod
     def load(cls, directory: str | Path) -> "SecureDeployment":
@@ -122,6 +173,16 @@ class SecureDeployment:
             )
         try:
             m = json.loads(manifest.read_text())
+        except ValueError as e:
+            raise ConfigError(f"{manifest} is malformed ({e!r}): recreate the deployment with `teleop certs`") from e
+        version = m.get("version") if isinstance(m, dict) else None
+        if version != DEPLOYMENT_VERSION:
+            raise ConfigError(
+                f"{d} was written by another version of `teleop certs` (deployment version {version!r}; this one "
+                f"needs {DEPLOYMENT_VERSION}, where every certificate is bound to its role and each session trusts "
+                f"only the roles it expects as peers): {_RERUN}"
+            )
+        try:
             dep = cls(
                 directory=d,
                 role=str(m["role"]),
@@ -132,38 +193,83 @@ class SecureDeployment:
                 ca_file=d / "ca.pem",
                 cert_file=d / "cert.pem",
                 key_file=d / "key.pem",
+                certificate_role=str(m["certificate_role"]),
+                server_hosts={str(r): tuple(str(h) for h in hs) for r, hs in dict(m["server_hosts"]).items()},
+                sessions={(str(x["side"]), str(x["direction"])): TrustFile(d / str(x["trust_file"]),
+                                                                          tuple(str(r) for r in x["peer_roles"]))
+                          for x in m["sessions"]},  # fmt: skip
             )
-        except (ValueError, KeyError, TypeError) as e:
+        except (ValueError, KeyError, TypeError, AttributeError) as e:
             raise ConfigError(f"{manifest} is malformed ({e!r}): recreate the deployment with `teleop certs`") from e
-        for f in (dep.ca_file, dep.cert_file, dep.key_file):
+        for f in (dep.ca_file, dep.cert_file, dep.key_file, *(t.path for t in dep.sessions.values())):
             if not f.is_file():
                 raise ConfigError(f"{f} is missing: copy the whole {d.name}/ folder written by `teleop certs`")
         return dep
 
+    def trust(self, side: str, direction: str) -> TrustFile:
+        """The trust file of this folder's session ``side`` that listens or connects (``direction``).
+
+        Raises:
+            ConfigError: this folder has no such session, saying which way round the hop works.
+        """
+        t = self.sessions.get((side, direction))
+        if t is not None:
+            return t
+        if side == "operator" and direction == "listen":
+            hint = ("the operator's certificate has no server use: the operator connects (--connect tls/HOST:PORT) "
+                    "to the emulator or to the robot, which listen")  # fmt: skip
+        elif side == "emulator_operator_side" and direction == "connect":
+            hint = "the emulator's operator side listens (--operator-listen tls/HOST:PORT) and the operator connects to it"
+        else:
+            have = ", ".join(f"{s} {d}" for s, d in self.sessions) or "none"
+            hint = f"this folder is for these sessions only: {have}"
+        raise ConfigError(f"{self.directory} (role {self.role!r}) has no session for the {side.replace('_', ' ')} to "
+                          f"{direction}: {hint}")  # fmt: skip
+
     def preflight(self, *, now: dt.datetime) -> None:
         """Check locally what would otherwise show up only as a refused connection.
 
-        The certificate is issued by ``ca.pem``, valid at ``now``, carries the expected common name, and the
-        private key belongs to it.
+        The certificate is issued by this folder's role's intermediate CA, itself issued by ``ca.pem`` (the
+        root); both are valid at ``now``; the certificate carries the expected common name and the usage every
+        session of the folder needs (checked as the peers check it: the role's CA as the only trust anchor,
+        with ``cryptography``'s verifier); the private key belongs to it; each trust file holds exactly the
+        intermediates of its session's peer roles, issued by the same root, and not the root itself.
 
         Raises:
             ConfigError: naming the problem and the fix.
         """
-        ca = _load_cert(self.ca_file)
-        cert = _load_cert(self.cert_file)
-        try:
-            cert.verify_directly_issued_by(ca)
-        except (InvalidSignature, ValueError, TypeError) as e:
+        root = _load_cert(self.ca_file)
+        chain = _load_certs(self.cert_file)
+        if len(chain) != 2:
             raise ConfigError(
-                f"{self.cert_file} was not issued by {self.ca_file} ({e.__class__.__name__}): every hop needs the "
-                "files of one `teleop certs` run; copy this host's folder again"
-            ) from e
-        if not cert.not_valid_before_utc <= now <= cert.not_valid_after_utc:
-            raise ConfigError(
-                f"{self.cert_file} is valid from {cert.not_valid_before_utc:%Y-%m-%d %H:%M} to "
-                f"{cert.not_valid_after_utc:%Y-%m-%d %H:%M} UTC, not now ({now:%Y-%m-%d %H:%M} UTC): check this "
-                "host's clock, or issue new certificates with `teleop certs`"
+                f"{self.cert_file} holds {len(chain)} certificate(s); it must hold this hop's certificate followed by "
+                f"its role's CA: {_RERUN}"
             )
+        cert, role_ca = chain
+
+        def issued_by(child: x509.Certificate, parent: x509.Certificate, what: str, parent_path: Path) -> None:
+            try:
+                child.verify_directly_issued_by(parent)
+            except (InvalidSignature, ValueError, TypeError) as e:
+                raise ConfigError(
+                    f"{what} in {self.cert_file} was not issued by {parent_path} ({e.__class__.__name__}): every "
+                    "hop needs the files of one `teleop certs` run; copy this host's folder again"
+                ) from e
+
+        issued_by(role_ca, root, f"the role CA {_cn(role_ca)!r}", self.ca_file)
+        issued_by(cert, role_ca, "the certificate", self.cert_file)
+        if role_of_ca(role_ca) != self.certificate_role:
+            raise ConfigError(
+                f"{self.cert_file} was issued by the CA of the {role_of_ca(role_ca)!r} role, deployment.json says "
+                f"{self.certificate_role!r}: copy this host's folder again (cert.pem, key.pem and deployment.json together)"
+            )
+        for c, what in ((cert, self.cert_file), (role_ca, f"the role CA in {self.cert_file}")):
+            if not c.not_valid_before_utc <= now <= c.not_valid_after_utc:
+                raise ConfigError(
+                    f"{what} is valid from {c.not_valid_before_utc:%Y-%m-%d %H:%M} to "
+                    f"{c.not_valid_after_utc:%Y-%m-%d %H:%M} UTC, not now ({now:%Y-%m-%d %H:%M} UTC): check this "
+                    "host's clock, or issue new certificates with `teleop certs`"
+                )
         if _cn(cert) != self.common_name:
             raise ConfigError(f"{self.cert_file} has common name {_cn(cert)!r}, deployment.json says {self.common_name!r}")
         try:
@@ -175,6 +281,46 @@ class SecureDeployment:
             serialization.Encoding.PEM, pub
         ):
             raise ConfigError(f"{self.key_file} is not the key of {self.cert_file}: copy both from the same folder")
+        policy = verification.PolicyBuilder().store(verification.Store([role_ca])).time(now)
+        for (side, direction), trust in self.sessions.items():
+            names = self.server_hosts.get(self.certificate_role, ())
+            try:
+                if direction == "listen":
+                    if not names:
+                        raise ValueError(f"a {self.certificate_role!r} certificate has no server use")
+                    for host in names:
+                        policy.build_server_verifier(_subject(host)).verify(cert, [])
+                else:
+                    policy.build_client_verifier().verify(cert, [])
+            except (verification.VerificationError, ValueError) as e:
+                raise ConfigError(
+                    f"{self.cert_file} cannot {direction} as the {side.replace('_', ' ')} ({e}): {_RERUN}"
+                ) from e
+            self._check_trust_file(trust, root)
+
+    def _check_trust_file(self, trust: TrustFile, root: x509.Certificate) -> None:
+        """A trust file holds exactly the intermediates of its peer roles, issued by ``root``, never the root."""
+        roles: list[str | None] = []
+        for c in _load_certs(trust.path):
+            if c == root or c.issuer == c.subject:
+                raise ConfigError(
+                    f"{trust.path} holds a root CA ({_cn(c)!r}): a session trusting the root would accept every "
+                    f"certificate of the deployment in any role; restore the file from `teleop certs` (it holds the "
+                    f"CAs of the roles {list(trust.peer_roles)} only)"
+                )
+            try:
+                c.verify_directly_issued_by(root)
+            except (InvalidSignature, ValueError, TypeError) as e:
+                raise ConfigError(
+                    f"{trust.path} holds {_cn(c)!r}, which was not issued by {self.ca_file}: every hop needs the "
+                    "files of one `teleop certs` run; copy this host's folder again"
+                ) from e
+            roles.append(role_of_ca(c))
+        if sorted(r or "" for r in roles) != sorted(trust.peer_roles):
+            raise ConfigError(
+                f"{trust.path} trusts the roles {roles}, deployment.json says {list(trust.peer_roles)}: restore the "
+                "folder written by `teleop certs`"
+            )
 
     def ca_fingerprint(self) -> str:
         """SHA-256 fingerprint of the CA certificate (compare it across hosts: it must be the same everywhere)."""
@@ -203,14 +349,13 @@ class SecureDeployment:
 
 
 # ---------------------------------------------------------------------------------------------- settings
-def tls_block(dep: SecureDeployment) -> dict[str, Any]:
-    """The ``transport/link/tls`` block: the CA, this hop's certificate for both listening and connecting, mTLS."""
+def tls_block(dep: SecureDeployment, side: Side, direction: Direction) -> dict[str, Any]:
+    """The ``transport/link/tls`` block of one session: its trust file (the intermediates of the roles it accepts
+    as peers), this hop's certificate chain and key for listening or for connecting, mTLS, name check."""
     return {
-        "root_ca_certificate": str(dep.ca_file),
-        "listen_certificate": str(dep.cert_file),
-        "listen_private_key": str(dep.key_file),
-        "connect_certificate": str(dep.cert_file),
-        "connect_private_key": str(dep.key_file),
+        "root_ca_certificate": str(dep.trust(side, direction).path),
+        f"{direction}_certificate": str(dep.cert_file),
+        f"{direction}_private_key": str(dep.key_file),
         "enable_mtls": True,
         "verify_name_on_connect": True,
     }
@@ -292,7 +437,7 @@ def _neighbours(dep: SecureDeployment, side: Side) -> tuple[list[str], list[str]
         return [c for c in (op,) if c], []
     if side == "emulator_robot_side":
         return [], [c for c in (robot,) if c]
-    return [], [c for c in (robot, emu) if c]  # an operator that listens (the robot connects to it)
+    raise ConfigError(f"the {side} never listens")  # refused earlier by SecureDeployment.trust
 
 
 def secure_transport(dep: SecureDeployment, base: TransportConfig, *, side: Side) -> TransportConfig:
@@ -304,7 +449,9 @@ def secure_transport(dep: SecureDeployment, base: TransportConfig, *, side: Side
         side: which hop this session is.
 
     Raises:
-        ConfigError: a plain endpoint, scouting or shared memory asked for, or a folder of the wrong role.
+        ConfigError: a plain endpoint, scouting or shared memory asked for, a session that would both listen and
+            connect, a side that does not work that way round (the operator never listens), or a folder of the
+            wrong role.
     """
     if side not in SIDES:
         raise ConfigError(f"side {side!r} must be one of {SIDES}")
@@ -321,10 +468,16 @@ def secure_transport(dep: SecureDeployment, base: TransportConfig, *, side: Side
         raise ConfigError("secure mode needs static endpoints: give --listen or --connect (scouting stays off)")
     if base.multicast_scouting or base.gossip_scouting or base.shared_memory:
         raise ConfigError("secure mode keeps scouting and shared memory off (they would bypass the access control)")
+    if base.listen and base.connect:
+        raise ConfigError(
+            f"a secure session either listens or connects, not both (got listen={list(base.listen)}, connect="
+            f"{list(base.connect)}): its trust file admits one kind of peer; give only --listen or only --connect"
+        )
+    direction: Direction = "listen" if base.listen else "connect"
     mode = "router" if base.listen else "client"
     settings: list[tuple[str, str]] = [
         ("transport/link/protocols", json.dumps([p for p in SECURE_PROTOCOLS])),
-        ("transport/link/tls", json.dumps(tls_block(dep))),
+        ("transport/link/tls", json.dumps(tls_block(dep, side, direction))),
     ]
     if base.listen:
         operator_side, robot_side = _neighbours(dep, side)
@@ -334,6 +487,13 @@ def secure_transport(dep: SecureDeployment, base: TransportConfig, *, side: Side
         )  # fmt: skip
         settings.append(("access_control", json.dumps(acl)))
     return dataclasses.replace(base, mode=mode, extra_json5=tuple(base.extra_json5) + tuple(settings))
+
+
+def _session_of(dep: SecureDeployment, cfg: TransportConfig) -> TrustFile | None:
+    """The session of ``dep`` whose trust file ``cfg`` (an output of :func:`secure_transport`) uses."""
+    tls = dict(cfg.extra_json5).get("transport/link/tls")
+    path = json.loads(tls).get("root_ca_certificate") if tls else None
+    return next((t for t in dep.sessions.values() if str(t.path) == path), None)
 
 
 def connect_failure_help(dep: SecureDeployment, cfg: TransportConfig, error: BaseException) -> str:
@@ -350,13 +510,22 @@ def connect_failure_help(dep: SecureDeployment, cfg: TransportConfig, error: Bas
     if cfg.connect:
         item("the router you connect to is running and listens on exactly that tls/ endpoint (a router refuses "
              "plain tcp/ links in secure mode, and a plain router refuses TLS)")  # fmt: skip
+        session = _session_of(dep, cfg)
+        peers = session.peer_roles if session else ()
+        names = list(dict.fromkeys(h for r in peers for h in dep.server_hosts.get(r, ()))) or list(dep.hosts)
         hosts = {ep.split("/", 1)[1].rsplit(":", 1)[0].strip("[]") for ep in cfg.connect}
-        missing = sorted(h for h in hosts if dep.hosts and h not in dep.hosts)
+        missing = sorted(h for h in hosts if names and h not in names)
         if missing:
-            item(f"the address(es) {missing} are not among the certificates' names {list(dep.hosts)}: the TLS name "
-                 "check fails; re-run `teleop certs` with --host for each address the robot and emulator are reached at")  # fmt: skip
-        item(f"both hosts use folders of the same `teleop certs` run: this host's CA fingerprint is "
-             f"{dep.ca_fingerprint()}; a certificate from another CA is refused")  # fmt: skip
+            whose = " or ".join(f"the {r}'s" for r in peers) or "the servers'"
+            flags = " / ".join(f"--{r}-host" for r in peers if r in dep.server_hosts) or "--host"
+            item(f"the address(es) {missing} are not among the names of {whose} certificate {names}: the TLS name "
+                 f"check fails; re-run `teleop certs` with {flags} (or --host) for each address it is reached at")  # fmt: skip
+        if peers:
+            item(f"the server at that endpoint holds the certificate of a role this session accepts ({' or '.join(peers)}), "
+                 "from its own folder: a certificate of any other role (the operator's, a spare, another hop's) is "
+                 "refused at the handshake, whatever its names")  # fmt: skip
+        item(f"both hosts use folders of the same `teleop certs` run: this host's root CA fingerprint is "
+             f"{dep.ca_fingerprint()} (ca.pem); a certificate from another run is refused")  # fmt: skip
         item("the other side also runs with --secure (Zenoh sends no client certificate unless both sides enable "
              "mutual TLS), and its certificate and key are its own folder's")  # fmt: skip
         item(f"the router's access control lists this host's common name {dep.common_name!r} (literal match): it was "
@@ -372,8 +541,9 @@ def connect_failure_help(dep: SecureDeployment, cfg: TransportConfig, error: Bas
 def silence_help(dep: SecureDeployment, waited_s: float) -> str:
     """What to check when a secure session is connected but nothing arrives from the other station.
 
-    A certificate of the right CA that the router's access control does not list connects normally, and then
-    every message to and from it is dropped silently: this is how that looks from the client.
+    A certificate of a role the router admits (issued by that role's CA) whose common name its access control
+    does not list connects normally, and then every message to and from it is dropped silently: this is how
+    that looks from the client. (A certificate of another role does not get this far: its handshake fails.)
     """
     other = "robot" if dep.role == "operator" else "operator"
     return (

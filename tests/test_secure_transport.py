@@ -1,5 +1,5 @@
-"""Secure transport settings: the example files in deploy/secure match what the commands build, and the
-what-to-check message names the problems it can see from this host."""
+"""Secure transport settings: the example files in deploy/secure match what the commands build (trust files
+included), and the what-to-check message names the problems it can see from this host."""
 
 from __future__ import annotations
 
@@ -69,8 +69,14 @@ def test_help_names_an_address_missing_from_the_certificates(secure_dir: Path) -
     dep = SecureDeployment.load(secure_dir / "secure" / "operator")
     cfg = secure_transport(dep, TransportConfig(connect=("tls/10.1.2.3:7447",)), side="operator")
     text = connect_failure_help(dep, cfg, RuntimeError("Unable to connect"))
-    assert "['10.1.2.3'] are not among the certificates' names" in text and "--host" in text
+    assert "['10.1.2.3'] are not among the names of the emulator's or the robot's certificate" in text
+    assert "--emulator-host / --robot-host" in text and "--host" in text
+    assert "a role this session accepts (emulator or robot)" in text  # a server of another role is refused
     assert dep.ca_fingerprint() in text and "'operator'" in text
+    emu = SecureDeployment.load(secure_dir / "secure" / "emulator")
+    text = connect_failure_help(emu, secure_transport(emu, TransportConfig(connect=("tls/10.1.2.3:7447",)),
+                                                      side="emulator_robot_side"), RuntimeError("x"))  # fmt: skip
+    assert "names of the robot's certificate" in text and "(robot)" in text and "--robot-host" in text
     ok = connect_failure_help(dep, secure_transport(dep, TransportConfig(connect=("tls/127.0.0.1:7447",)),
                                                     side="operator"), RuntimeError("x"))  # fmt: skip
     assert "not among" not in ok
@@ -84,3 +90,18 @@ def test_secure_mode_refuses_scouting_and_endpointless_configs(secure_dir: Path)
         secure_transport(dep, TransportConfig(), side="robot")
     with pytest.raises(ConfigError, match="side"):
         secure_transport(dep, TransportConfig(listen=("tls/127.0.0.1:1",)), side="nobody")  # type: ignore[arg-type]
+
+
+def test_example_files_trust_only_the_roles_each_session_expects(secure_dir: Path) -> None:
+    """Each example file's root_ca_certificate is its session's trust file, holding the CAs of its peer roles."""
+    from cryptography import x509
+
+    from shared.certs import role_of_ca
+
+    expected = {"robot-router.json5": {"operator", "emulator"}, "operator-client.json5": {"emulator", "robot"},
+                "emulator-operator-side.json5": {"operator"}, "emulator-robot-side.json5": {"robot"},
+                "zenohd-robot-host.json5": {"operator", "emulator", "robot"}}  # fmt: skip
+    for name, roles in expected.items():
+        conf = zenoh.Config.from_file(str(ROOT / "deploy" / "secure" / name))
+        path = secure_dir / json.loads(conf.get_json("transport/link/tls"))["root_ca_certificate"]
+        assert {role_of_ca(c) for c in x509.load_pem_x509_certificates(path.read_bytes())} == roles, name
