@@ -154,6 +154,11 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
             return {"theta_ns": c.theta_ns, "theta_converged": c.converged, "playout_latency_ns": link.playout_latency_ns()}
 
         def publish_telemetry(res, k: int) -> None:
+            # what the link refused and the station accepted, every tick (benches watch them for a flood's effect)
+            res.info["link_rejected_total"] = link.rejected_total()
+            res.info["commands_accepted"] = station.accepted
+            lat = link.playout_latency_ns()
+            res.info["playout_latency_ms"] = -1.0 if lat is None else lat * 1e-6
             if station_config.telemetry:
                 link.publish_telemetry(telemetry_message(res, k))
             # the e-stop is acknowledged at once (announcement with its state and the seq acted upon)
@@ -328,7 +333,10 @@ def main(argv: list[str] | None = None) -> int:
                   stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority,
                   secure_dir=a.secure, record_session=a.record_session, meta=_meta(a.meta),
                   clock_steps=[_clock_step(x) for x in a.clock_step])  # fmt: skip
-        log.info("stopped: %d ticks, %d late, counters %s", out["ticks"], out["late_ticks"], out["counters"])
+        link = out.get("link", {})
+        log.info("stopped: %d ticks, %d late; commands received %s, refused by the link %s, by the station %s; "
+                 "other messages refused %s", out["ticks"], out["late_ticks"], link.get("commands_received"),
+                 link.get("commands_rejected"), out["counters"].get("commands_rejected"), link.get("other_rejected"))  # fmt: skip
         return 0
     except PrescientError as e:
         print(f"teleop robot: {e}", file=sys.stderr)

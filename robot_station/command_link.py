@@ -192,8 +192,10 @@ class RobotLink:
         config: settings.
         verify: optional check of every decoded operator message that is signed in secure mode (commands,
             clock pongs, operator announcements; e.g. :class:`shared.command_auth.CommandVerifier`): raise
-            :class:`shared.errors.ValidationError` to reject it (``reason`` is counted). It runs after the cheap
-            checks (size, unpacking, run id, timestamp bound), so a flood costs little.
+            :class:`shared.errors.ValidationError` to reject it (``reason`` is counted); it is called with
+            ``lane="current"`` for a message of the current operator run, ``"other"`` otherwise (separate
+            verification budgets). It runs after the cheap checks (size, unpacking, run id, timestamp bound), so
+            a flood costs little.
         on_estop: optional callback run in the Zenoh thread for every new emergency stop message (keep it
             short); stops are also queued for :meth:`poll_estops`.
         verify_estop: the same check for emergency stops (default: ``verify``); rejections are counted as
@@ -543,7 +545,7 @@ class RobotLink:
                 raise ValidationError(f"announcement seq {msg.seq} not after {old_seq}", reason="old_seq")
             self._check_playout_latency(msg)
             if self._verify is not None:
-                self._verify(msg)
+                self._verify(msg, lane="current" if msg.run_id == self._run_id else "other")
         except (DecodeError, ValidationError) as e:
             self._rejected_other.reject(f"announcement_{e.reason}", str(e))
             return
@@ -621,10 +623,11 @@ class RobotLink:
             msg = decode_as(EmergencyStop, sample.payload.to_bytes())
             with self._lock:
                 seen = (msg.run_id, msg.seq) in self._estop_seen
+                lane = "current" if msg.run_id == self._run_id else "other"
             if seen:
                 return  # a resend of a stop already acted upon
             if self._verify_estop is not None:
-                self._verify_estop(msg)
+                self._verify_estop(msg, lane=lane)
         except (DecodeError, ValidationError) as e:
             self._rejected_other.reject(f"estop_{e.reason}", str(e))
             return
@@ -739,6 +742,10 @@ class RobotLink:
             self._closed.wait(max(0.0, (wake - time.monotonic_ns()) * 1e-9))
 
     # ------------------------------------------------------------------ stats
+    def rejected_total(self) -> int:
+        """Every payload refused so far, on all keys (cheap: the control loop reads it every tick)."""
+        return self._rejected.total + self._rejected_other.total
+
     def stats(self) -> dict[str, Any]:
         """Counters and delay statistics (JSON-serialisable)."""
         c = self.clock_estimate()

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Protocol, Sequence
 
@@ -157,6 +157,9 @@ class RobotStation:
         self.watchdog = CommandWatchdog(cfg.watchdog)
         self.deadman = Deadman(cfg.deadman)
         self.estop = EStop()
+        #: engaging e-stops: run, seq, arrival (robot clock), start of the tick that output the stop reference and
+        #: the time its reference had been executed (after physics) [ns]; the newest 64
+        self.estop_events: deque[dict[str, Any]] = deque(maxlen=64)
         self._resume_before_continue: ResumeBlend | None = None
         self.mode = "idle"
         self.rejected: Counter[str] = Counter()
@@ -220,19 +223,21 @@ class RobotStation:
             playout_latency_ns: the operator's fixed playout latency L [ns], or None until announced.
             clock: robot clock read after physics to stamp the captured state (defaults to ``now_ns``).
             estops: emergency stop messages received since the previous tick, in arrival order, as (seq, engage,
-                run, from_current_run) (``run``: the operator run's public tag; a reset counts only from the
-                current run) or (seq, engage) for a single-run source.
+                run, from_current_run[, t_arrival_ns]) (``run``: the operator run's public tag; a reset counts only
+                from the current run) or (seq, engage) for a single-run source.
         """
         n_rej0 = sum(self.rejected.values())
         valid, fresh = self._accept(commands)
         overdue = self.watchdog.check(now_ns)
         info: dict[str, float | int | str] = {}
 
+        stopped_now: list[tuple[str, int, int | None]] = []
         for e in estops:  # the emergency stop comes first (category 1), whatever the mode and the run
-            seq, engage, run, current = (*e, "", True) if len(e) == 2 else e
+            seq, engage, run, current, t_arrival = (*e, "", True, None) if len(e) == 2 else (*e, None)[:5]
             if not self.estop.on_message(seq, engage, now_ns, run=run, from_current_run=current):
                 continue
             if engage:
+                stopped_now.append((run, seq, t_arrival))
                 if self._ramp is None:
                     self._ramp = StopRamp(self._last_ref, self._last_ref_velocity, self.config.watchdog)
                 self._resume = self._resume_before_continue = None
@@ -328,6 +333,9 @@ class RobotStation:
         l_hand, r_hand = self.sim.hand_positions()
         com = self.sim.com()
         t_state_ns = clock() if clock is not None else now_ns
+        for run, seq_e, t_arrival in stopped_now:  # this tick's output is the stop reference
+            self.estop_events.append({"run": run, "seq": seq_e, "t_arrival_ns": t_arrival, "t_tick_ns": now_ns,
+                                      "t_output_ns": t_state_ns})  # fmt: skip
         with self._capture_lock:
             self._latest_capture = CaptureState(t_state_ns, self.sim.snapshot(), l_hand, r_hand, com,
                                                 executed[_LH].copy(), executed[_RH].copy(), seq, self.mode)  # fmt: skip
@@ -373,6 +381,7 @@ class RobotStation:
             "estops": self.estop.engaged_count,
             "estop_resets": self.estop.resets,
             "estop_resets_refused": self.estop.resets_refused,
+            "estop_events": list(self.estop_events),
         }
 
 
@@ -514,12 +523,12 @@ def run_station(
 
 
 def _estop_tuple(item: Any) -> tuple:
-    """(seq, engage, run, from_current_run) of a :class:`robot_station.command_link.ReceivedEStop`, or of a
+    """(seq, engage, run, from_current_run, t_arrival_ns) of a :class:`robot_station.command_link.ReceivedEStop`, or of a
     (message, arrival) pair from a single-run source."""
     if isinstance(item, tuple):
         msg = item[0]
         return (msg.seq, msg.engage)
-    return (item.msg.seq, item.msg.engage, item.run, item.from_current_run)
+    return (item.msg.seq, item.msg.engage, item.run, item.from_current_run, item.t_arrival_ns)
 
 
 def _set_realtime(priority: int) -> None:

@@ -47,6 +47,7 @@ __all__ = [
     "Keyring",
     "ReplayWindow",
     "VerifyBudget",
+    "LANES",
     "SIGNED_TYPES",
     "CommandSigner",
     "CommandVerifier",
@@ -228,23 +229,34 @@ class ReplayWindow:
         return None
 
 
+#: verification lanes: messages of the robot's current operator run, and of any other run (an e-stop of a
+#: restarted operator before its announcement, a new run's first announcement)
+LANES = ("current", "other")
+
+
 @dataclass(frozen=True)
 class VerifyBudget:
-    """How many signature checks per second the robot spends, per message type and per key id.
+    """How many signature checks per second the robot spends, per message type and lane, and per key id.
 
-    A message that passes the cheap checks (signed, trusted key id, not a replay) but finds its type's or its
-    key id's bucket empty is dropped unverified (``rate_limited``): a flood of forged messages costs at most
-    this many Ed25519 verifications per second. The defaults are several times what a genuine operator sends
-    (100 commands, 20 pongs, 1 announcement and at most 5 stops per second), with bursts for an outage's backlog.
+    A message that passes the cheap checks (signed, trusted key id, not a replay) but finds its bucket empty is
+    dropped unverified (``rate_limited``): a flood of forged messages costs at most this many Ed25519
+    verifications per second. Buckets are kept per (message type, lane): the current run's lane cannot be
+    reached by a host that does not know the run id (it travels only operator -> robot), so a flood from such a
+    host, even carrying the trusted key id, never takes the budget of the genuine operator's commands or stops;
+    and a flood on one key never takes another key's budget (a command flood cannot starve the e-stop). The
+    defaults are several times what a genuine operator sends (100 commands, 20 pongs, 1 announcement and at most
+    5 stops per second), with bursts for an outage's backlog.
 
     Attributes:
-        per_type: message type -> bucket.
-        per_key_id: one bucket per trusted key id, over all types.
+        per_type: "<type>" (current lane) or "<type>:other" -> bucket; a type without an entry is unbounded.
+        per_key_id: one bucket per (trusted key id, type, lane).
     """
 
     per_type: Mapping[str, BucketConfig] = dataclasses.field(default_factory=lambda: {
-        "command": BucketConfig(400.0, 400.0), "estop": BucketConfig(50.0, 50.0),
-        "announcement": BucketConfig(20.0, 20.0), "clock_pong": BucketConfig(100.0, 60.0)})  # fmt: skip
+        "command": BucketConfig(400.0, 400.0), "command:other": BucketConfig(20.0, 20.0),
+        "estop": BucketConfig(50.0, 50.0), "estop:other": BucketConfig(50.0, 50.0),
+        "announcement": BucketConfig(20.0, 20.0), "announcement:other": BucketConfig(10.0, 10.0),
+        "clock_pong": BucketConfig(100.0, 60.0), "clock_pong:other": BucketConfig(20.0, 20.0)})  # fmt: skip
     per_key_id: BucketConfig = BucketConfig(600.0, 600.0)
 
 
@@ -306,15 +318,18 @@ class CommandVerifier:
         self._windows: OrderedDict[tuple[str, str, str], ReplayWindow] = OrderedDict()
         t = now_s()
         self._type_buckets = {k: TokenBucket(c, t) for k, c in self.budget.per_type.items()}
-        self._key_buckets = {kid: TokenBucket(self.budget.per_key_id, t) for kid in keyring.key_ids}
+        self._key_buckets: dict[tuple[str, str], TokenBucket] = {}
         self._lock = threading.Lock()
         self._counts: dict[str, int] = {}
         self._n_accepted = 0
         self._n_verified = 0
 
-    def check(self, msg: Signed) -> Rejection | None:
-        """Verify ``msg``; record it as seen if accepted. Returns None (accept it) or why it was refused."""
-        verdict = self._check(msg)
+    def check(self, msg: Signed, *, lane: str = "current") -> Rejection | None:
+        """Verify ``msg``; record it as seen if accepted. Returns None (accept it) or why it was refused.
+
+        ``lane``: "current" for a message of the robot's current operator run, "other" otherwise (its own
+        budget, :class:`VerifyBudget`)."""
+        verdict = self._check(msg, lane)
         with self._lock:
             if verdict is None:
                 self._n_accepted += 1
@@ -333,7 +348,7 @@ class CommandVerifier:
             self._windows.move_to_end(key)
         return w
 
-    def _check(self, msg: Signed) -> Rejection | None:
+    def _check(self, msg: Signed, lane: str) -> Rejection | None:
         if not msg.signature and not msg.key_id:
             return Rejection.UNSIGNED if self.require_signature else None
         public = self.keyring.get(msg.key_id)
@@ -344,8 +359,12 @@ class CommandVerifier:
             if verdict is not None:
                 return verdict
             now = self._now_s()
-            type_bucket = self._type_buckets.get(msg.TYPE)
-            if (type_bucket is not None and not type_bucket.take(now)) or not self._key_buckets[msg.key_id].take(now):
+            name = msg.TYPE if lane == "current" else f"{msg.TYPE}:other"
+            type_bucket = self._type_buckets.get(name)
+            key_bucket = self._key_buckets.get((msg.key_id, name))
+            if key_bucket is None:
+                key_bucket = self._key_buckets[(msg.key_id, name)] = TokenBucket(self.budget.per_key_id, now)
+            if (type_bucket is not None and not type_bucket.take(now)) or not key_bucket.take(now):
                 return Rejection.RATE_LIMITED
             self._n_verified += 1
         try:
@@ -355,10 +374,12 @@ class CommandVerifier:
         with self._lock:
             return self._window(msg).accept(msg.seq)
 
-    def __call__(self, msg: Signed) -> None:
+    def __call__(self, msg: Signed, *, lane: str = "current") -> None:
         """The verify hook: raises :class:`shared.errors.ValidationError` (``reason`` = the
         :class:`Rejection` value) when ``msg`` must not be acted upon."""
-        verdict = self.check(msg)
+        if lane not in LANES:
+            raise ValueError(f"lane must be one of {LANES}, got {lane!r}")
+        verdict = self.check(msg, lane=lane)
         if verdict is not None:
             who = self.keyring.name_of(msg.key_id) or msg.key_id or "(unsigned)"
             raise ValidationError(f"{msg.TYPE} seq {msg.seq} from {who} refused: {verdict.value}", reason=verdict.value)

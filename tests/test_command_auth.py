@@ -238,3 +238,19 @@ def test_budget_bounds_signature_checks_and_refills() -> None:
     assert v.check(good) is None
     assert v.check(good) is Rejection.REPLAYED
     assert v.stats()["signatures_checked"] == 51
+
+
+def test_a_flood_in_one_lane_or_type_leaves_the_others_budget() -> None:
+    """Forged commands of the current run (an on-path relay's flood) cannot starve the e-stop, and forged stops
+    of unknown runs (any other host's flood) cannot starve the current run's stop."""
+    k = SigningKey.generate()
+    signer = CommandSigner(k, robot_id="icub")
+    v = CommandVerifier(Keyring({"alice": k.public_key}), robot_id="icub", now_s=lambda: 0.0)
+    for s in range(2000):
+        v.check(dataclasses.replace(signer.sign(Command(seq=s, t_operator_ns=s, values=VALUES, run_id=RUN)), signature=bytes(64)))
+    for s in range(2000):
+        v.check(dataclasses.replace(signer.sign(EmergencyStop(seq=s, t_operator_ns=s, engage=True, run_id=new_run_id())),
+                                    signature=bytes(64)), lane="other")  # fmt: skip
+    assert v.stats()["rejected"]["rate_limited"] > 3000
+    genuine = signer.sign(EmergencyStop(seq=0, t_operator_ns=1, engage=True, run_id=RUN))
+    assert v.check(genuine, lane="current") is None
