@@ -36,7 +36,7 @@ from shared.command_auth import CommandSigner, SigningKey
 from shared.delay_profiles import profile_from_json
 from shared.errors import ConfigError, TransportError
 from shared.keys import Keys
-from shared.messages import Command, Telemetry
+from shared.messages import Command, Telemetry, new_run_id
 from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
 from shared.transport import TransportConfig, free_tcp_port, open_session
 
@@ -153,12 +153,18 @@ def _until_routed(send, arrived, timeout_s: float = 20.0) -> int:  # type: ignor
     raise AssertionError("nothing arrived: the route was never established")
 
 
+def _announced(op: OperatorLink, link: RobotLink, timeout_s: float = 20.0) -> None:
+    """Announce the operator's run until the robot takes it as its current run (it executes only that run)."""
+    _until_routed(lambda: op.announce(), lambda: link.current_run() == op.run_tag, timeout_s)
+
+
 def test_operator_commands_pass_and_telemetry_returns(deployments, robot) -> None:  # type: ignore[no-untyped-def]
     ep, _, link, verifier = robot
     dep_op = _dep(deployments, "operator")
     got_tel: list[int] = []
     with _client(dep_op, ep) as s, OperatorLink(s, KEYS, MonotonicClock(), sign=dep_op.signer()) as op:
         s.declare_subscriber(KEYS.telemetry, lambda smp: got_tel.append(1))
+        _announced(op, link)
         n0 = _until_routed(lambda: op.send_command(VALUES), lambda: link.stats()["commands_received"] >= 1)
         _wait(lambda: False, 0.2)
         first = link.poll()
@@ -170,7 +176,8 @@ def test_operator_commands_pass_and_telemetry_returns(deployments, robot) -> Non
         _until_routed(lambda: link.publish_telemetry(_telemetry(0)), lambda: len(got_tel) >= 1)
     assert [c.seq for c in link.poll()] == sent
     assert link.stats()["commands_rejected_total"] == 0
-    assert verifier.stats()["accepted"] == len(first) + 20 and len(first) <= n0
+    # the verifier also checked the run's (signed) announcements; it refused nothing
+    assert verifier.stats()["accepted"] >= len(first) + 20 and verifier.stats()["rejected"] == {} and len(first) <= n0
 
 
 def _expect_refused(dep: SecureDeployment, cfg: TransportConfig) -> str:
@@ -353,9 +360,10 @@ def test_a_certificate_of_an_admitted_role_the_acl_does_not_list_can_neither_com
                                robot_id=ROBOT_ID)  # fmt: skip
         pub = s_in.declare_publisher(KEYS.command)
         assert not _wait(lambda: pub.matching_status.matching, 0.5)  # the router does not even tell it who listens
+        run = new_run_id()
         for k in range(10):
-            pub.put(stolen.sign(Command(seq=k, t_operator_ns=k, values=VALUES)).encode())
-            s_in.put(KEYS.command, stolen.sign(Command(seq=100 + k, t_operator_ns=100 + k, values=VALUES)).encode())
+            pub.put(stolen.sign(Command(seq=k, t_operator_ns=k, values=VALUES, run_id=run)).encode())
+            s_in.put(KEYS.command, stolen.sign(Command(seq=100 + k, t_operator_ns=100 + k, values=VALUES, run_id=run)).encode())
         for k in range(5):
             link.publish_telemetry(_telemetry(k))
         assert _wait(lambda: len(op_tel) >= 6)
@@ -372,10 +380,13 @@ def test_bad_signature_replay_unsigned_and_foreign_key_are_not_executed(deployme
     foreign = CommandSigner(SigningKey.generate(), robot_id=ROBOT_ID)
     other_robot = CommandSigner(SigningKey.from_pem((dep_op.directory / "signing-key.pem").read_bytes()), robot_id="other")
     # a hop that passes TLS and the ACL (a compromised relay holds such a certificate) sends crafted payloads
-    with _client(dep_op, ep) as s:
+    with _client(dep_op, ep) as s, OperatorLink(s, KEYS, MonotonicClock(), sign=signer) as op:
+        _announced(op, link)
+        run = op.run_id
         pub = s.declare_publisher(KEYS.command)
         assert _matched(pub)
-        good = [signer.sign(Command(seq=k, t_operator_ns=1000 + k, values=VALUES)) for k in range(4)]
+        t0 = MonotonicClock().now_ns()
+        good = [signer.sign(Command(seq=k, t_operator_ns=t0 + k, values=VALUES, run_id=run)) for k in range(4)]
         tampered_values = VALUES.copy()
         tampered_values[0] += 0.05
         tampered = dataclasses.replace(good[3], seq=10, values=tampered_values)  # values changed after signing
@@ -385,9 +396,9 @@ def test_bad_signature_replay_unsigned_and_foreign_key_are_not_executed(deployme
             good[0].encode(),  # replayed
             good[1].encode(),
             tampered.encode(),
-            Command(seq=11, t_operator_ns=2000, values=VALUES).encode(),  # unsigned
-            foreign.sign(Command(seq=12, t_operator_ns=2001, values=VALUES)).encode(),  # key not trusted
-            other_robot.sign(Command(seq=13, t_operator_ns=2002, values=VALUES)).encode(),  # for another robot
+            Command(seq=11, t_operator_ns=t0 + 20, values=VALUES, run_id=run).encode(),  # unsigned
+            foreign.sign(Command(seq=12, t_operator_ns=t0 + 21, values=VALUES, run_id=run)).encode(),  # key not trusted
+            other_robot.sign(Command(seq=13, t_operator_ns=t0 + 22, values=VALUES, run_id=run)).encode(),  # another robot
             good[2].encode(),  # replayed again
             good[3].encode(),
         ]
@@ -432,6 +443,7 @@ def test_commands_pass_through_the_emulator_and_a_compromised_emulator_cannot_in
             probe = rb_s.declare_publisher(KEYS.announce_operator)
             assert _matched(probe)
             probe.undeclare()
+            _announced(op, link)
             for _ in range(n):
                 op.send_command(VALUES)
                 time.sleep(0.01)
@@ -447,11 +459,11 @@ def test_commands_pass_through_the_emulator_and_a_compromised_emulator_cannot_in
         pub.put(captured[0])
         pub.put(captured[-1])
         pub.put(dataclasses.replace(forged, seq=n + 5).encode())  # new seq, old signature
-        pub.put(Command(seq=n + 6, t_operator_ns=forged.t_operator_ns + 1, values=VALUES).encode())
+        pub.put(Command(seq=n + 6, t_operator_ns=forged.t_operator_ns + 1, values=VALUES, run_id=forged.run_id).encode())
         assert _wait(lambda: link.stats()["commands_rejected_total"] >= 4, 10.0), link.stats()
     assert link.poll() == []
     assert link.stats()["commands_rejected"] == {"replayed": 2, "bad_signature": 1, "unsigned": 1}
-    assert verifier.stats()["accepted"] == n
+    assert link.stats()["commands_received"] == n and verifier.stats()["accepted"] >= n  # (+ the announcements)
 
 
 def test_a_rogue_operator_cannot_use_the_emulator_either(deployments, rogue) -> None:  # type: ignore[no-untyped-def]
@@ -480,7 +492,8 @@ def test_a_folder_of_the_wrong_role_is_refused_before_connecting(deployments) ->
 
 
 def test_a_relay_cannot_forge_an_emergency_stop_reset(deployments) -> None:  # type: ignore[no-untyped-def]
-    """Stops are signed too: a genuine stop is taken once; a reset made from it by a relay is refused."""
+    """Stops are signed too: a genuine stop is taken once (a resend of it is ignored); a reset made from it by a
+    relay is refused."""
     ep = _tls_ep()
     dep = _dep(deployments, "robot")
     session = open_secure_session(dep, secure_transport(dep, TransportConfig(listen=(ep,)), side="robot"))
@@ -497,10 +510,11 @@ def test_a_relay_cannot_forge_an_emergency_stop_reset(deployments) -> None:  # t
                 assert _wait(lambda: taken == [True])
                 pub.put(dataclasses.replace(stop, seq=stop.seq + 1, engage=False).encode())  # forged reset
                 pub.put(stop.encode())  # the same stop again
-                assert _wait(lambda: sum(link.stats()["other_rejected"].values()) >= 2)
+                assert _wait(lambda: sum(link.stats()["other_rejected"].values()) >= 1)
+                time.sleep(0.3)
             stops = link.poll_estops()
-            assert [(m.seq, m.engage) for m, _ in stops] == [(stop.seq, True)]
-            assert link.stats()["other_rejected"] == {"estop_bad_signature": 1, "estop_replayed": 1}
+            assert [(e.msg.seq, e.msg.engage) for e in stops] == [(stop.seq, True)] and taken == [True]
+            assert link.stats()["other_rejected"] == {"estop_bad_signature": 1}
     finally:
         session.close()
 
@@ -535,7 +549,8 @@ def test_the_three_real_processes_run_in_secure_mode(deployments, spawn, wait_li
     auth = out["link"]["command_auth"]
     assert sent > 200
     assert out["link"]["commands_received"] >= 0.95 * sent, out["link"]
-    assert auth["accepted"] == out["link"]["commands_received"] and auth["rejected"] == {}
+    # every command, announcement and pong is signed: all verified, none refused
+    assert auth["accepted"] >= out["link"]["commands_received"] and auth["rejected"] == {}
     assert out["link"]["commands_rejected_total"] == 0
 
 
@@ -573,13 +588,14 @@ def test_an_operator_the_acl_does_not_list_is_told_what_to_check(deployments, ro
 
 
 def test_a_restarted_operator_is_executed_and_its_earlier_run_cannot_be_replayed(deployments, robot) -> None:  # type: ignore[no-untyped-def]
-    """A new operator run counts from seq 0 again with later (signed) times: executed at once; a command captured
-    from the earlier run and replayed afterwards is refused."""
+    """A new operator run counts from seq 0 again: once announced it is executed at once; a command captured
+    from the earlier run and replayed afterwards is refused (its run was superseded)."""
     ep, _, link, verifier = robot
     dep_op = _dep(deployments, "operator")
     captured: list[Command] = []
     for run in range(2):
         with _client(dep_op, ep) as s, OperatorLink(s, KEYS, MonotonicClock(), sign=dep_op.signer()) as op:
+            _announced(op, link)
             before = link.stats()["commands_received"]
             _until_routed(lambda: captured.append(op.send_command(VALUES)), lambda: link.stats()["commands_received"] > before)
             for _ in range(30):
@@ -590,14 +606,14 @@ def test_a_restarted_operator_is_executed_and_its_earlier_run_cannot_be_replayed
             first_run = list(captured)
     executed = link.poll()
     assert len(executed) >= 60 and link.stats()["operator_restarts"] == 1
-    assert verifier.stats()["operator_restarts"] == 1 and link.stats()["commands_rejected_total"] == 0
+    assert link.stats()["commands_rejected_total"] == 0
     with _client(dep_op, ep) as s:
         pub = s.declare_publisher(KEYS.command)
         assert _matched(pub)
         for c in first_run[-3:]:
             pub.put(c.encode())
         assert _wait(lambda: link.stats()["commands_rejected_total"] >= 3)
-    assert link.poll() == [] and link.stats()["commands_rejected"] == {"stale_run": 3}
+    assert link.poll() == [] and link.stats()["commands_rejected"] == {"not_current_run": 3}
 
 
 @pytest.mark.slow
@@ -624,7 +640,8 @@ def test_the_demo_runs_in_secure_mode(tmp_path: Path) -> None:
     link = r.stats["robot"]["link"]
     sent = r.stats["operator"]["commands_sent"]
     assert sent > 300 and link["commands_received"] >= 0.95 * sent
-    assert link["command_auth"]["accepted"] == link["commands_received"] and link["commands_rejected"] == {}
+    assert link["command_auth"]["accepted"] >= link["commands_received"] and link["command_auth"]["rejected"] == {}
+    assert link["commands_rejected"] == {}
     assert r.stats["operator"]["frames_received"] > 0
 
 
