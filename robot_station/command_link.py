@@ -58,9 +58,11 @@ from shared.messages import (
     EmergencyStop,
     Telemetry,
     VideoFrame,
+    Envelope,
     check_payload_size,
     decode_as,
     new_run_id,
+    open_envelope,
     run_tag,
 )
 
@@ -334,14 +336,17 @@ class RobotLink:
         t_arrival_ns = self.clock.now_ns()
         try:
             check_payload_size("command", len(sample.payload))  # before the payload is copied
-            msg = decode_as(Command, sample.payload.to_bytes())
+            env = open_envelope(Command, sample.payload.to_bytes())  # unpacked, fields not yet validated
             with self._lock:
                 run_id, tag = self._run_id, self._run_tag
-            if msg.run_id != run_id:
+            if env.run_id != run_id:
                 raise ValidationError(
-                    f"command of run {run_tag(msg.run_id)} while the current run is {tag or '(none announced)'}",
+                    "command of a run that is not the current operator run" if run_id is not None else
+                    "command before any operator announcement (no current run yet)",
                     reason="not_current_run" if run_id is not None else "unannounced_run",
-                )
+                )  # fmt: skip
+            self._precheck(env)
+            msg = env.message()
             self._check_timestamp(msg.t_operator_ns, t_arrival_ns)
             values = validate_command_vector(msg.values)
             if self._verify is not None:
@@ -386,6 +391,13 @@ class RobotLink:
         if theta is not None:
             # tau_f = arrival (robot clock) - send time converted to the robot clock
             self._tau_f_ms.add((t_arrival_ns - (msg.t_operator_ns - theta)) * 1e-6)
+
+    def _precheck(self, env: Envelope, estop: bool = False) -> None:
+        """The verify hook's checks on raw fields (unsigned, unknown key), when it has them."""
+        hook = self._verify_estop if estop else self._verify
+        pre = getattr(hook, "precheck", None)
+        if pre is not None:
+            pre(env.key_id, env.signed)
 
     def _check_timestamp(self, t_operator_ns: int, t_arrival_ns: int) -> None:
         """Refuse an operator time further ahead of the robot's estimate of the operator's clock than the margin.
@@ -458,12 +470,15 @@ class RobotLink:
         t4_ns = self.clock.now_ns()
         try:
             check_payload_size("clock_pong", len(sample.payload))
-            msg = decode_as(ClockPong, sample.payload.to_bytes())
+            env = open_envelope(ClockPong, sample.payload.to_bytes())
             with self._lock:
                 current = self._run_id
-                t1 = self._pending_pings.get(msg.seq)
-            if msg.run_id != current:
+            if env.run_id != current:
                 raise ValidationError("clock pong not of the current operator run", reason="not_current_run")
+            self._precheck(env)
+            msg = env.message()
+            with self._lock:
+                t1 = self._pending_pings.get(msg.seq)
             if t1 is None or t1 != msg.t1_ns:
                 raise ValidationError("clock pong answers no pending ping", reason="unmatched")
             if self._verify is not None:
@@ -533,7 +548,9 @@ class RobotLink:
         t_ns = self.clock.now_ns()
         try:
             check_payload_size("announcement", len(sample.payload))
-            msg = decode_as(Announcement, sample.payload.to_bytes())
+            env = open_envelope(Announcement, sample.payload.to_bytes())
+            self._precheck(env)
+            msg = env.message()
             if msg.station != "operator":
                 raise DecodeError("not an operator announcement on the operator's key", reason="wrong_type")
             with self._lock:
@@ -620,7 +637,9 @@ class RobotLink:
         t_ns = self.clock.now_ns()
         try:
             check_payload_size("estop", len(sample.payload))
-            msg = decode_as(EmergencyStop, sample.payload.to_bytes())
+            env = open_envelope(EmergencyStop, sample.payload.to_bytes())
+            self._precheck(env, estop=True)
+            msg = env.message()
             with self._lock:
                 seen = (msg.run_id, msg.seq) in self._estop_seen
                 lane = "current" if msg.run_id == self._run_id else "other"

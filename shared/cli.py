@@ -31,6 +31,7 @@ COMMANDS: Mapping[str, Entry] = {
         "robot": "robot_station.bench:main",
         "predictor": "robot_station.prediction.bench:main",
         "faults": "shared.bench_faults:main",
+        "attacks": "shared.bench_attacks:main",
         "soak": "shared.bench_soak:main",
         "video": "operator_station.video_bench:main",
     },

@@ -337,6 +337,19 @@ class CommandVerifier:
                 self._counts[verdict.value] = self._counts.get(verdict.value, 0) + 1
         return verdict
 
+    def precheck(self, key_id: str, signed: bool) -> None:
+        """The checks that need no decoded message (a receiver runs them on the raw fields, before decoding):
+        raises :class:`shared.errors.ValidationError` (``unsigned``, ``unknown_key``), counted like :meth:`check`."""
+        verdict = None
+        if not signed and not key_id:
+            verdict = Rejection.UNSIGNED if self.require_signature else None
+        elif self.keyring.get(key_id) is None:
+            verdict = Rejection.UNKNOWN_KEY
+        if verdict is not None:
+            with self._lock:
+                self._counts[verdict.value] = self._counts.get(verdict.value, 0) + 1
+            raise ValidationError(f"refused before decoding: {verdict.value}", reason=verdict.value)
+
     def _window(self, msg: Signed) -> ReplayWindow:
         key = (msg.key_id, msg.TYPE, msg.run_id)
         w = self._windows.get(key)

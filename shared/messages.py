@@ -41,6 +41,8 @@ __all__ = [
     "decode",
     "decode_as",
     "check_payload_size",
+    "Envelope",
+    "open_envelope",
     "new_run_id",
     "run_tag",
     "RUN_ID_HEX",
@@ -183,12 +185,12 @@ def _vec(n: int | None, max_len: int = 1024, lo: float = -1e6, hi: float = 1e6) 
             raise DecodeError(f"field {name!r} must be a list of numbers, got {type(v).__name__}", reason="type")
         if (n is not None and len(v) != n) or len(v) > max_len:
             raise DecodeError(f"field {name!r} has {len(v)} values, expected {n}", reason="shape")
-        if any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
+        if not all(type(x) is float or type(x) is int for x in v):  # (bool is not int here: type(True) is bool)
             raise DecodeError(f"field {name!r} must contain only numbers", reason="type")
-        a = np.asarray(v, dtype=np.float64)
-        if not np.all(np.isfinite(a)):
+        a = np.array(v, dtype=np.float64)
+        if a.size and not np.isfinite(a).all():
             raise DecodeError(f"field {name!r} contains NaN or inf", reason="nan")
-        if np.any(a < lo) or np.any(a > hi):
+        if a.size and (a.min() < lo or a.max() > hi):
             raise DecodeError(f"field {name!r} has values outside [{lo}, {hi}]", reason="range")
         a.setflags(write=False)
         return a
@@ -641,6 +643,12 @@ def decode(payload: bytes | bytearray | memoryview) -> _Message:
 
 def _decode(data: bytes, expected: str | None) -> _Message:
     """Decode ``data``; with ``expected`` (a type name) the unpacker is limited to that type's sizes."""
+    cls, body = _unpack(data, expected)
+    return cls._from_fields(body, context=cls.TYPE)
+
+
+def _unpack(data: bytes, expected: str | None) -> tuple[type[_Message], dict[str, Any]]:
+    """The message class and its raw fields (version and type checked and removed), before field validation."""
     limit = MAX_PAYLOAD_BYTES[expected] if expected is not None else _MAX_ANY
     if len(data) > limit:
         what = f"{expected} payload" if expected is not None else "payload"
@@ -674,7 +682,42 @@ def _decode(data: bytes, expected: str | None) -> _Message:
             f"{cls.TYPE} payload of {len(data)} bytes exceeds its limit of {MAX_PAYLOAD_BYTES[cls.TYPE]}",
             reason="oversized",
         )
-    return cls._from_fields(body, context=cls.TYPE)
+    return cls, body
+
+
+@dataclass(frozen=True, eq=False)
+class Envelope:
+    """A payload unpacked but not yet validated: enough to refuse it cheaply before the full decode.
+
+    Build it with :func:`open_envelope`; :meth:`message` validates every field (what :func:`decode_as` does).
+
+    Attributes:
+        cls: the message type.
+        run_id, key_id: the raw values of those fields ("" when absent or not strings).
+        signed: a non-empty signature field is present.
+    """
+
+    cls: type
+    run_id: str
+    key_id: str
+    signed: bool
+    _body: dict = field(repr=False)
+
+    def message(self) -> Any:
+        """The validated message (raises :class:`shared.errors.DecodeError` as :func:`decode_as` does)."""
+        return self.cls._from_fields(dict(self._body), context=self.cls.TYPE)
+
+
+def open_envelope(cls: type[M], payload: bytes | bytearray | memoryview) -> Envelope:
+    """Unpack a payload that must be of type ``cls`` (limited unpacker, version and type checked) without
+    validating its fields: a few microseconds, so that a receiver can refuse a message of another run, an
+    unsigned one or one of an unknown key before paying for the full decode and the signature."""
+    got, body = _unpack(bytes(payload), cls.TYPE)
+    if got is not cls:
+        raise DecodeError(f"expected a {cls.TYPE!r} message, got {got.TYPE!r}", reason="wrong_type")
+    run_id, key_id, sig = body.get("run_id"), body.get("key_id"), body.get("signature")
+    return Envelope(cls, run_id if isinstance(run_id, str) else "", key_id if isinstance(key_id, str) else "",
+                    isinstance(sig, (bytes, bytearray)) and len(sig) > 0, body)  # fmt: skip
 
 
 def decode_as(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
