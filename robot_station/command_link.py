@@ -345,12 +345,12 @@ class RobotLink:
                     "command before any operator announcement (no current run yet)",
                     reason="not_current_run" if run_id is not None else "unannounced_run",
                 )  # fmt: skip
-            self._precheck(env)
+            then = self._admit(env)
             msg = env.message()
             self._check_timestamp(msg.t_operator_ns, t_arrival_ns)
             values = validate_command_vector(msg.values)
-            if self._verify is not None:
-                self._verify(msg)
+            if then is not None:
+                then(msg)
         except (DecodeError, ValidationError) as e:
             self._rejected.reject(e.reason, str(e))
             return
@@ -392,12 +392,18 @@ class RobotLink:
             # tau_f = arrival (robot clock) - send time converted to the robot clock
             self._tau_f_ms.add((t_arrival_ns - (msg.t_operator_ns - theta)) * 1e-6)
 
-    def _precheck(self, env: Envelope, estop: bool = False) -> None:
-        """The verify hook's checks on raw fields (unsigned, unknown key), when it has them."""
+    def _admit(self, env: Envelope, lane: str = "current", *, estop: bool = False) -> Callable[[Any], None] | None:
+        """Run the verify hook's checks on raw fields before the full decode, when it has them (a
+        :class:`shared.command_auth.CommandVerifier`: unsigned, unknown key, replayed, the verification budget);
+        returns what must check the decoded message afterwards (None: nothing)."""
         hook = self._verify_estop if estop else self._verify
-        pre = getattr(hook, "precheck", None)
-        if pre is not None:
-            pre(env.key_id, env.signed)
+        if hook is None:
+            return None
+        admit = getattr(hook, "admit", None)
+        if admit is None:
+            return lambda msg: hook(msg, lane=lane)
+        admit(env.cls.TYPE, env.run_id, env.key_id, env.signed, env.seq, lane=lane)
+        return hook.verify_admitted
 
     def _check_timestamp(self, t_operator_ns: int, t_arrival_ns: int) -> None:
         """Refuse an operator time further ahead of the robot's estimate of the operator's clock than the margin.
@@ -475,14 +481,16 @@ class RobotLink:
                 current = self._run_id
             if env.run_id != current:
                 raise ValidationError("clock pong not of the current operator run", reason="not_current_run")
-            self._precheck(env)
-            msg = env.message()
             with self._lock:
-                t1 = self._pending_pings.get(msg.seq)
-            if t1 is None or t1 != msg.t1_ns:
+                t1 = self._pending_pings.get(env.seq)
+            if t1 is None:
                 raise ValidationError("clock pong answers no pending ping", reason="unmatched")
-            if self._verify is not None:
-                self._verify(msg)
+            then = self._admit(env)
+            msg = env.message()
+            if t1 != msg.t1_ns:
+                raise ValidationError("clock pong answers no pending ping", reason="unmatched")
+            if then is not None:
+                then(msg)
         except (DecodeError, ValidationError) as e:
             if e.reason == "unmatched":
                 with self._lock:
@@ -549,7 +557,6 @@ class RobotLink:
         try:
             check_payload_size("announcement", len(sample.payload))
             env = open_envelope(Announcement, sample.payload.to_bytes())
-            self._precheck(env)
             msg = env.message()
             if msg.station != "operator":
                 raise DecodeError("not an operator announcement on the operator's key", reason="wrong_type")
@@ -561,8 +568,9 @@ class RobotLink:
             if msg.seq <= old_seq:
                 raise ValidationError(f"announcement seq {msg.seq} not after {old_seq}", reason="old_seq")
             self._check_playout_latency(msg)
-            if self._verify is not None:
-                self._verify(msg, lane="current" if msg.run_id == self._run_id else "other")
+            then = self._admit(env, "current" if msg.run_id == self._run_id else "other")
+            if then is not None:
+                then(msg)
         except (DecodeError, ValidationError) as e:
             self._rejected_other.reject(f"announcement_{e.reason}", str(e))
             return
@@ -638,15 +646,15 @@ class RobotLink:
         try:
             check_payload_size("estop", len(sample.payload))
             env = open_envelope(EmergencyStop, sample.payload.to_bytes())
-            self._precheck(env, estop=True)
-            msg = env.message()
             with self._lock:
-                seen = (msg.run_id, msg.seq) in self._estop_seen
-                lane = "current" if msg.run_id == self._run_id else "other"
+                seen = (env.run_id, env.seq) in self._estop_seen
+                lane = "current" if env.run_id == self._run_id else "other"
             if seen:
                 return  # a resend of a stop already acted upon
-            if self._verify_estop is not None:
-                self._verify_estop(msg, lane=lane)
+            then = self._admit(env, lane, estop=True)
+            msg = env.message()
+            if then is not None:
+                then(msg)
         except (DecodeError, ValidationError) as e:
             self._rejected_other.reject(f"estop_{e.reason}", str(e))
             return

@@ -329,7 +329,12 @@ class CommandVerifier:
 
         ``lane``: "current" for a message of the robot's current operator run, "other" otherwise (its own
         budget, :class:`VerifyBudget`)."""
-        verdict = self._check(msg, lane)
+        verdict = self._admit(msg.TYPE, msg.run_id, msg.key_id, bool(msg.signature), msg.seq, lane)
+        if verdict is None and (msg.signature or msg.key_id):
+            verdict = self._verify(msg)
+        return self._count(verdict)
+
+    def _count(self, verdict: Rejection | None) -> Rejection | None:
         with self._lock:
             if verdict is None:
                 self._n_accepted += 1
@@ -337,21 +342,25 @@ class CommandVerifier:
                 self._counts[verdict.value] = self._counts.get(verdict.value, 0) + 1
         return verdict
 
-    def precheck(self, key_id: str, signed: bool) -> None:
-        """The checks that need no decoded message (a receiver runs them on the raw fields, before decoding):
-        raises :class:`shared.errors.ValidationError` (``unsigned``, ``unknown_key``), counted like :meth:`check`."""
-        verdict = None
-        if not signed and not key_id:
-            verdict = Rejection.UNSIGNED if self.require_signature else None
-        elif self.keyring.get(key_id) is None:
-            verdict = Rejection.UNKNOWN_KEY
+    def admit(self, kind: str, run_id: str, key_id: str, signed: bool, seq: int, *, lane: str = "current") -> None:
+        """The checks that need only raw fields, run before the message is decoded: unsigned, unknown key,
+        replayed or too old, then the verification budget (a token is taken). Raises
+        :class:`shared.errors.ValidationError` with the :class:`Rejection` value as ``reason`` (counted); a message
+        admitted must then go through :meth:`verify_admitted`."""
+        verdict = self._admit(kind, run_id, key_id, signed, seq, lane)
         if verdict is not None:
-            with self._lock:
-                self._counts[verdict.value] = self._counts.get(verdict.value, 0) + 1
-            raise ValidationError(f"refused before decoding: {verdict.value}", reason=verdict.value)
+            self._count(verdict)
+            raise ValidationError(f"{kind} seq {seq} refused before decoding: {verdict.value}", reason=verdict.value)
 
-    def _window(self, msg: Signed) -> ReplayWindow:
-        key = (msg.key_id, msg.TYPE, msg.run_id)
+    def verify_admitted(self, msg: Signed) -> None:
+        """The signature of a message :meth:`admit` let through, and its record in the replay window. Raises
+        :class:`shared.errors.ValidationError` (``bad_signature``, ``replayed``), counted."""
+        verdict = self._verify(msg) if (msg.signature or msg.key_id) else None
+        if self._count(verdict) is not None:
+            raise ValidationError(f"{msg.TYPE} seq {msg.seq} refused: {verdict.value}", reason=verdict.value)  # type: ignore[union-attr]
+
+    def _window(self, key_id: str, kind: str, run_id: str) -> ReplayWindow:
+        key = (key_id, kind, run_id)
         w = self._windows.get(key)
         if w is None:
             w = self._windows[key] = ReplayWindow(self.window_size)
@@ -361,37 +370,44 @@ class CommandVerifier:
             self._windows.move_to_end(key)
         return w
 
-    def _check(self, msg: Signed, lane: str) -> Rejection | None:
-        if not msg.signature and not msg.key_id:
+    def _admit(self, kind: str, run_id: str, key_id: str, signed: bool, seq: int, lane: str) -> Rejection | None:
+        if lane not in LANES:
+            raise ValueError(f"lane must be one of {LANES}, got {lane!r}")
+        if not signed and not key_id:
             return Rejection.UNSIGNED if self.require_signature else None
-        public = self.keyring.get(msg.key_id)
-        if public is None:
+        if self.keyring.get(key_id) is None:
             return Rejection.UNKNOWN_KEY
+        if not isinstance(seq, int) or isinstance(seq, bool) or seq < 0:
+            return None  # the full decode refuses it (type or range)
         with self._lock:
-            verdict = self._window(msg).check(msg.seq)
+            verdict = self._window(key_id, kind, run_id).check(seq)
             if verdict is not None:
                 return verdict
             now = self._now_s()
-            name = msg.TYPE if lane == "current" else f"{msg.TYPE}:other"
+            name = kind if lane == "current" else f"{kind}:other"
             type_bucket = self._type_buckets.get(name)
-            key_bucket = self._key_buckets.get((msg.key_id, name))
+            key_bucket = self._key_buckets.get((key_id, name))
             if key_bucket is None:
-                key_bucket = self._key_buckets[(msg.key_id, name)] = TokenBucket(self.budget.per_key_id, now)
+                key_bucket = self._key_buckets[(key_id, name)] = TokenBucket(self.budget.per_key_id, now)
             if (type_bucket is not None and not type_bucket.take(now)) or not key_bucket.take(now):
                 return Rejection.RATE_LIMITED
             self._n_verified += 1
+        return None
+
+    def _verify(self, msg: Signed) -> Rejection | None:
+        public = self.keyring.get(msg.key_id)
+        if public is None:
+            return Rejection.UNKNOWN_KEY
         try:
             public.verify(msg.signature, signed_bytes(msg, self.robot_id))
         except InvalidSignature:
             return Rejection.BAD_SIGNATURE
         with self._lock:
-            return self._window(msg).accept(msg.seq)
+            return self._window(msg.key_id, msg.TYPE, msg.run_id).accept(msg.seq)
 
     def __call__(self, msg: Signed, *, lane: str = "current") -> None:
         """The verify hook: raises :class:`shared.errors.ValidationError` (``reason`` = the
         :class:`Rejection` value) when ``msg`` must not be acted upon."""
-        if lane not in LANES:
-            raise ValueError(f"lane must be one of {LANES}, got {lane!r}")
         verdict = self.check(msg, lane=lane)
         if verdict is not None:
             who = self.keyring.name_of(msg.key_id) or msg.key_id or "(unsigned)"

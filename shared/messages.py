@@ -695,12 +695,14 @@ class Envelope:
         cls: the message type.
         run_id, key_id: the raw values of those fields ("" when absent or not strings).
         signed: a non-empty signature field is present.
+        seq: the raw sequence number (-1 when absent or not an integer).
     """
 
     cls: type
     run_id: str
     key_id: str
     signed: bool
+    seq: int
     _body: dict = field(repr=False)
 
     def message(self) -> Any:
@@ -715,9 +717,10 @@ def open_envelope(cls: type[M], payload: bytes | bytearray | memoryview) -> Enve
     got, body = _unpack(bytes(payload), cls.TYPE)
     if got is not cls:
         raise DecodeError(f"expected a {cls.TYPE!r} message, got {got.TYPE!r}", reason="wrong_type")
-    run_id, key_id, sig = body.get("run_id"), body.get("key_id"), body.get("signature")
+    run_id, key_id, sig, seq = body.get("run_id"), body.get("key_id"), body.get("signature"), body.get("seq")
     return Envelope(cls, run_id if isinstance(run_id, str) else "", key_id if isinstance(key_id, str) else "",
-                    isinstance(sig, (bytes, bytearray)) and len(sig) > 0, body)  # fmt: skip
+                    isinstance(sig, (bytes, bytearray)) and len(sig) > 0,
+                    seq if type(seq) is int else -1, body)  # fmt: skip
 
 
 def decode_as(cls: type[M], payload: bytes | bytearray | memoryview) -> M:

@@ -569,6 +569,7 @@ def test_a_standalone_router_on_the_robot_host_serves_both_stations(deployments)
                 _client(dep_op, ep) as op_s, OperatorLink(op_s, KEYS, MonotonicClock(), sign=dep_op.signer()) as op:  # fmt: skip
             tel: list[int] = []
             op_s.declare_subscriber(KEYS.telemetry, lambda smp: tel.append(1))
+            _announced(op, link)  # (a command routed before the announcement would rightly be refused)
             _until_routed(lambda: op.send_command(VALUES), lambda: link.stats()["commands_received"] >= 1)
             _until_routed(lambda: link.publish_telemetry(_telemetry(0)), lambda: len(tel) >= 1)
     assert link.stats()["commands_rejected_total"] == 0 and verifier.stats()["accepted"] >= 1
