@@ -70,7 +70,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         clock_offset_ns: int = 0, clock_drift_ppm: float = 0.0, stats_json: str | None = None,
         stop_event: threading.Event | None = None, realtime_priority: int | None = None,
         secure_dir: str | Path | None = None, record_session: str | Path | None = None,
-        meta: dict | None = None, clock_steps: Sequence[tuple[float, float]] = ()) -> dict:  # fmt: skip
+        meta: dict | None = None, clock_steps: Sequence[tuple[float, float]] = (), link_config=None) -> dict:  # fmt: skip
     """Run the robot station on Zenoh until ``duration_s`` passes, ``stop_event`` is set, or Ctrl-C/SIGTERM.
 
     Args:
@@ -88,6 +88,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         meta: extra metadata of the recording (profile, seed, ...).
         clock_steps: (at_s, delta_s) pairs: step the robot's clock by delta_s seconds at_s seconds after the loop
             starts (what an NTP step on a real host looks like; fault tests).
+        link_config: :class:`robot_station.command_link.RobotLinkConfig` (None: the defaults).
 
     Returns:
         The loop report (:meth:`robot_station.station.LoopReport.as_dict`) with the link's statistics.
@@ -123,7 +124,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         session_cm = open_session(transport)
     from shared.presence import Presence
 
-    with session_cm as session, RobotLink(session, keys, clock, verify=verify, verify_estop=verify_estop) as link, \
+    with session_cm as session, RobotLink(session, keys, clock, config=link_config, verify=verify, verify_estop=verify_estop) as link, \
             Presence(session, keys, "robot", clock.now_ns) as presence:  # fmt: skip
         base_info = {"scene": station.variant.name, "policy": station_config.policy}
         recorder = None
@@ -282,6 +283,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--clock-drift-ppm", type=float, default=0.0, help="artificial robot clock drift [ppm]")
     p.add_argument("--clock-step", action="append", default=[], metavar="AT_S:DELTA_S",
                    help="step the robot's clock by DELTA_S seconds AT_S seconds after start (repeatable; fault tests)")
+    p.add_argument("--max-playout-latency-s", type=float, default=5.0, metavar="S",
+                   help="largest operator playout latency L accepted [s] (the robot executes L ahead; an announcement "
+                   "beyond it is refused and counted; default 5)")
+    p.add_argument("--future-margin-s", type=float, default=2.0, metavar="S",
+                   help="once the clock estimate has converged, refuse commands stamped more than this ahead of the "
+                   "robot's estimate of the operator clock [s] (default 2)")
     p.add_argument("--stats-json", metavar="PATH", help="write the loop and link statistics here on exit")
     p.add_argument("--record-session", metavar="PATH", default=None,
                    help="record the session to this MCAP file: commands received with arrival times [ns, robot clock], "
@@ -311,6 +318,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(path)
             return 0
         from robot_station.cameras import CameraConfig
+        from robot_station.command_link import RobotLinkConfig
         from robot_station.controller import ControllerConfig
         from robot_station.simulation import SimulationConfig
         from robot_station.station import StationConfig
@@ -338,7 +346,9 @@ def main(argv: list[str] | None = None) -> int:
                   clock_offset_ns=int(a.clock_offset_ms * 1e6), clock_drift_ppm=a.clock_drift_ppm,
                   stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority,
                   secure_dir=a.secure, record_session=a.record_session, meta=_meta(a.meta),
-                  clock_steps=[_clock_step(x) for x in a.clock_step])  # fmt: skip
+                  clock_steps=[_clock_step(x) for x in a.clock_step],
+                  link_config=RobotLinkConfig(max_playout_latency_s=a.max_playout_latency_s,
+                                              future_margin_s=a.future_margin_s))  # fmt: skip
         link = out.get("link", {})
         log.info("stopped: %d ticks, %d late; commands received %s, refused by the link %s, by the station %s; "
                  "other messages refused %s", out["ticks"], out["late_ticks"], link.get("commands_received"),
