@@ -267,12 +267,18 @@ def _secure_deployment(out: Path, log: Callable[[str], None]) -> Path:
     """``out/secure``: a CA, the three hops' certificates and the operator's signing key (made once, reused)."""
     import datetime as dt
 
-    from shared.certs import CertsConfig, build_deployment, write_deployment
+    from shared.certs import DEPLOYMENT_VERSION, CertsConfig, build_deployment, write_deployment
 
     sec = out / "secure"
-    if not (sec / "ca" / "ca.pem").is_file():
-        log("secure mode: creating a CA, certificates and the operator's signing key in secure/")
-        write_deployment(build_deployment(CertsConfig(), now=dt.datetime.now(dt.timezone.utc)), sec)
+    try:
+        version = json.loads((sec / "robot" / "deployment.json").read_text()).get("version")
+    except (OSError, ValueError, AttributeError):
+        version = None
+    if not (sec / "ca" / "ca.pem").is_file() or version != DEPLOYMENT_VERSION:
+        log("secure mode: creating a CA, certificates and the operator's signing key in secure/"
+            + ("" if version is None else f" (replacing those of deployment version {version})"))  # fmt: skip
+        write_deployment(build_deployment(CertsConfig(), now=dt.datetime.now(dt.timezone.utc)), sec,
+                         overwrite=(sec / "ca" / "ca.pem").is_file())  # fmt: skip
     return sec
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from shared.keys import Keys
-from shared.messages import Command
+from shared.messages import Command, new_run_id
 from shared.process_group import ProcessGroup
 from shared.transport import TransportConfig, open_session
 
@@ -63,8 +63,9 @@ def test_compensation_resumes_after_an_emulator_restart_and_garbage_is_not_execu
                 with open_session(TransportConfig(connect=(ep_op,))) as s:
                     time.sleep(1.0)
                     for _ in range(5):
-                        for payload in (b"not msgpack \xc1", Command(seq=10**9, t_operator_ns=0, values=nan).encode(),
-                                        Command(seq=10**9 + 1, t_operator_ns=0, values=far).encode()):  # fmt: skip
+                        run_id = new_run_id()  # garbage of a run never announced (refused however good its values)
+                        for payload in (b"not msgpack \xc1", Command(seq=10**9, t_operator_ns=0, values=nan, run_id=run_id).encode(),
+                                        Command(seq=10**9 + 1, t_operator_ns=0, values=far, run_id=run_id).encode()):  # fmt: skip
                             s.put(keys.command, payload)
                             garbage_sent.append(1)
                         time.sleep(0.1)
