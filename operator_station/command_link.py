@@ -82,18 +82,24 @@ class OperatorLinkConfig:
         log_period_s: shortest interval between two log lines of one rejection reason [s].
         auto_announce_s: the link re-publishes its last announcement when it sends a command or a pong and
             has not announced for this long [s].
+        startup_announce_s: the same interval during the link's first ``startup_s`` (an announcement sent
+            before the routes to the robot exist is lost, and the robot refuses the run's commands until one
+            arrives) [s].
+        startup_s: see ``startup_announce_s`` [s].
     """
 
     frame_queue_len: int = 64
     telemetry_queue_len: int = 512
     log_period_s: float = 5.0
     auto_announce_s: float = 1.0
+    startup_announce_s: float = 0.2
+    startup_s: float = 5.0
 
     def __post_init__(self) -> None:
         if self.frame_queue_len < 1 or self.telemetry_queue_len < 1:
             raise ConfigError("frame_queue_len and telemetry_queue_len must be >= 1")
-        if not self.auto_announce_s > 0:
-            raise ConfigError(f"auto_announce_s = {self.auto_announce_s!r} must be > 0 s")
+        if not self.auto_announce_s > 0 or not self.startup_announce_s > 0 or self.startup_s < 0:
+            raise ConfigError("auto_announce_s and startup_announce_s must be > 0 s, startup_s >= 0 s")
 
 
 class OperatorLink:
@@ -137,6 +143,8 @@ class OperatorLink:
         self._last_announce: dict[str, Any] = {"playout_latency_ns": None, "playout_effective_seq": None,
                                                "status": "starting", "info": {}}  # fmt: skip
         self._t_announced_mono_ns: int | None = None
+        self._t_start_mono_ns = time.monotonic_ns()
+        self._robot_run = ""
 
         self._seq = 0
         self._estop_seq = 0
@@ -207,9 +215,11 @@ class OperatorLink:
         key_id, sig = self._sign(msg)
         return dataclasses.replace(msg, key_id=key_id, signature=sig)
 
-    def _keep_announced(self) -> None:
-        t = self._t_announced_mono_ns
-        if t is None or time.monotonic_ns() - t >= self.config.auto_announce_s * 1e9:
+    def _keep_announced(self, *, now: bool = False) -> None:
+        t, t_mono = self._t_announced_mono_ns, time.monotonic_ns()
+        starting = t_mono - self._t_start_mono_ns < self.config.startup_s * 1e9
+        period_s = self.config.startup_announce_s if starting else self.config.auto_announce_s
+        if now or t is None or t_mono - t >= period_s * 1e9:
             self.announce(**self._last_announce)
 
     def send_command(self, values: np.ndarray, *, t_operator_ns: int | None = None) -> Command:
@@ -277,6 +287,7 @@ class OperatorLink:
             seq=seq,
             t_ns=self.clock.now_ns(),
             run_id=self.run_id,
+            robot_run_id=self._robot_run,
             playout_latency_ns=None if playout_latency_ns is None else int(playout_latency_ns),
             playout_effective_seq=playout_effective_seq,
             status=status,
@@ -365,6 +376,7 @@ class OperatorLink:
             return
         with self._lock:
             self._robot_announcement = (msg, t_ns)
+            robot_restarted, self._robot_run = msg.run_id != self._robot_run, msg.run_id
             info = msg.info
             if int(info.get("clock_converged", 0)) and "clock_theta_ns" in info:
                 self._robot_clock = ClockState(
@@ -373,6 +385,10 @@ class OperatorLink:
                     converged=True,
                     t_robot_ns=msg.t_ns,
                 )
+        if robot_restarted:
+            # a robot process we have not announced ourselves to (started or restarted): it executes our
+            # commands only once an announcement naming its run has reached it, so announce now
+            self._keep_announced(now=True)
 
     def poll_frames(self) -> list[ReceivedFrame]:
         """Frames received since the last poll, in arrival order (empty when an ``on_frame`` callback is set)."""

@@ -560,6 +560,10 @@ class RobotLink:
             msg = env.message()
             if msg.station != "operator":
                 raise DecodeError("not an operator announcement on the operator's key", reason="wrong_type")
+            if msg.robot_run_id != self.run_id:
+                raise ValidationError(
+                    "announcement not addressed to this robot process (the operator has not seen its announcement "
+                    "yet, or it is a replay from before a robot restart)", reason="other_robot_run")  # fmt: skip
             with self._lock:
                 stale = msg.run_id in self._superseded
                 old_seq = self._announce_seq_of_run if msg.run_id == self._run_id else -1

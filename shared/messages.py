@@ -179,6 +179,10 @@ def _run_id(name: str, v: Any) -> str:
     return v
 
 
+def _run_id_or_empty(name: str, v: Any) -> str:
+    return "" if v == "" else _run_id(name, v)
+
+
 def _vec(n: int | None, max_len: int = 1024, lo: float = -1e6, hi: float = 1e6) -> Callable[[str, Any], np.ndarray]:
     def check(name: str, v: Any) -> np.ndarray:
         if not isinstance(v, (list, tuple)):
@@ -564,6 +568,10 @@ class Announcement(_Message):
         info: other facts (versions, profile, ...).
         run_id: the sender's run (a new one at each process start). An operator announcement makes its run
             the robot's current run (commands of other runs are refused from then on).
+        robot_run_id: (operator) the run id of the robot process it is addressed to, as learnt from the robot's
+            announcements ("" before one arrived). The robot takes an announcement as fresh only when it names
+            the robot's own run: an announcement recorded in an earlier robot process's lifetime and replayed
+            to a restarted robot cannot make an old operator run current again.
         key_id, signature: (operator) end-to-end signature as for :class:`Command`: the playout latency is a
             timing input of the robot, so a relay must not be able to forge it.
     """
@@ -577,6 +585,7 @@ class Announcement(_Message):
     playout_effective_seq: int | None = None
     status: str = "running"
     info: dict[str, float | int | str] = field(default_factory=dict)
+    robot_run_id: str = ""
     key_id: str = ""
     signature: bytes = b""
     SCHEMA: ClassVar[Mapping[str, Callable[[str, Any], Any]]] = {
@@ -584,6 +593,7 @@ class Announcement(_Message):
         "seq": _int(),
         "t_ns": _int(-_INT64_MAX, _INT64_MAX),
         "run_id": _run_id,
+        "robot_run_id": _run_id_or_empty,
         "playout_latency_ns": _optional(_int(0, 60 * 10**9)),
         "playout_effective_seq": _optional(_int()),
         "status": _str(32),

@@ -37,6 +37,9 @@ def pair():  # type: ignore[no-untyped-def]
     with open_session(TransportConfig(listen=(ep,))) as rs, open_session(TransportConfig(connect=(ep,))) as os_:
         with RobotLink(rs, keys, rc, config=RobotLinkConfig(ping_rate_hz=20)) as rl, OperatorLink(os_, keys, oc) as ol:
             time.sleep(0.4)
+            # the operator's announcements must name the robot's run: wait for the robot's (it announces every
+            # second; the operator link then announces itself at once)
+            assert _wait(lambda: rl.current_run() == ol.run_tag)
             yield rl, ol, os_, keys, rc, oc
 
 

@@ -51,6 +51,9 @@ def secure_pair():  # type: ignore[no-untyped-def]
 
 
 def _announced(rl: RobotLink, ol: OperatorLink) -> bool:
+    """Announce once the operator knows the robot process (an announcement must name the robot's run)."""
+    if not _wait(lambda: ol.robot_announcement() is not None):
+        return False
     ol.announce(900_000_000)
     return _wait(lambda: rl.current_run() == ol.run_tag)
 
@@ -129,14 +132,15 @@ def test_forged_timing_inputs_never_reach_the_robot(secure_pair) -> None:  # typ
         assert _wait(lambda: rl.playout_latency_ns() == 900_000_000)
         assert _wait(lambda: rl.clock_estimate().converged, 8.0)
         # an on-path relay knows the run id, but cannot sign: a plausible new latency at a frame boundary is refused
-        forged = Announcement(station="operator", seq=10_000, t_ns=oc.now_ns(), run_id=ol.run_id,
+        forged = Announcement(station="operator", seq=10_000, t_ns=oc.now_ns(), run_id=ol.run_id, robot_run_id=rl.run_id,
                               playout_latency_ns=1_000_000_000, playout_effective_seq=10**6)  # fmt: skip
         os_.put(keys.announce_operator, forged.encode())
         # ... and even signed by the genuine key: 60 s is above the 5 s limit; a change needs a frame boundary
         os_.put(keys.announce_operator, signer.sign(dataclasses.replace(forged, seq=10_001, playout_latency_ns=60 * 10**9)).encode())
         os_.put(keys.announce_operator, signer.sign(dataclasses.replace(forged, seq=10_002, playout_latency_ns=2 * 10**9,
                                                                         playout_effective_seq=None)).encode())  # fmt: skip
-        assert _wait(lambda: sum(v for k, v in rl.stats()["other_rejected"].items() if k.startswith("announcement_")) >= 3)
+        reasons = ("announcement_unsigned", "announcement_playout_latency_range", "announcement_playout_latency_change")
+        assert _wait(lambda: all(rl.stats()["other_rejected"].get(k) for k in reasons))
         rej = rl.stats()["other_rejected"]
         assert rej.get("announcement_unsigned") == 1 and rej.get("announcement_playout_latency_range") == 1
         assert rej.get("announcement_playout_latency_change") == 1
@@ -193,3 +197,32 @@ def test_commands_of_unknown_runs_are_refused_unverified(secure_pair) -> None:  
     os_.put(keys.command, cmd.encode())
     assert _wait(lambda: rl.stats()["commands_rejected"].get("unannounced_run", 0) == 1)
     assert rl._verify.stats()["signatures_checked"] == 0  # type: ignore[union-attr]
+
+
+@pytest.mark.slow
+def test_an_announcement_replayed_to_a_restarted_robot_cannot_make_an_old_run_current(secure_pair) -> None:  # type: ignore[no-untyped-def]
+    """A relay records an operator run's announcement and commands, the robot process restarts (a new robot run),
+    the relay replays them: the announcement names the earlier robot run, so the old operator run never becomes
+    current and none of its commands is executed (the restarted robot's replay windows are empty)."""
+    rl, os_, keys, signer, oc = secure_pair
+    with OperatorLink(os_, keys, oc, sign=signer) as ol:
+        assert _wait(lambda: ol.robot_announcement() is not None)
+        assert _announced(rl, ol)
+        recorded_ann = ol.announce(900_000_000)
+        recorded_cmds = [ol.send_command(MID) for _ in range(5)]
+    # a freshly started robot process on the same session
+    with RobotLink(os_, keys, MonotonicClock(), config=RobotLinkConfig(ping_rate_hz=0, announce_period_s=0),
+                   verify=CommandVerifier(Keyring({"op": rl._verify.keyring.get(signer.key_id)}), robot_id=ROBOT_ID)) as fresh:  # type: ignore[union-attr]  # fmt: skip
+        time.sleep(0.3)
+        fresh._on_announcement(_Sample(recorded_ann.encode()))  # the replay, straight into the new process
+        for c in recorded_cmds:
+            fresh._on_command(_Sample(c.encode()))
+        st = fresh.stats()
+        assert fresh.current_run() == "" and st["commands_received"] == 0
+        assert st["other_rejected"].get("announcement_other_robot_run") == 1
+        assert st["commands_rejected"].get("unannounced_run") == 5
+
+
+class _Sample:
+    def __init__(self, payload: bytes) -> None:
+        self.payload = zenoh.ZBytes(payload)

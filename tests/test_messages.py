@@ -72,6 +72,7 @@ announcements = st.builds(
     Announcement, station=st.sampled_from(["operator", "robot"]), seq=U64, t_ns=I64,
     playout_latency_ns=st.one_of(st.none(), st.integers(0, 60 * 10**9)),
     playout_effective_seq=st.one_of(st.none(), U64), status=st.text(max_size=32), info=info, run_id=RUN_IDS,
+    robot_run_id=st.one_of(st.just(""), RUN_IDS),
     key_id=st.text(max_size=64), signature=st.binary(max_size=512),
 )
 pings = st.builds(ClockPing, seq=U64, t1_ns=I64)

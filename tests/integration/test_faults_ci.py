@@ -59,5 +59,8 @@ def test_ci_fault_subset(tmp_path: Path) -> None:
     assert sum(fig["commands_rejected"].values()) >= n_command_garbage, fig["commands_rejected"]
 
     rr = by["robot_restart"]
-    assert rr["time_to_resume_s"] is not None and rr["time_to_resume_s"] < 2.5, rr
+    # a restarted robot executes the operator's commands only once an operator announcement naming the new
+    # robot process has come back (so that nothing recorded before the restart can be replayed into it): one
+    # round trip of the paper profile (1.5 s) more than when it executed whatever arrived
+    assert rr["time_to_resume_s"] is not None and rr["time_to_resume_s"] < 2.5 + 1.5, rr
     assert any(e.get("presence") in ("stopped", "silent") for e in rr["operator_saw"]), rr["operator_saw"]

@@ -59,8 +59,11 @@ def test_station_process_publishes_frames_and_telemetry_and_counts_rejected_comm
 
     try:
         with open_session(TransportConfig(connect=(endpoint,))) as session:
+            announced: list[str] = []
             subs = [session.declare_subscriber(keys.video_all, on_video),
-                    session.declare_subscriber(keys.telemetry, on_telemetry)]  # fmt: skip
+                    session.declare_subscriber(keys.telemetry, on_telemetry),
+                    session.declare_subscriber(keys.announce_robot,
+                                               lambda smp: announced.append(decode(smp.payload.to_bytes()).run_id))]  # fmt: skip
             pub = session.declare_publisher(keys.command)
             # wait for the station's first telemetry (it has started its loop), at most 90 s on a busy machine
             t_end = time.monotonic() + 90.0
@@ -74,10 +77,16 @@ def test_station_process_publishes_frames_and_telemetry_and_counts_rejected_comm
             seq = 0
             absurd = rest.copy()
             absurd[3] = 5.0  # l_hand_x 5 m ahead
-            # the robot executes commands of the announced operator run only
+            # the robot executes commands of the announced operator run only (announced to this robot process)
             run_id = new_run_id()
+            robot_run = ""
+            t_end = time.monotonic() + 10.0
+            while not robot_run and time.monotonic() < t_end:
+                with lock:
+                    robot_run = announced[-1] if announced else ""
+                time.sleep(0.05)
             session.put(keys.announce_operator, Announcement(station="operator", seq=0, t_ns=time.monotonic_ns(),
-                                                             run_id=run_id).encode())  # fmt: skip
+                                                             run_id=run_id, robot_run_id=robot_run).encode())  # fmt: skip
             time.sleep(0.5)
             pub.put(Command(seq=10_000, t_operator_ns=time.monotonic_ns(), values=absurd, run_id=run_id).encode())
             pub.put(b"not a command")
