@@ -101,7 +101,7 @@ case "$cmd" in
     sleep 2
     ip netns exec "$p-op" "$PY" -m operator_station --secure "$out/secure/operator" --connect "tls/$em_op:7447" \
       --clock-offset-s 3.2 --clock-drift-ppm 50 --playout-latency-ms 900 --duration-s 22 &
-    ip netns exec "$p-rb" "$PY" -m shared.bench_clock --probe --secure "$out/secure/robot" --connect "tls/$em_rb:7448" \
+    ip netns exec "$p-rb" "$PY" -m lab.bench_clock --probe --secure "$out/secure/robot" --connect "tls/$em_rb:7448" \
       --duration-s 20 --out "$out/probe.json"
     wait
     "$PY" -c "import json,sys; s=json.load(open(sys.argv[1]))['stats']; print('robot side:', s['commands_received'], 'commands, tau_f mean %.1f ms,' % s['tau_f_ms']['mean'], 'theta %.3f s' % (s['clock']['theta_ns'] * 1e-9))" "$out/probe.json"

@@ -1,7 +1,7 @@
 """Shared fixtures: free loopback endpoints and real station processes started and always stopped.
 
 ``spawn(name, module, args)`` starts ``python -m module args...`` (output to ``<tmp>/<name>.log``) and returns a
-:class:`shared.process_group.ManagedProcess`; every process a test started is stopped at teardown (SIGINT, then
+:class:`lab.process_group.ManagedProcess`; every process a test started is stopped at teardown (SIGINT, then
 SIGTERM, then SIGKILL), whatever the test's outcome. ``wait_for_line(proc, text)`` waits until the process
 has printed ``text`` and fails with the log's tail if it exits or times out first.
 """
@@ -17,7 +17,7 @@ import pytest
 # import) before any test module's importorskip("mujoco"), or the cameras' tests fail in a whole-suite run
 import robot_station  # noqa: F401,E402
 from shared.errors import PrescientError
-from shared.process_group import ManagedProcess, ProcessGroup
+from lab.process_group import ManagedProcess, ProcessGroup
 from shared.transport import free_tcp_port
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from shared.attack_figures import TickSample, backlog_s, counter_delta, longest_tick_gap_ms, peak_growth_mb, values_seen
+from lab.attack_figures import TickSample, backlog_s, counter_delta, longest_tick_gap_ms, peak_growth_mb, values_seen
 
 MS = 1_000_000
 

@@ -1,11 +1,11 @@
-"""Per-fault figures of the campaign (shared/bench_faults.py fault_figures) on hand-made tick streams."""
+"""Per-fault figures of the campaign (lab/bench_faults.py fault_figures) on hand-made tick streams."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from shared.bench_faults import FaultCampaignConfig, fault_figures
+from lab.bench_faults import FaultCampaignConfig, fault_figures
 from shared.errors import ConfigError
 
 S = 1_000_000_000

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from robot_station.experiments.session import SessionSegment
+from lab.experiments.session import SessionSegment
 from shared.channels import CHANNEL_INDEX, CHANNEL_NAMES, LEFT_HAND, RIGHT_HAND
-from shared.demo_metrics import (
+from lab.demo_metrics import (
     CommandStream,
     DisplayStream,
     ExecutedStream,
@@ -192,7 +192,7 @@ def _record(path, *, shift_ns: int, beta_at_s: float | None, latency_ns: int | N
 def test_report_from_recordings_matches_the_analytic_case(tmp_path) -> None:
     """Recording -> load_run -> build_report gives the same figures as the analytic case: a perfect lead of L
     scores 0 in both figures; a lag of 800 ms scores V * 0.8 s in the compensation error."""
-    from shared.report import build_report, load_run
+    from lab.report import build_report, load_run
     from shared.session_recorder import read_session
 
     _record(tmp_path / "c.mcap", shift_ns=L, beta_at_s=2.5, latency_ns=L)

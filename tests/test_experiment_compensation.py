@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from robot_station.experiments.scoring import score_motions, summarise
-from robot_station.experiments.session import Session, SessionSegment, build_session
-from robot_station.experiments.simulated_link import SimulatedRun
+from lab.experiments.scoring import score_motions, summarise
+from lab.experiments.session import Session, SessionSegment, build_session
+from lab.experiments.simulated_link import SimulatedRun
 from shared.channels import CHANNEL_INDEX, CHANNEL_NAMES, N_CHANNELS
 from shared.trajectory import Trajectory
 
@@ -105,7 +105,7 @@ def test_session_concatenates_with_rest_and_keeps_each_recording() -> None:
 
 @pytest.mark.slow
 def test_fast_mode_end_to_end_on_two_motions(tmp_path) -> None:
-    from robot_station.experiments.compensation import CompensationExperimentConfig, run_experiment
+    from lab.experiments.compensation import CompensationExperimentConfig, run_experiment
 
     cfg = CompensationExperimentConfig(seeds=(0,), max_motions=2, sweep_rtts_s=(0.0, 1.5), sweep_presets=("goals",))
     res = run_experiment(cfg, tmp_path, sweep=True)
@@ -123,7 +123,7 @@ def test_fast_mode_end_to_end_on_two_motions(tmp_path) -> None:
 
 
 def test_cli_help_explains_units(capsys) -> None:
-    from shared.experiment_compensation import main
+    from lab.experiment_compensation import main
 
     with pytest.raises(SystemExit) as e:
         main(["--help"])

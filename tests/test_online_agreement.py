@@ -8,16 +8,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from robot_station.experiments.compensation import (
+from lab.experiments.compensation import (
     CompensationExperimentConfig,
     pick_motions,
     relative_agreement,
     replay_online_inputs,
     run_condition,
 )
-from robot_station.experiments.online import OnlineRun, ReceivedCommands, read_robot_recording
-from robot_station.experiments.session import build_session
-from robot_station.experiments.simulated_link import SimulatedRun, simulate_policy
+from lab.experiments.online import OnlineRun, ReceivedCommands, read_robot_recording
+from lab.experiments.session import build_session
+from lab.experiments.simulated_link import SimulatedRun, simulate_policy
 from robot_station.policy import DelayedPolicy
 from shared.channels import CHANNEL_INDEX, CHANNEL_NAMES, N_CHANNELS
 from shared.errors import ConfigError

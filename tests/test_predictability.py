@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from operator_station.inputs import generate_dataset
-from robot_station.prediction.predictability import (
+from lab.experiments.predictability import (
     BoundConfig,
     SplitStream,
     conditional_replays,
@@ -37,7 +37,7 @@ def test_split_stream_switches_after_n_kept():
 def test_own_stream_reproduces_the_dataset_motion(preset):
     """Driven by the motion's own seed stream alone, the regeneration is the dataset's test motion bit for bit
     (the generator's output, computed independently by generate_dataset)."""
-    from robot_station.prediction.predictability import _one_trial
+    from lab.experiments.predictability import _one_trial
 
     ds = generate_dataset(preset, 1)
     for i in (0, 2):
@@ -66,7 +66,7 @@ def test_keeping_every_draw_reproduces_the_dataset_motion(goals):
     # and with the noisy replay's noise draws taken from the motion's own stream, it is the dataset motion
     s = SplitStream(np.random.default_rng(np.random.SeedSequence(0, spawn_key=tuple(tr.meta["spawn_key"]))),
                     np.random.default_rng(0), 1 << 62)
-    from robot_station.prediction.predictability import _one_trial
+    from lab.experiments.predictability import _one_trial
 
     r, _, marks = _one_trial("goals", 0, tr.meta, i, s, True)
     assert np.array_equal(r.values, tr.values) and np.array_equal(r.t_s, tr.t_s)

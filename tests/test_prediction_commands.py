@@ -44,7 +44,7 @@ def test_train_writes_a_loadable_model(dataset_dir, tmp_path, capsys):
 
 def test_experiment_writes_results_and_figures(dataset_dir, tmp_path):
     from robot_station.prediction.config import OnlineConfig
-    from robot_station.prediction.experiment import ExperimentConfig, run
+    from lab.experiments.prediction import ExperimentConfig, run
 
     # analytic motions have no timing scatter: the single-speed prediction is the right one here
     cfg = ExperimentConfig(
@@ -67,7 +67,7 @@ def test_experiment_writes_results_and_figures(dataset_dir, tmp_path):
 
 
 def test_bench_reports_the_tick_and_recognition_costs(dataset_dir):
-    from robot_station.prediction.bench import bench
+    from lab.bench_predictor import bench
     from robot_station.prediction.motions import motion_segment
     from shared.dataset import load_dataset
 

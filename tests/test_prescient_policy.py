@@ -2,7 +2,7 @@
 
 A small synthetic task set on the 20 command channels (minimum-jerk reaches of one hand to three goals, with
 speed and goal scatter) trains a real task library; the policy is run tick by tick exactly as the station
-would, through :func:`robot_station.experiments.simulated_link.simulate_policy`. Properties checked against the
+would, through :func:`lab.experiments.simulated_link.simulate_policy`. Properties checked against the
 operator's own stream: the compensated reference leads it by L, the uncompensated one lags it by tau_f, limits
 hold at every switch, bad commands never stop the robot, and a motion that leaves the predicted one falls back.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robot_station.experiments.simulated_link import forward_delays_s, simulate_policy
+from lab.experiments.simulated_link import forward_delays_s, simulate_policy
 from robot_station.motion_segmentation import find_motion
 from robot_station.prediction.task_library import TaskLibrary
 from robot_station.blending import BlendConfig

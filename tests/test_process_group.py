@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from shared.errors import PrescientError
-from shared.process_group import ProcessGroup
+from lab.process_group import ProcessGroup
 
 
 def test_wait_for_line_sees_the_line_or_reports_the_exit_and_the_timeout(tmp_path: Path) -> None:

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shared.channels import CHANNEL_NAMES
-from shared.demo_metrics import (
+from lab.demo_metrics import (
     ClockTrack,
     ReceivedStream,
     clock_errors_ms,
@@ -192,7 +192,7 @@ def _write_robot_recording(path: Path, *, stats: bool, lost=(40, 41, 42), watch_
 
 
 def test_recorder_to_report_block_gives_the_hand_made_figures(tmp_path: Path) -> None:
-    from shared.report_robot import load_robot_run, robot_section
+    from lab.report_robot import load_robot_run, robot_section
     from shared.session_recorder import read_session
 
     _write_robot_recording(tmp_path / "robot.mcap", stats=True)
@@ -220,7 +220,7 @@ def test_recorder_to_report_block_gives_the_hand_made_figures(tmp_path: Path) ->
 
 
 def test_teleop_report_on_one_robot_file_says_what_it_cannot_compute(tmp_path: Path, capsys) -> None:
-    from shared.report import main
+    from lab.report import main
 
     _write_robot_recording(tmp_path / "robot.mcap", stats=False)
     assert main([str(tmp_path / "robot.mcap")]) == 0
@@ -239,14 +239,14 @@ def test_teleop_report_on_one_robot_file_says_what_it_cannot_compute(tmp_path: P
 
 
 def test_teleop_report_refuses_a_directory_without_recordings(tmp_path: Path, capsys) -> None:
-    from shared.report import main
+    from lab.report import main
 
     assert main([str(tmp_path)]) == 1
     assert "no recordings" in capsys.readouterr().err
 
 
 def test_running_link_counters_stand_in_for_the_final_statistics_of_a_cut_recording(tmp_path: Path) -> None:
-    from shared.report_robot import load_robot_run, robot_section
+    from lab.report_robot import load_robot_run, robot_section
     from shared.session_recorder import read_session
 
     _write_robot_recording(tmp_path / "robot.mcap", stats=False, watch_link=True)

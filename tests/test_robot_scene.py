@@ -166,7 +166,7 @@ def test_task_scenes_are_the_registered_variants_at_the_nominal_goals():
 
 
 def test_the_demo_starts_the_robot_in_the_scene_of_its_first_motion(tmp_path):
-    from shared.demo import scene_of_motions
+    from lab.demo import scene_of_motions
 
     goal = [0.2612, -0.1234, 0.5071]
     (tmp_path / "manifest.json").write_text(json.dumps({"trajectories": [

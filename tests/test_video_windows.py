@@ -1,4 +1,4 @@
-"""The video figures of a window (shared/video_windows.py) against the real jitter buffer's own counters and
+"""The video figures of a window (lab/video_windows.py) against the real jitter buffer's own counters and
 against hand-counted cases."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from operator_station.jitter_buffer import FrameMeta, JitterBuffer, JitterBufferConfig
 from shared.errors import ValidationError
-from shared.video_windows import CameraStream, freeze_episodes, split_restarts, video_window_figures
+from lab.video_windows import CameraStream, freeze_episodes, split_restarts, video_window_figures
 
 MS = 1_000_000
 PERIOD = 33_333_333

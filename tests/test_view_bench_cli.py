@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from shared.cli import main as teleop
+from lab.cli import main as teleop
 
 pytestmark = pytest.mark.slow
 

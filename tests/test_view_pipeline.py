@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 import pytest
 
-from operator_station.video_bench import VideoBenchConfig, run, summary
+from lab.bench_video import VideoBenchConfig, run, summary
 
 pytestmark = pytest.mark.slow
 

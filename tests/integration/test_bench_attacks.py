@@ -14,7 +14,7 @@ import pytest
 @pytest.mark.slow
 def test_the_short_attack_campaign_meets_every_target(tmp_path: Path) -> None:
     out = tmp_path / "attacks.json"
-    proc = subprocess.run([sys.executable, "-m", "shared.bench_attacks", "--short", "--json", str(out),
+    proc = subprocess.run([sys.executable, "-m", "lab.bench_attacks", "--short", "--json", str(out),
                            "--work-dir", str(tmp_path / "work")], capture_output=True, text=True, timeout=400)  # fmt: skip
     assert out.is_file(), proc.stdout + proc.stderr
     res = json.loads(out.read_text())

@@ -14,10 +14,10 @@ pytest.importorskip("placo")
 @pytest.mark.slow
 def test_prescient_robot_station_through_the_emulator(tmp_path) -> None:
     from operator_station.inputs.presets import generate_dataset
-    from robot_station.experiments.compensation import CompensationExperimentConfig, train_library
-    from robot_station.experiments.online import run_online
-    from robot_station.experiments.scoring import score_motions
-    from robot_station.experiments.session import build_session
+    from lab.experiments.compensation import CompensationExperimentConfig, train_library
+    from lab.experiments.online import run_online
+    from lab.experiments.scoring import score_motions
+    from lab.experiments.session import build_session
 
     cfg = CompensationExperimentConfig()
     ds = generate_dataset("multiple-tasks", 0, tasks=("BottleTable",))

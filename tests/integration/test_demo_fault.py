@@ -15,7 +15,7 @@ import pytest
 
 from shared.keys import Keys
 from shared.messages import Command, new_run_id
-from shared.process_group import ProcessGroup
+from lab.process_group import ProcessGroup
 from shared.transport import TransportConfig, open_session
 
 OUTAGE_AT_S, OUTAGE_S = 6.0, 2.0
@@ -26,8 +26,8 @@ def test_compensation_resumes_after_an_emulator_restart_and_garbage_is_not_execu
     from operator_station.inputs.presets import generate_dataset
     from shared.channels import lower_bounds, upper_bounds
     from shared.dataset import save_dataset
-    from shared.demo import DemoConfig, pick_motions, prepare_model, run_once
-    from shared.report import load_run
+    from lab.demo import DemoConfig, pick_motions, prepare_model, run_once
+    from lab.report import load_run
     from shared.session_recorder import read_session
 
     ds_dir = tmp_path / "dataset"

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from shared.bench_faults import CI_SUBSET, FaultCampaignConfig, run_campaign
+from lab.bench_faults import CI_SUBSET, FaultCampaignConfig, run_campaign
 
 
 @pytest.mark.slow

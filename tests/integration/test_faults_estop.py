@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from shared.process_group import ProcessGroup
+from lab.process_group import ProcessGroup
 from shared.transport import free_tcp_port
 
 

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from shared.bench_soak import memory_figures, rss_tree_bytes
+from lab.bench_soak import memory_figures, rss_tree_bytes
 
 
 def test_memory_figures_of_a_linear_series():

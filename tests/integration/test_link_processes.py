@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shared.bench_clock import truth_theta_ns
+from lab.bench_clock import truth_theta_ns
 from shared.channels import lower_bounds, upper_bounds
 from shared.keys import Keys
 from shared.messages import Command, VideoFrame, new_run_id
@@ -52,7 +52,7 @@ def test_emulator_and_stations_deliver_the_profile_and_survive_garbage(
                 "--realtime"])
     wait_for_line(op, "operator: running", timeout_s=60)
     probe_s = 14.0
-    robot = spawn("robot", "shared.bench_clock",
+    robot = spawn("robot", "lab.bench_clock",
                   ["--probe", "--connect", eb, "--robot-id", keys.robot_id, "--duration-s", str(probe_s),
                    "--ping-rate-hz", "20", "--out", str(tmp_path / "robot.json"), "--realtime"])
     wait_for_line(robot, "probe: running")

@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("placo")
 pytest.importorskip("mujoco")
 
-from shared.bench_clock import truth_theta_ns  # noqa: E402
+from lab.bench_clock import truth_theta_ns  # noqa: E402
 
 PROFILE = {
     "name": "itest_rs",

@@ -83,10 +83,10 @@ def test_messages_cross_three_namespaces_only_through_the_emulator(tmp_path: Pat
             assert time.monotonic() < deadline and procs[0].poll() is None, (tmp_path / "netem.log").read_text()
             time.sleep(0.05)
         common = ["--duration-s", "3", "--drain-s", "1.5", "--warmup-s", "1.5"]
-        op = start("op", "operator", ["-m", "netem.bench_peer", "--role", "operator", "--secure", str(sec / "operator"),
+        op = start("op", "operator", ["-m", "lab.bench_peer", "--role", "operator", "--secure", str(sec / "operator"),
                                       "--connect", f"tls/{em_op}:7447", "--rate-hz", "100",
                                       "--out", str(tmp_path / "op.json"), *common])  # fmt: skip
-        rb = start("rb", "robot", ["-m", "netem.bench_peer", "--role", "robot", "--secure", str(sec / "robot"),
+        rb = start("rb", "robot", ["-m", "lab.bench_peer", "--role", "robot", "--secure", str(sec / "robot"),
                                    "--connect", f"tls/{em_rb}:7448", "--rate-hz", "30",
                                    "--out", str(tmp_path / "rb.json"), *common])  # fmt: skip
         assert op.wait(timeout=30) == 0, (tmp_path / "operator.log").read_text()

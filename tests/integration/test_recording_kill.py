@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shared.process_group import ProcessGroup
+from lab.process_group import ProcessGroup
 from shared.transport import free_tcp_port
 
 

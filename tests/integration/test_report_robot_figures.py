@@ -23,10 +23,10 @@ def test_robot_figures_of_a_short_prescient_session(tmp_path: Path) -> None:
 
     from operator_station.inputs.presets import generate_dataset
     from shared.dataset import save_dataset
-    from shared.demo import DemoConfig, pick_motions, prepare_model, run_once
+    from lab.demo import DemoConfig, pick_motions, prepare_model, run_once
     from shared.errors import DecodeError
-    from shared.report import load_run, regenerate
-    from shared.report_robot import info_array, load_robot_run
+    from lab.report import load_run, regenerate
+    from lab.report_robot import info_array, load_robot_run
     from shared.session_recorder import read_session
 
     ds_dir = tmp_path / "dataset"

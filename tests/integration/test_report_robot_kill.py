@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shared.process_group import ProcessGroup
+from lab.process_group import ProcessGroup
 from shared.transport import free_tcp_port
 
 THETA_TRUE_S = 3.2
@@ -21,8 +21,8 @@ THETA_TRUE_S = 3.2
 
 @pytest.mark.slow
 def test_report_regenerates_from_a_robot_recording_cut_by_kill_9(tmp_path: Path) -> None:
-    from shared.report import main
-    from shared.report_robot import load_robot_run
+    from lab.report import main
+    from lab.report_robot import load_robot_run
     from shared.session_recorder import read_session
 
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"

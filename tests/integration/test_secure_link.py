@@ -626,7 +626,7 @@ def test_the_demo_runs_in_secure_mode(tmp_path: Path) -> None:
     pytest.importorskip("mujoco")
     from operator_station.inputs.presets import generate_dataset
     from shared.dataset import save_dataset
-    from shared.demo import DemoConfig, pick_motions, prepare_model, run_once
+    from lab.demo import DemoConfig, pick_motions, prepare_model, run_once
 
     ds_dir = tmp_path / "dataset"
     save_dataset(generate_dataset("multiple-tasks", 0, tasks=("PickBoxMid",)), ds_dir)

@@ -1,6 +1,6 @@
 """The operator station with its video pipeline and a session recording (what the demo runs as its operator).
 
-``python -m shared.operator_session --connect EP --dataset DIR --motions NAME,NAME --record-session FILE.mcap
+``python -m lab.operator_session --connect EP --dataset DIR --motions NAME,NAME --record-session FILE.mcap
 --record FILE.mp4``: plays the named test motions of a dataset one after another with rests (the operator's
 session), through :func:`operator_station.video_session.run_with_video` (the video pipeline, the L it chooses
 announced to the robot, and the session recorded to an MCAP file), the same wiring as ``teleop operator``; the
@@ -69,7 +69,7 @@ def _parser() -> argparse.ArgumentParser:
     from shared.transport import add_transport_arguments
 
     p = argparse.ArgumentParser(
-        prog="python -m shared.operator_session",
+        prog="python -m lab.operator_session",
         description="The operator station playing named motions of a dataset (commands: 20 channels, metres and "
         "radians, robot frame x forward / y left / z up), with the video jitter buffer and view, the L it "
         "chooses announced to the robot, and the whole session recorded to an MCAP file.",

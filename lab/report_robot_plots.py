@@ -24,10 +24,10 @@ from typing import Sequence
 
 import numpy as np
 
-from robot_station.experiments.session import SessionSegment
+from lab.experiments.session import SessionSegment
 from shared.channels import CHANNEL_INDEX, RIGHT_HAND
-from shared.demo_metrics import CommandStream, clock_errors_ms, forward_delays_ms, newest_held, theta_at
-from shared.report_robot import RobotRunData, info_array
+from lab.demo_metrics import CommandStream, clock_errors_ms, forward_delays_ms, newest_held, theta_at
+from lab.report_robot import RobotRunData, info_array
 
 __all__ = ["robot_time_base", "motion_spans", "write_robot_plots"]
 

@@ -2,7 +2,7 @@
 
 The robot station (``python -m robot_station``, MuJoCo + PlaCo, the policy under test) and the emulator
 (``python -m netem``, the paper's or a Fig. 7 profile) run as separate processes on loopback; the operator
-station runs in this process, replaying a :class:`~robot_station.experiments.session.Session` through
+station runs in this process, replaying a :class:`~lab.experiments.session.Session` through
 :class:`SessionSource`, with its clock offset by ``theta_true`` from the robot's and a fixed playout latency L
 announced to the robot. The robot estimates theta itself (clock pings through the emulator) and compensates only
 once its estimate has converged and L is announced, so the session starts with a long rest.
@@ -10,11 +10,11 @@ once its estimate has converged and L is announced, so the session starts with a
 What is scored is the robot's own session recording (``--record-session``: every control tick with the robot
 time, the executed reference and the policy's info; the operator-side telemetry, which crosses the emulator's
 backward path, is the fallback when the recording is unreadable). It becomes a
-:class:`~robot_station.experiments.simulated_link.SimulatedRun` and is scored exactly like the fast mode. The
+:class:`~lab.experiments.simulated_link.SimulatedRun` and is scored exactly like the fast mode. The
 recording also holds every command as the robot received it (sequence, operator stamp, arrival time on the robot
 clock): :class:`ReceivedCommands`, from which :meth:`ReceivedCommands.forward_delays_s` gives the forward delays the
 emulator actually applied, so the fast mode can be replayed on exactly the online run's inputs
-(:func:`robot_station.experiments.simulated_link.simulate_policy`). The sync error here is computed from the
+(:func:`lab.experiments.simulated_link.simulate_policy`). The sync error here is computed from the
 executed references and L like in the fast mode (not from rendered frames: the cameras are off to keep the two
 cores for the control loop).
 """
@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from robot_station.experiments.session import Session
-from robot_station.experiments.simulated_link import SimulatedRun
+from lab.experiments.session import Session
+from lab.experiments.simulated_link import SimulatedRun
 from shared.errors import PrescientError, TransportError
 
 __all__ = ["SessionSource", "ReceivedCommands", "OnlineRun", "read_robot_recording", "run_online"]
@@ -189,7 +189,7 @@ def run_online(
         record: record the robot's session (every tick and every received command) and score from it.
     """
     from operator_station.station import OperatorStationConfig, run as run_operator
-    from shared.process_group import ProcessGroup
+    from lab.process_group import ProcessGroup
     from shared.transport import TransportConfig, free_tcp_port
 
     out_dir.mkdir(parents=True, exist_ok=True)

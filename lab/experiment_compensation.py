@@ -1,5 +1,5 @@
 """``teleop experiment compensation``: a thin entry; the experiment lives with the robot station
-(:mod:`robot_station.experiments.compensation`) and is imported only when the command runs."""
+(:mod:`lab.experiments.compensation`) and is imported only when the command runs."""
 
 from __future__ import annotations
 
@@ -7,6 +7,6 @@ __all__ = ["main"]
 
 
 def main(argv: list[str] | None = None) -> int:
-    from robot_station.experiments.compensation import main as _main
+    from lab.experiments.compensation import main as _main
 
     return _main(argv)

@@ -35,7 +35,8 @@ from robot_station.prediction.baselines.hold_last import HoldLast
 from robot_station.prediction.blas_threads import rerun_single_threaded
 from robot_station.prediction.config import OnlineConfig, PrompConfig
 from robot_station.prediction.metrics import hand_rms_cm, posture_rms_deg
-from robot_station.prediction.motions import iter_datasets, motion_segment
+from lab.experiments.datasets import iter_datasets
+from robot_station.prediction.motions import motion_segment
 from robot_station.prediction.online import OnlinePredictor
 from robot_station.prediction.predictor import PrompPredictor
 from robot_station.prediction.task_library import TaskLibrary, group_by_task
@@ -476,7 +477,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-basis", type=int, default=PrompConfig().n_basis, help="RBFs per channel")
     ap.add_argument("--rerecognize-every-s", type=float, default=OnlineConfig().rerecognize_every_s, help="online re-recognition period [s] (0: paper's single recognition)")
     ap.add_argument("--bound", action="store_true", help="instead of the experiments, measure the predictability bound of "
-                    "the generator (robot_station.prediction.predictability): each test motion regenerated with the draws its "
+                    "the generator (lab.experiments.predictability): each test motion regenerated with the draws its "
                     "observed part reveals kept and the rest fresh; hand RMS spread [cm] of the remainder and of the point "
                     "h s after the half; writes bound.json")
     ap.add_argument("--replays", type=int, default=24, help="--bound: regenerations per motion and cut")
@@ -488,11 +489,11 @@ def main(argv: list[str] | None = None) -> int:
                     "time warping before the ProMP fit (robot_station.prediction.alignment) instead of the linear length normalisation")
     ap.add_argument("--speed-spread", type=float, default=OnlineConfig().speed_spread, help="half-width of the speed mixture in log-speed [-] (0: single speed)")
     args = ap.parse_args(argv)
-    code = rerun_single_threaded("robot_station.prediction.experiment", argv)  # one BLAS thread, as the robot station runs
+    code = rerun_single_threaded("lab.experiments.prediction", argv)  # one BLAS thread, as the robot station runs
     if code is not None:
         return code
     if args.bound:
-        from robot_station.prediction.predictability import BoundConfig, run_bound
+        from lab.experiments.predictability import BoundConfig, run_bound
 
         bcfg = BoundConfig(n_replays=args.replays, noise=args.bound_noise, started_margin_s=args.started_margin_s)
         res_b = run_bound([p for p in args.presets.split(",") if p], [int(s) for s in args.seeds.split(",") if s], bcfg)

@@ -7,7 +7,7 @@ rest, ...); a task library is trained on the train split (demos cut with the rob
 would, with per-message forward delays drawn from the profile (METHOD.md: tau_f ~ Normal(tau/2, (2/15) tau/2),
 tau_b = L = tau/2) and a clock offset theta between the stations. The same session and the same delays are run
 twice: compensated (L announced) and uncompensated (the robot executes the newest command). Scores are defined
-in :mod:`robot_station.experiments.scoring`.
+in :mod:`lab.experiments.scoring`.
 
 Online mode (``--mode online``, :func:`run_online_experiment`): a subset (by default two test motions of every
 task) through the real processes (robot station and emulator processes, Zenoh on loopback, the operator station
@@ -32,9 +32,9 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from robot_station.experiments.scoring import CHANNEL_GROUPS, GROUP_UNITS, MotionScore, score_motions, summarise
-from robot_station.experiments.session import Session, build_session
-from robot_station.experiments.simulated_link import SimulatedRun, simulate_policy
+from lab.experiments.scoring import CHANNEL_GROUPS, GROUP_UNITS, MotionScore, score_motions, summarise
+from lab.experiments.session import Session, build_session
+from lab.experiments.simulated_link import SimulatedRun, simulate_policy
 from robot_station.motion_segmentation import find_motion
 from robot_station.policy import DelayedPolicy
 from robot_station.prediction.task_library import TaskLibrary, group_by_task
@@ -44,7 +44,7 @@ from shared.errors import ConfigError
 from shared.trajectory import Trajectory
 
 if TYPE_CHECKING:
-    from robot_station.experiments.online import OnlineRun
+    from lab.experiments.online import OnlineRun
 
 __all__ = [
     "CompensationExperimentConfig",
@@ -521,7 +521,7 @@ def replay_online_inputs(
 
     Args:
         library: the task library the online robot used.
-        online: the online run (:func:`robot_station.experiments.online.run_online` with ``record=True``).
+        online: the online run (:func:`lab.experiments.online.run_online` with ``record=True``).
         cfg: the experiment's settings (policy, theta error).
         compensated: replay the prescient policy with L announced (else the delayed policy).
         playout_latency_ns: L [ns].
@@ -581,7 +581,7 @@ def run_online_experiment(
 
     ``n_motions`` test motions of Multiple Tasks (seed ``seed``, default the first of ``cfg.seeds``), taken
     round-robin over the tasks (:func:`pick_motions`; 18 = two of every task), are played as one session through
-    the real processes (:mod:`robot_station.experiments.online`): compensated (``--policy prescient``) and
+    the real processes (:mod:`lab.experiments.online`): compensated (``--policy prescient``) and
     uncompensated (``--policy delayed``), each with its own emulator run of the profile, scored like the fast
     mode. Then, on the same session, library and profile:
 
@@ -595,7 +595,7 @@ def run_online_experiment(
     Writes ``out_dir/results.json`` and returns it.
     """
     from operator_station.inputs.presets import generate_dataset
-    from robot_station.experiments.online import run_online
+    from lab.experiments.online import run_online
 
     seed = cfg.seeds[0] if seed is None else seed
     out_dir.mkdir(parents=True, exist_ok=True)

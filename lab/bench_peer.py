@@ -51,7 +51,7 @@ def make_jpeg(target_bytes: int, rng: np.random.Generator) -> tuple[bytes, int, 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m netem.bench_peer", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m lab.bench_peer", description=__doc__)
     p.add_argument("--role", choices=("operator", "robot"), required=True)
     p.add_argument("--connect", action="append", required=True, metavar="ENDPOINT")
     p.add_argument("--rate-hz", type=float, required=True, help="send rate [Hz]")

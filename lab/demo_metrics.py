@@ -8,7 +8,7 @@ session time (operator time minus the operator time of the stream's first sample
   executes at robot time t against the operator's actual hand command, linearly interpolated between its 100 Hz
   samples, at operator time t + theta_true + L for the compensated run (the lead eq. 4 is meant to give) and at
   t + theta_true for the uncompensated run (no shift: it lags by about tau_f). theta_true is the injected offset
-  (operator clock - robot clock). This is :func:`robot_station.experiments.scoring.score_motions`, reused: the
+  (operator clock - robot clock). This is :func:`lab.experiments.scoring.score_motions`, reused: the
   recordings are turned into its ``Session`` and ``SimulatedRun``.
 * ``sync_error_cm`` (what the operator perceives, operator side only, no clock conversion): at each display
   event of the reference camera played out at the fixed latency (a new frame shown, or during a freeze the
@@ -31,9 +31,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from robot_station.experiments.scoring import score_motions
-from robot_station.experiments.session import Session, SessionSegment
-from robot_station.experiments.simulated_link import SimulatedRun
+from lab.experiments.scoring import score_motions
+from lab.experiments.session import Session, SessionSegment
+from lab.experiments.simulated_link import SimulatedRun
 from shared.channels import CHANNEL_NAMES, LEFT_HAND, RIGHT_HAND, channel_indices
 from shared.errors import ValidationError
 

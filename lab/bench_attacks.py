@@ -60,7 +60,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from shared.attack_figures import TickSample, backlog_s, counter_delta, longest_tick_gap_ms, peak_growth_mb, values_seen
+from lab.attack_figures import TickSample, backlog_s, counter_delta, longest_tick_gap_ms, peak_growth_mb, values_seen
 from shared.errors import ConfigError, PrescientError
 
 __all__ = ["AttackBenchConfig", "TARGETS", "run_bench", "main"]
@@ -515,7 +515,7 @@ def _check(fig: dict[str, Any]) -> dict[str, bool]:
 def run_bench(cfg: AttackBenchConfig, work: Path, *, progress: Callable[[str], None] = lambda s: None) -> dict[str, Any]:
     """Run the campaign (see the module docstring); returns figures, targets, per-window detail."""
     from shared.keys import Keys
-    from shared.process_group import ProcessGroup
+    from lab.process_group import ProcessGroup
     from shared.transport import free_tcp_port
 
     work.mkdir(parents=True, exist_ok=True)

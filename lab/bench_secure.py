@@ -1,6 +1,6 @@
 """What the secure link costs: signing and verifying one command, and one-way delivery plain TCP vs mutual TLS.
 
-    python -m shared.bench_secure --commands 2000 --messages 500
+    python -m lab.bench_secure --commands 2000 --messages 500
 
 Prints medians and 99th percentiles. The delivery figure is one Zenoh hop on loopback: a router session (the
 robot) and a client session (the operator) in this process, a signed command put at ``--rate-hz`` and stamped on
@@ -107,7 +107,7 @@ def bench_delivery(n_messages: int, rate_hz: float, deployment_dir: Path | None)
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m shared.bench_secure", description=__doc__.split("\n\n")[0]
+    p = argparse.ArgumentParser(prog="python -m lab.bench_secure", description=__doc__.split("\n\n")[0]
                                 + " Times in microseconds; rate in Hz.")  # fmt: skip
     p.add_argument("--commands", type=int, default=2000, help="commands signed and verified (default 2000)")
     p.add_argument("--messages", type=int, default=500, help="commands delivered per transport (default 500)")

@@ -38,7 +38,7 @@ only), ``time_to_recognition_s`` (fault end to a running tick with a recognised 
 view of the robot's state froze for), ``modes`` seen by the robot, and ``operator_saw`` (the operator
 station's own display of the robot: mode, e-stop state, presence changes; and each video freeze of at least
 :data:`VIDEO_FREEZE_SHOWN_S` with its camera and length). The video figures, from the operator's session
-recording over the window (:mod:`shared.video_windows`, the jitter buffer's definitions): ``late_dropped_fraction``
+recording over the window (:mod:`lab.video_windows`, the jitter buffer's definitions): ``late_dropped_fraction``
 (frames dropped late / frames received), ``frames_lost``, ``video_freezes`` and ``video_longest_freeze_s`` [s],
 and the detail in ``video``; ``video_check`` compares them over each operator process's whole run with its jitter
 buffer's final counters. Campaign figures: ``crashes`` (a
@@ -64,7 +64,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from shared.errors import ConfigError, PrescientError
-from shared.video_windows import CameraStream, freeze_episodes, video_window_figures
+from lab.video_windows import CameraStream, freeze_episodes, video_window_figures
 
 __all__ = ["FaultSpec", "FAULTS", "CI_SUBSET", "FaultCampaignConfig", "run_campaign", "fault_figures", "main"]
 
@@ -350,7 +350,7 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
     from tqdm import tqdm
 
     from shared.keys import Keys
-    from shared.process_group import ProcessGroup
+    from lab.process_group import ProcessGroup
     from shared.transport import free_tcp_port
 
     out_dir = Path(out_dir)

@@ -2,7 +2,7 @@
 
 Three processes on loopback: the emulator (``python -m netem --annotate``), an operator-side peer sending
 100 Hz commands, and a robot-side peer sending 30 Hz video frames of about 25 KB (real JPEG), both through the
-emulator (:mod:`netem.bench_peer`). Both peers stamp send and arrival with the machine's one monotonic clock.
+emulator (:mod:`lab.bench_peer`). Both peers stamp send and arrival with the machine's one monotonic clock.
 
 Figures:
 
@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from shared.delay_profiles import ConstantDelay, load_profile, profile_names
-from shared.process_group import ProcessGroup
+from lab.process_group import ProcessGroup
 from shared.transport import free_tcp_port
 
 __all__ = ["run_bench", "summarise", "main"]
@@ -163,10 +163,10 @@ def run_bench(
             )
             _wait_ready(em)
             common = [*rt, "--duration-s", str(duration_s), "--drain-s", f"{drain_s:.2f}", "--warmup-s", "1.5"]
-            op = pg.start("operator", "netem.bench_peer",
+            op = pg.start("operator", "lab.bench_peer",
                           ["--role", "operator", "--connect", ea, "--rate-hz", str(command_rate_hz),
                            "--out", str(work / "operator.json"), *common])
-            rb = pg.start("robot", "netem.bench_peer",
+            rb = pg.start("robot", "lab.bench_peer",
                           ["--role", "robot", "--connect", eb, "--rate-hz", str(frame_rate_hz),
                            "--frame-bytes", str(frame_bytes), "--out", str(work / "robot.json"), *common])
             timeout = duration_s + drain_s + 30

@@ -1,6 +1,6 @@
 """The operator's video over a time window, from what its jitter buffer did (pure: arrays in, figures out).
 
-The fault campaign (:mod:`shared.bench_faults`) needs the video figures of each fault's window, while the jitter
+The fault campaign (:mod:`lab.bench_faults`) needs the video figures of each fault's window, while the jitter
 buffer (:mod:`operator_station.jitter_buffer`) keeps only counters since its start. The operator's session
 recording holds every frame's arrival (``/video/<camera>``: arrival time, sequence number) and every display
 event the buffer emitted (``/display``: ``kind`` "frame" or "freeze", ``scheduled_ns``, ``frame_seq``,

@@ -122,7 +122,7 @@ def run_soak(cfg: SoakConfig, out_dir: Path, *, log: Callable[[str], None] = pri
     """Run the soak (module docstring); returns the figures (also in ``out_dir/soak.json``)."""
     from tqdm import tqdm
 
-    from shared.process_group import ProcessGroup
+    from lab.process_group import ProcessGroup
     from shared.transport import free_tcp_port
 
     out_dir = Path(out_dir)

@@ -27,8 +27,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from robot_station.experiments.session import Session
-from robot_station.experiments.simulated_link import SimulatedRun
+from lab.experiments.session import Session
+from lab.experiments.simulated_link import SimulatedRun
 from shared.channels import CHANNEL_NAMES, COM_XY, COMMAND_CHANNELS, LEFT_HAND, RIGHT_HAND, channel
 
 __all__ = ["CHANNEL_GROUPS", "GROUP_UNITS", "MotionScore", "tick_errors", "score_motions", "summarise"]

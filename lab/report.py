@@ -8,14 +8,14 @@ station (:func:`find_recordings`).
 * The **operator's** recordings (:mod:`shared.session_recorder`) hold the commands it sent, the robot's 100 Hz
   telemetry (executed reference and the policy's info per tick, robot clock), the display events with the robot
   state of the frame on screen, the L it announced, and the robot's clock estimate. With both runs they give the
-  demo's two figures, ``compensation_error_cm`` and ``sync_error_cm`` (definitions: :mod:`shared.demo_metrics`),
+  demo's two figures, ``compensation_error_cm`` and ``sync_error_cm`` (definitions: :mod:`lab.demo_metrics`),
   and the plots ``commanded_executed_shown_<run>.png`` and ``hand_error.png``.
 * The **robot's** recording of a run (:mod:`robot_station.recorder`) adds the run's ``robot`` block: the
   forward delay tau_f it measured (per command, and per tick as the policy used it), its clock offset estimate
   against theta_true, the commands received / out of order / duplicates / rejected by reason against those the
   operator sent (lost), the horizon, the fallback reasons, and the frames it captured against those the
-  operator received and displayed (:mod:`shared.report_robot`); and three plots, predicted vs actual, forward
-  delay over time, blend weight and fallback reason over time (:mod:`shared.report_robot_plots`).
+  operator received and displayed (:mod:`lab.report_robot`); and three plots, predicted vs actual, forward
+  delay over time, blend weight and fallback reason over time (:mod:`lab.report_robot_plots`).
 
 What the recordings at hand cannot give (one run only, no operator recording, a robot recording cut by a kill,
 the delayed policy) is listed in ``not_computed`` with the reason and printed. Writes ``report.json`` and
@@ -34,9 +34,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from robot_station.experiments.session import SessionSegment
+from lab.experiments.session import SessionSegment
 from shared.channels import CHANNEL_INDEX, LEFT_HAND, RIGHT_HAND
-from shared.demo_metrics import (
+from lab.demo_metrics import (
     CommandStream,
     DisplayStream,
     ExecutedStream,
@@ -46,8 +46,8 @@ from shared.demo_metrics import (
     summarise_demo,
 )
 from shared.errors import DecodeError, PrescientError
-from shared.report_robot import RobotRunData, is_robot_recording, load_robot_run, percentiles, robot_section
-from shared.report_robot_plots import write_robot_plots
+from lab.report_robot import RobotRunData, is_robot_recording, load_robot_run, percentiles, robot_section
+from lab.report_robot_plots import write_robot_plots
 from shared.session_recorder import RecordedSession, read_session
 
 __all__ = ["RunData", "load_run", "build_report", "write_plots", "TARGETS", "main"]
@@ -70,7 +70,7 @@ class RunData:
 
     Attributes:
         name: "compensated" or "uncompensated".
-        commands, executed, display: the streams scored by :mod:`shared.demo_metrics`.
+        commands, executed, display: the streams scored by :mod:`lab.demo_metrics`.
         segments: the motions in session time.
         theta_true_ns: the injected offset (operator clock - robot clock) [ns].
         theta_est_ns: the robot's last converged estimate [ns] (``theta_true_ns`` if it never converged).
@@ -226,7 +226,7 @@ def operator_run_section(r: RunData) -> dict[str, Any]:
 
 
 def robot_run_section(robot: RobotRunData, operator: RunData | None) -> tuple[dict[str, Any], dict[str, str]]:
-    """The ``robot`` block of a run (:func:`shared.report_robot.robot_section`) with the operator's side when known."""
+    """The ``robot`` block of a run (:func:`lab.report_robot.robot_section`) with the operator's side when known."""
     if operator is None:
         return robot_section(robot)
     return robot_section(robot, sent_seq=operator.command_seq, sent_t_operator_ns=operator.commands.t_operator_ns,
@@ -238,7 +238,7 @@ def build_report(comp: RunData, uncomp: RunData, processes: Mapping[str, Any] | 
     """report.json's content from the two runs (and the processes' exit codes and statistics when known).
 
     ``robots``: run name -> the robot station's recording of that run; adds a ``robot`` block to the run (what
-    the robot measured and did, :mod:`shared.report_robot`) and lists what it could not compute in
+    the robot measured and did, :mod:`lab.report_robot`) and lists what it could not compute in
     ``not_computed``.
     """
     if comp.playout_latency_ns is None:

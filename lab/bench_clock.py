@@ -2,7 +2,7 @@
 
 Per profile, three processes on loopback: the emulator, the real operator station (its clock offset by
 ``--offset-s`` (+3.2 s) and drifting ``--drift-ppm`` (50 ppm), optionally stepped), and a robot-side probe
-(``python -m shared.bench_clock --probe``) running :class:`robot_station.command_link.RobotLink`, pinging at
+(``python -m lab.bench_clock --probe``) running :class:`robot_station.command_link.RobotLink`, pinging at
 ``--ping-rate-hz`` (at most 20 Hz) and recording its estimate every 100 ms. Both stations' clocks derive from
 the machine's one monotonic clock, so the true offset theta = operator clock - robot clock is known exactly
 from the operator's recorded clock parameters.
@@ -88,7 +88,7 @@ def clock_figures(
 
 # ---------------------------------------------------------------------------------------------- probe
 def _probe(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="python -m shared.bench_clock --probe")
+    p = argparse.ArgumentParser(prog="python -m lab.bench_clock --probe")
     p.add_argument("--connect", action="append", required=True)
     p.add_argument("--duration-s", type=float, required=True)
     p.add_argument("--ping-rate-hz", type=float, default=20.0)
@@ -149,7 +149,7 @@ def run_profile(
     realtime: bool = True,
 ) -> dict[str, Any]:
     """Run emulator + operator station + robot probe with ``profile``; return the figures."""
-    from shared.process_group import ProcessGroup
+    from lab.process_group import ProcessGroup
     from shared.transport import free_tcp_port
 
     if not 0 < ping_rate_hz <= 20.0:
@@ -179,7 +179,7 @@ def run_profile(
                 if time.monotonic() > deadline or not op.running:
                     raise RuntimeError(f"the operator station did not start:\n{op.tail()}")
                 time.sleep(0.05)
-            probe = pg.start("probe", "shared.bench_clock", ["--probe", "--connect", eb, "--duration-s", str(duration_s),
+            probe = pg.start("probe", "lab.bench_clock", ["--probe", "--connect", eb, "--duration-s", str(duration_s),
                                                              "--ping-rate-hz", str(ping_rate_hz), "--out", str(work / "probe.json"),
                                                              *(["--realtime"] if realtime else [])])
             code = pg.wait_for(probe, duration_s + 30)

@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="dataset seed when generating")
     ap.add_argument("--motions", type=int, default=6, help="test motions to run through (default 6)")
     args = ap.parse_args(argv)
-    code = rerun_single_threaded("robot_station.prediction.bench", argv)  # one BLAS thread, as the robot station runs
+    code = rerun_single_threaded("lab.bench_predictor", argv)  # one BLAS thread, as the robot station runs
     if code is not None:
         return code
     lib, motions = _library_and_motions(args.model, args.dataset, args.preset, args.seed)

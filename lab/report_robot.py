@@ -6,7 +6,7 @@ info: blend weight, tau_f, tau_b_hat, horizon, fallback reason, target instant),
 whenever it changes, every camera frame it rendered, and, when it ends cleanly, its final statistics (the
 link's duplicates and rejections by reason). :func:`robot_section` turns that into the ``robot`` block of a
 run in report.json, with the operator's recording of the same run when there is one (commands sent, frames
-received and displayed). The definitions are in :mod:`shared.demo_metrics` (pure functions); what cannot be
+received and displayed). The definitions are in :mod:`lab.demo_metrics` (pure functions); what cannot be
 computed is listed with the reason instead of being guessed.
 """
 
@@ -18,7 +18,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from shared.channels import CHANNEL_NAMES
-from shared.demo_metrics import (
+from lab.demo_metrics import (
     ClockTrack,
     ReceivedStream,
     clock_errors_ms,

@@ -8,9 +8,9 @@ With no arguments beyond ``--out`` it
 3. builds the operator's session from a few test motions (never seen in training) separated by rests;
 4. runs it twice through real processes on loopback, each run = emulator (``python -m netem``, the paper's
    profile: forward Normal(750 ms, 100 ms), backward 750 ms) + robot station (``python -m robot_station``,
-   ``--policy prescient`` then ``--policy delayed``) + operator station (:mod:`shared.operator_session`, its clock
+   ``--policy prescient`` then ``--policy delayed``) + operator station (:mod:`lab.operator_session`, its clock
    offset by ``--theta-true-s``, so clock synchronisation is exercised), the same motions and seed;
-5. writes ``DIR/report.json`` and ``DIR/plots/*.png`` from the recordings (:mod:`shared.report`),
+5. writes ``DIR/report.json`` and ``DIR/plots/*.png`` from the recordings (:mod:`lab.report`),
    ``DIR/operator_view.mp4`` (compensated run) and ``DIR/operator_view_uncompensated.mp4``, and prints a summary.
 
 Phases and elapsed time go to stderr.
@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from shared.errors import ConfigError, PrescientError
-from shared.process_group import ManagedProcess, ProcessGroup
+from lab.process_group import ManagedProcess, ProcessGroup
 from shared.transport import free_tcp_port
 
 __all__ = ["DemoConfig", "RunResult", "prepare_dataset", "prepare_model", "pick_motions", "scene_of_motions", "run_once",
@@ -129,10 +129,10 @@ def prepare_model(out: Path, dataset_dir: Path, log: Callable[[str], None]) -> P
     """The library trained on the dataset's train split, cached by dataset hash.
 
     Each training demo is cut where the robot's own onset rule puts the motion's start
-    (:func:`robot_station.experiments.compensation.train_library`), the time origin the robot finds online on
+    (:func:`lab.experiments.compensation.train_library`), the time origin the robot finds online on
     the received stream, so the phase of the prediction and the operator's motion start together.
     """
-    from robot_station.experiments.compensation import train_library
+    from lab.experiments.compensation import train_library
     from robot_station.prescient_policy import PrescientPolicyConfig
     from shared.dataset import load_dataset
 
@@ -231,7 +231,7 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
         _wait_line(netem, "netem: ready", cfg.startup_timeout_s)
         log(f"{name} run: emulator up ({Path(cfg.profile).stem} profile); starting the operator station "
             f"(clock offset {cfg.theta_true_s:+.1f} s), motions {', '.join(motions)}")  # fmt: skip
-        op = group.start("operator", "shared.operator_session", op_args)
+        op = group.start("operator", "lab.operator_session", op_args)
         _wait_line(op, "operator: running", cfg.startup_timeout_s)
         url = next((ln.split(" at ", 1)[1] for ln in op.tail(50).splitlines() if "operator: live view at" in ln), None)
         if url:
@@ -302,15 +302,15 @@ def _session_length_s(dataset_dir: Path, motions: Sequence[str], cfg: DemoConfig
 
 def fast_mode_cross_check(dataset_dir: Path, model: Path, motions: Sequence[str], cfg: DemoConfig) -> dict[str, Any]:
     """The same motions and library through the one-process simulation of the compensation experiment
-    (:func:`robot_station.experiments.compensation.run_condition`: the policy stepped at 100 Hz on sampled
+    (:func:`lab.experiments.compensation.run_condition`: the policy stepped at 100 Hz on sampled
     forward delays, no processes, no timing noise), scored the same way. When the demo's figures agree with
     these, what is left is the policy's (prediction, recognition, blending), not the processes' or the network's.
     """
     import numpy as np
 
-    from robot_station.experiments.compensation import CompensationExperimentConfig, run_condition
-    from robot_station.experiments.scoring import summarise
-    from robot_station.experiments.session import build_session
+    from lab.experiments.compensation import CompensationExperimentConfig, run_condition
+    from lab.experiments.scoring import summarise
+    from lab.experiments.session import build_session
     from robot_station.prediction.task_library import TaskLibrary
     from shared.dataset import load_dataset
 
@@ -320,7 +320,7 @@ def fast_mode_cross_check(dataset_dir: Path, model: Path, motions: Sequence[str]
                             lead_in_s=cfg.lead_in_s)  # fmt: skip
     comp, uncomp, _, latency_ns, _ = run_condition(TaskLibrary.load(str(model)), session, 1.5,
                                                    np.random.default_rng(cfg.seed), xcfg)  # fmt: skip
-    from robot_station.experiments.scoring import score_motions
+    from lab.experiments.scoring import score_motions
 
     s = summarise(score_motions(session, comp, uncomp, playout_latency_ns=latency_ns))
     return {"round_trip_s": 1.5, "playout_latency_ms": latency_ns / 1e6,
@@ -358,7 +358,7 @@ def _process_summary(r: RunResult) -> dict[str, Any]:
 def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), *, model: Path | None = None,
              cross_check: bool = True) -> dict[str, Any]:
     """The whole demo (module docstring); returns the report."""
-    from shared.report import regenerate
+    from lab.report import regenerate
 
     log = _Progress()
     out.mkdir(parents=True, exist_ok=True)
@@ -384,7 +384,7 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), *, model: Path | None = 
 
 
 def main(argv: list[str] | None = None) -> int:
-    from shared.report import summary_lines
+    from lab.report import summary_lines
 
     d = DemoConfig()
     p = argparse.ArgumentParser(
