@@ -2,7 +2,7 @@
 # Installs everything Prescient needs on a fresh Debian 12 machine (run as root for the apt part):
 #   - Debian: Mesa EGL/OSMesa for offscreen MuJoCo rendering on the CPU, iproute2 for network namespaces,
 #     ffmpeg for the operator-view video, and the venv module (python3.X-venv) when the interpreter lacks it.
-#   - Python: the project in editable mode with the robot, test and LSTM extras, into the virtual environment
+#   - Python: the project in editable mode with the robot, test, LSTM and plot extras, into the virtual environment
 #     .venv/ at the repository root (always, whichever Python it is; Debian's own is externally managed, PEP 668),
 #     at the versions in deploy/constraints.txt. The venv is made with $PYTHON (default: python3 on PATH) and is
 #     made again when $PYTHON is another interpreter than the one it was made with.
@@ -16,7 +16,7 @@ exec 1>&2
 ROOT=$PWD
 VENV=$ROOT/.venv
 CONSTRAINTS=deploy/constraints.txt
-EXTRAS=".[robot,test,lstm]"
+EXTRAS=".[robot,test,lstm,plot]"
 STAMP=$VENV/.prescient-setup
 
 log() { echo "setup: $*"; }

@@ -75,7 +75,8 @@ def _load(target: str) -> Callable[[list[str] | None], int]:
             raise SystemExit(f"teleop: {module_name} is not available in this version of Prescient") from e
         raise SystemExit(
             f"teleop: this command needs the Python package {e.name!r}, which is not installed; "
-            f"install the robot extras with `pip install -e '.[robot]'` (or the package itself)"
+            f"install the extra that brings it (`pip install -e '.[robot]'` for the simulator and controller, "
+            f"`'.[plot]'` for plots), or the package itself; `bash deploy/setup.sh` installs them all"
         ) from e
     return getattr(module, func_name)
 

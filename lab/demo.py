@@ -39,7 +39,9 @@ DEFAULT_TASKS = ("BottleTable", "PickBoxMid", "PlaceBoxTable")
 
 
 def _default_profile() -> str:
-    p = Path(__file__).resolve().parents[1] / "deploy" / "profiles" / "paper.json"
+    from shared.delay_profiles import PROFILE_DIR
+
+    p = PROFILE_DIR / "paper.json"
     return str(p) if p.exists() else "paper"
 
 

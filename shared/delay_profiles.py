@@ -27,7 +27,7 @@ File format (JSON, one object; unknown keys are refused)::
 
 Omitted direction fields take their defaults (no loss, no duplication, independent delays, no outage, no cap).
 Profiles are found by name (:func:`load_profile`): built-in ones (:data:`BUILTIN_PROFILES`, among them the
-paper's profile, the default, and the Fig. 7 sweep), then ``deploy/profiles/<name>.json``, then a file path.
+paper's profile, the default, and the Fig. 7 sweep), then ``shared/profiles/<name>.json``, then a file path.
 """
 
 from __future__ import annotations
@@ -73,8 +73,8 @@ __all__ = [
     "tc_netem_lines",
 ]
 
-#: where the shipped profile files live (``deploy/profiles`` of the source tree)
-PROFILE_DIR = Path(__file__).resolve().parents[1] / "deploy" / "profiles"
+#: where the shipped profile files live (``shared/profiles``, package data: installed with the package)
+PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
 
 MAX_DELAY_MS = 60_000.0
 
@@ -724,14 +724,14 @@ def _builtins() -> dict[str, LinkProfile]:
     return out
 
 
-#: the profiles shipped with Prescient, by name (``deploy/profiles/<name>.json`` holds the same)
+#: the profiles shipped with Prescient, by name (``shared/profiles/<name>.json`` holds the same)
 BUILTIN_PROFILES: Mapping[str, LinkProfile] = _builtins()
 #: the paper's profile: forward Normal(750 ms, 100 ms), backward 750 ms constant
 DEFAULT_PROFILE: LinkProfile = BUILTIN_PROFILES["paper"]
 
 
 def profile_names() -> list[str]:
-    """Names :func:`load_profile` accepts (built-ins and files in ``deploy/profiles``)."""
+    """Names :func:`load_profile` accepts (built-ins and files in ``shared/profiles``)."""
     names = set(BUILTIN_PROFILES)
     if PROFILE_DIR.is_dir():
         names.update(p.stem for p in PROFILE_DIR.glob("*.json"))
@@ -739,7 +739,7 @@ def profile_names() -> list[str]:
 
 
 def load_profile(name_or_path: str) -> LinkProfile:
-    """A profile by name (built-in, then ``deploy/profiles/<name>.json``) or from a JSON file path."""
+    """A profile by name (built-in, then ``shared/profiles/<name>.json``) or from a JSON file path."""
     if name_or_path in BUILTIN_PROFILES:
         return BUILTIN_PROFILES[name_or_path]
     candidates = [PROFILE_DIR / f"{name_or_path}.json", Path(name_or_path)]

@@ -51,7 +51,7 @@ def test_every_builtin_round_trips_through_json_and_is_shipped(name: str) -> Non
     p = BUILTIN_PROFILES[name]
     assert profile_from_json(p.to_json()).to_dict() == p.to_dict()
     shipped = PROFILE_DIR / f"{name}.json"
-    assert shipped.is_file(), f"deploy/profiles/{name}.json is missing: run `teleop netem profiles --write deploy/profiles`"
+    assert shipped.is_file(), f"shared/profiles/{name}.json is missing: run `teleop netem profiles --write shared/profiles`"
     assert json.loads(shipped.read_text()) == p.to_dict(), f"{shipped.name} differs from the built-in profile"
 
 

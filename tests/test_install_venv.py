@@ -2,7 +2,7 @@
 deploy/constraints.txt, and the README's test command runs the suite with that venv's interpreter.
 
 - The suite itself, run as the README says (`.venv/bin/python -m pytest`), checks its own interpreter: a venv,
-  every constrained version installed, every dependency of `.[robot,test,lstm]` constrained (under CI=true it
+  every constrained version installed, every dependency of `.[robot,test,lstm,plot]` constrained (under CI=true it
   fails when run any other way).
 - A slow test builds a venv with Debian's own Python (externally managed, PEP 668) from a copy of this checkout
   and checks the same in it, then that a second run of setup.sh installs nothing.
@@ -32,7 +32,7 @@ import importlib.metadata as md, json, sys
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name as cn
 dists = {cn(d.metadata["Name"]): d for d in md.distributions()}
-closure, todo, done = {}, [("prescient", frozenset({"robot", "test", "lstm"}))], set()
+closure, todo, done = {}, [("prescient", frozenset({"robot", "test", "lstm", "plot"}))], set()
 while todo:
     name, extras = todo.pop()
     if (name, extras) in done:

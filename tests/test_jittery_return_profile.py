@@ -1,4 +1,4 @@
-"""The shipped profile with a jittery return path (deploy/profiles/paper_jittery_return.json): what it holds, and
+"""The shipped profile with a jittery return path (shared/profiles/paper_jittery_return.json): what it holds, and
 that the operator's playout latency chosen on its backward delays leaves under 1 % of frames late."""
 
 from __future__ import annotations
