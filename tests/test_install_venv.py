@@ -129,7 +129,7 @@ def _copy_checkout(dst: Path) -> None:
     (dst / "deploy").mkdir()
     for name in ("setup.sh", "constraints.txt"):
         shutil.copy2(ROOT / "deploy" / name, dst / "deploy" / name)
-    for package in ("shared", "operator_station", "robot_station", "netem"):
+    for package in ("shared", "operator_station", "robot_station", "netem", "lab"):
         shutil.copytree(ROOT / package, dst / package, ignore=ignore)
 
 
