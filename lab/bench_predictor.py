@@ -34,7 +34,7 @@ def _library_and_motions(model: str | None, dataset: str | None, preset: str, se
 
         ds = load_dataset(dataset, with_human=False)
     else:
-        from operator_station.inputs import generate_dataset
+        from operator_station.humans import generate_dataset
 
         ds = generate_dataset(preset, seed)
     tests = [motion_segment(t) for t in ds.test]

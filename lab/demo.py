@@ -103,7 +103,7 @@ class _Progress:
 
 def prepare_dataset(out: Path, seed: int, log: Callable[[str], None]) -> Path:
     """``out/dataset`` with the Multiple Tasks dataset of ``seed`` (generated unless already there)."""
-    from operator_station.inputs.presets import GENERATOR_VERSION, generate_dataset
+    from operator_station.humans.presets import GENERATOR_VERSION, generate_dataset
     from shared.dataset import save_dataset
 
     d = out / "dataset"

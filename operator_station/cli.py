@@ -17,7 +17,6 @@ import sys
 import threading
 from pathlib import Path
 
-import numpy as np
 
 from operator_station.inputs.base import InputSource
 from operator_station.station import ClockStep, OperatorStationConfig
@@ -34,38 +33,18 @@ log = logging.getLogger("operator")
 
 def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motions: int = 4,
                  dataset: str | None = None, split: str = "test", rest_s: float = 5.0) -> InputSource:
-    """The input source named on the command line, always looping (the station stops by duration or Ctrl-C).
+    """The input source named on the command line, from the registry (:func:`operator_station.inputs.make_source`),
+    always looping (the station stops by duration or Ctrl-C).
 
     ``synthetic``: ``n_motions`` trials of ``task`` from the human operator model, retargeted to the robot and
     played with rests in between; ``dataset``: the trajectories of a dataset split played one after another.
     """
-    from operator_station.inputs.replay import ReplaySource, build_session
+    import operator_station.humans.source  # noqa: F401  (registers "synthetic")
+    from operator_station.inputs import make_source
 
-    if kind == "synthetic":
-        from operator_station.inputs.operator_model import OperatorConfig, generate_motion
-        from operator_station.inputs.tasks import build_task
-        from operator_station.retargeting import Retargeting, RetargetingConfig
-
-        cfg = OperatorConfig()
-        rt = Retargeting(RetargetingConfig(human=cfg.body))
-        rng = np.random.default_rng(seed)
-        motions = []
-        for i in range(n_motions):
-            plan = build_task(task, rng)
-            human = generate_motion(plan, rng, speed_factor=1.0, config=cfg, retargeting=rt, name=f"{task}_{i}")
-            motions.append(rt.retarget(human))
-        return ReplaySource(build_session(motions, rest_s=rest_s), loop=True)
-    if kind == "dataset":
-        from shared.dataset import load_dataset
-
-        if not dataset:
-            raise ConfigError("--input dataset needs --dataset PATH")
-        ds = load_dataset(dataset, with_human=False)
-        trajs = ds.test if split == "test" else ds.train
-        if not trajs:
-            raise ConfigError(f"dataset {dataset!r} has no {split!r} trajectories")
-        return ReplaySource(build_session(list(trajs), rest_s=rest_s), loop=True)
-    raise ConfigError(f"unknown input {kind!r}; valid: synthetic, dataset")
+    options = {"synthetic": {"task": task, "seed": seed, "n_motions": n_motions},
+               "dataset": {"dataset": dataset, "split": split}}.get(kind, {})  # fmt: skip
+    return make_source(kind, rest_s=rest_s, **options)
 
 
 def _parser() -> argparse.ArgumentParser:

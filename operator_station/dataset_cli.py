@@ -31,7 +31,7 @@ def generate(preset: str, seed: int, out: Path, *, quiet: bool = False) -> Path:
     """Generate ``preset`` with ``seed`` into ``out``; returns the manifest path."""
     from tqdm import tqdm
 
-    from operator_station.inputs.presets import generate_dataset
+    from operator_station.humans.presets import generate_dataset
 
     with tqdm(total=None, desc=f"{preset} seed {seed}", unit="traj", disable=quiet) as bar:
 

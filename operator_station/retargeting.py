@@ -28,7 +28,7 @@ from typing import Mapping
 
 import numpy as np
 
-from operator_station.inputs.human_body import HumanBody, trunk_rotation
+from operator_station.human_body import HumanBody, trunk_rotation
 from shared.channels import CHANNEL_NAMES, COMMAND_CHANNELS
 from shared.errors import ConfigError, DatasetError
 from shared.trajectory import Trajectory

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from typing import Callable, Literal, Mapping
 
 from shared.errors import ConfigError
+from shared.min_jerk import min_jerk_profile
 
 __all__ = [
     "BLEND_STRATEGIES",
@@ -73,8 +74,7 @@ def linear_blend(x: float) -> float:
 
 def smoothstep_blend(x: float) -> float:
     """beta = 10 x^3 - 15 x^4 + 6 x^5 (minimum-jerk), x clipped to [0, 1]."""
-    t = _clip01(x)
-    return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+    return float(min_jerk_profile(_clip01(x)))
 
 
 def step_blend(x: float) -> float:

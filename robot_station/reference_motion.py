@@ -17,6 +17,7 @@ import numpy as np
 from robot_station.controller import ControllerConfig, WholeBodyController
 from shared.channels import CHANNEL_INDEX, LEFT_HAND, RIGHT_HAND
 from shared.errors import ConfigError
+from shared.min_jerk import min_jerk_profile
 
 __all__ = ["ReachConfig", "minimum_jerk", "hand_reaches", "generate_reference"]
 
@@ -50,8 +51,7 @@ class ReachConfig:
 
 def minimum_jerk(p0: np.ndarray, p1: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Minimum-jerk interpolation: rows of ``p0 + (p1 - p0) (10 s^3 - 15 s^4 + 6 s^5)``, s (n,) in [0, 1]."""
-    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)[:, None]
-    return p0 + (p1 - p0) * (s**3 * (10.0 - 15.0 * s + 6.0 * s * s))
+    return p0 + (p1 - p0) * min_jerk_profile(s)[:, None]
 
 
 def _draw_target(rng: np.random.Generator, cfg: ReachConfig, side: str, start: np.ndarray) -> np.ndarray:

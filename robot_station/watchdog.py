@@ -41,6 +41,7 @@ import numpy as np
 
 from shared.channels import COMMAND_CHANNELS, N_CHANNELS
 from shared.errors import ConfigError
+from shared.min_jerk import min_jerk_profile
 
 __all__ = ["WatchdogConfig", "CommandWatchdog", "StopRamp", "ResumeBlend", "channel_groups"]
 
@@ -224,8 +225,7 @@ class ResumeBlend:
         """Blend weight in [0, 1] of the live command at ``now_ns``."""
         if self.duration_s <= 0:
             return 1.0
-        x = min(1.0, max(0.0, (now_ns - self.t_start_ns) * 1e-9 / self.duration_s))
-        return x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+        return float(min_jerk_profile((now_ns - self.t_start_ns) * 1e-9 / self.duration_s))
 
     def done(self, now_ns: int) -> bool:
         return self.weight(now_ns) >= 1.0

@@ -7,7 +7,7 @@ A task's *goal* is what its plan aims the hands at (paper, Sec. IV "Datasets"; M
   :data:`GRASP_TO_BOTTLE_M` further (:func:`bottle_xy_from_grasp`);
 - box tasks: the centre of the box (picked from, or put down at), the hands on both sides of it.
 
-The operator model (:mod:`operator_station.inputs.tasks`) scatters these goals from trial to trial and records
+The operator model (:mod:`operator_station.humans.tasks`) scatters these goals from trial to trial and records
 the goal of each trajectory in its ``meta["goal_m"]``; the robot's scene (:mod:`robot_station.scene`) is built
 from the same goals (:func:`robot_station.scene.scene_for_task`), so a motion and the scene it plays in agree.
 Pure data and arithmetic: no I/O.

@@ -16,7 +16,7 @@ from operator_station.dataset_stats import (
     peak_hand_speed,
     time_normalise,
 )
-from operator_station.inputs import generate_dataset
+from operator_station.humans import generate_dataset
 from shared.channels import CHANNEL_INDEX, CHANNEL_NAMES
 from shared.dataset import (
     ICUB_32_JOINTS,

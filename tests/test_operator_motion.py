@@ -8,18 +8,10 @@ import numpy as np
 import pytest
 
 from operator_station.dataset_stats import peak_hand_speed
-from operator_station.inputs import (
-    GENERATOR_VERSION,
-    MULTIPLE_TASKS,
-    TABLE_I,
-    OperatorConfig,
-    build_task,
-    generate_dataset,
-    generate_motion,
-)
-from operator_station.inputs.min_jerk import Submovement, min_jerk_profile, min_jerk_speed, superpose
-from operator_station.inputs.presets import GOAL_MIN_SEPARATION_M, SPEED_EXTRAPOLATION
-from operator_station.inputs.tasks import OBSTACLE_STYLES_TEST, OBSTACLE_STYLES_TRAIN
+from operator_station.humans import GENERATOR_VERSION, MULTIPLE_TASKS, OperatorConfig, TABLE_I, build_task, generate_dataset, generate_motion
+from shared.min_jerk import Submovement, min_jerk_profile, min_jerk_speed, superpose
+from operator_station.humans.presets import GOAL_MIN_SEPARATION_M, SPEED_EXTRAPOLATION
+from operator_station.humans.tasks import OBSTACLE_STYLES_TEST, OBSTACLE_STYLES_TRAIN
 from operator_station.retargeting import HUMAN_CHANNELS
 from shared.channels import CHANNEL_NAMES
 from shared.errors import ConfigError

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from operator_station.inputs import generate_dataset
+from operator_station.humans import generate_dataset
 from lab.experiments.predictability import (
     BoundConfig,
     SplitStream,

@@ -5,16 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from operator_station.inputs import (
-    INPUT_SOURCES,
-    InputSource,
-    Pacer,
-    ReplaySource,
-    build_session,
-    generate_dataset,
-    make_source,
-    play_source,
-)
+from operator_station.humans import generate_dataset
+from operator_station.inputs import INPUT_SOURCES, InputSource, Pacer, ReplaySource, build_session, make_source, play_source
 from shared.channels import CHANNEL_NAMES
 from shared.clock import ManualClock, MonotonicClock
 from shared.errors import ConfigError

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from operator_station.inputs import HumanBody, generate_dataset
+from operator_station.human_body import HumanBody
+from operator_station.humans import generate_dataset
 from operator_station.retargeting import HUMAN_CHANNELS, HUMAN_JOINTS, Retargeting, RetargetingConfig
 from shared.channels import CHANNEL_INDEX, CHANNEL_NAMES, COMMAND_CHANNELS, validate_command_vector
 from shared.errors import ConfigError, DatasetError

@@ -92,8 +92,8 @@ def _generated_motion(task: str, seed: int, goal_m=None):
     """One motion of ``task`` from the operator model (as the dataset generator makes it), retargeted."""
     from dataclasses import replace
 
-    from operator_station.inputs.operator_model import OperatorConfig, generate_motion
-    from operator_station.inputs.tasks import TaskOptions, build_task
+    from operator_station.humans.operator_model import OperatorConfig, generate_motion
+    from operator_station.humans.tasks import TaskOptions, build_task
     from operator_station.retargeting import Retargeting, RetargetingConfig
 
     cfg = OperatorConfig()
@@ -141,14 +141,14 @@ def test_the_robot_replaying_a_generated_motion_reaches_the_object_of_its_scene(
 
 @pytest.mark.slow
 def test_a_goals_dataset_bottle_is_where_its_manifest_says_and_is_reached(controller):
-    from operator_station.inputs.presets import goal_positions
+    from operator_station.humans.presets import goal_positions
 
     _, test_goals = goal_positions(0, 7, 10)
     g = test_goals[0]
     traj, plan = _generated_motion("BottleTable", seed=1, goal_m=tuple(g))
     v = scene_for_trajectory("BottleTable", {"goal_m": list(plan.goal_m)})
     sim = Simulation(v, q0=controller.joint_positions(), T_world_base0=controller.robot.get_T_world_fbase())
-    # the manifest's bottle_xy_m for this goal (operator_station.inputs.presets) is where the bottle stands
+    # the manifest's bottle_xy_m for this goal (operator_station.humans.presets) is where the bottle stands
     np.testing.assert_allclose(sim.object_position("bottle")[:2], [g[0] + 0.03, g[1] + 0.01], atol=1e-9)
     assert _closest_approach_m(sim, "BottleTable", traj, WholeBodyController) < 0.015
 

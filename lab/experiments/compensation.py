@@ -1,7 +1,7 @@
 """The delay compensation experiment: Table S2, Fig. 6 and Fig. 7 of the paper, fast mode.
 
 Fast mode (one process, no network): for every dataset seed, the operator's test motions from the generator
-(:func:`operator_station.inputs.presets.generate_dataset`) are played as one continuous session (rest, motion,
+(:func:`operator_station.humans.presets.generate_dataset`) are played as one continuous session (rest, motion,
 rest, ...); a task library is trained on the train split (demos cut with the robot's own onset/end rule); the
 :class:`~robot_station.prescient_policy.PrescientPolicy` runs tick by tick at 100 Hz exactly as the station
 would, with per-message forward delays drawn from the profile (METHOD.md: tau_f ~ Normal(tau/2, (2/15) tau/2),
@@ -351,7 +351,7 @@ def _right_hand(scores: Sequence[MotionScore]) -> dict[str, Any]:
 
 def run_experiment(cfg: CompensationExperimentConfig, out_dir: Path, *, sweep: bool = True) -> dict[str, Any]:
     """Run the fast mode and write the outputs (module docstring); returns the results dict."""
-    from operator_station.inputs.presets import generate_dataset
+    from operator_station.humans.presets import generate_dataset
 
     out_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
@@ -594,7 +594,7 @@ def run_online_experiment(
 
     Writes ``out_dir/results.json`` and returns it.
     """
-    from operator_station.inputs.presets import generate_dataset
+    from operator_station.humans.presets import generate_dataset
     from lab.experiments.online import run_online
 
     seed = cfg.seeds[0] if seed is None else seed

@@ -32,7 +32,7 @@ def iter_datasets(root: str | Path | None, presets: tuple[str, ...], seeds: tupl
             if preset in presets:
                 yield preset, int(ds.manifest.get("seed", 0)), ds
         return
-    from operator_station.inputs import generate_dataset
+    from operator_station.humans import generate_dataset
 
     for preset in presets:
         for seed in seeds:

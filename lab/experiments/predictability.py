@@ -127,9 +127,9 @@ def _quiet(cfg):
 def _one_trial(preset: str, seed: int, meta: dict, i_split: int, stream: SplitStream, noise: bool):
     """Regenerate one test motion exactly as :func:`operator_station.inputs.generate_dataset` does, drawing from
     ``stream``; returns (robot-space Trajectory, phase start marks in stream calls)."""
-    from operator_station.inputs.operator_model import OperatorConfig, generate_motion
-    from operator_station.inputs.presets import TABLE_I, _speed, goal_positions
-    from operator_station.inputs.tasks import MULTIPLE_TASKS, OBSTACLE_STYLES_TEST, TaskOptions, build_task
+    from operator_station.humans.operator_model import OperatorConfig, generate_motion
+    from operator_station.humans.presets import TABLE_I, _speed, goal_positions
+    from operator_station.humans.tasks import MULTIPLE_TASKS, OBSTACLE_STYLES_TEST, TaskOptions, build_task
     from operator_station.retargeting import Retargeting, RetargetingConfig
 
     cfg = OperatorConfig()
@@ -177,7 +177,7 @@ def conditional_replays(
     Returns:
         (robot-space trajectories on the generator's timeline, number of kept draws).
     """
-    from operator_station.inputs.operator_model import OperatorConfig
+    from operator_station.humans.operator_model import OperatorConfig
 
     cfg = OperatorConfig()
     lead_s = cfg.gaze_lead_s[1] + 3.0 * cfg.posture_lag_sd_s if started_margin_s is None else float(started_margin_s)
@@ -272,7 +272,7 @@ def run_bound(presets: Sequence[str], seeds: Sequence[int], cfg: BoundConfig, *,
 
     from tqdm import tqdm
 
-    from operator_station.inputs import generate_dataset
+    from operator_station.humans import generate_dataset
 
     out: dict[str, Any] = {"config": asdict(cfg), "hand_rms_cm": {}, "horizon_cm": {}, "per_motion": {}}
     for preset in presets:

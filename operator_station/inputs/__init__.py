@@ -5,7 +5,7 @@ for the paper's tasks (:func:`generate_motion`), the presets build datasets like
 (:func:`generate_dataset`), and :class:`ReplaySource` plays them back in real time.
 
 Names are imported lazily (PEP 562), so that :mod:`operator_station.retargeting` can use
-:mod:`operator_station.inputs.human_body` without importing the operator model, which itself retargets.
+:mod:`operator_station.human_body` without importing the operator model, which itself retargets.
 """
 
 from __future__ import annotations
@@ -18,24 +18,13 @@ _EXPORTS = {
     "INPUT_SOURCES": "base",
     "make_source": "base",
     "register_source": "base",
-    "HumanBody": "human_body",
-    "OperatorConfig": "operator_model",
-    "generate_motion": "operator_model",
     "Pacer": "pacer",
     "PacerStats": "pacer",
     "play_source": "playback",
-    "GENERATOR_VERSION": "presets",
-    "PRESETS": "presets",
-    "TABLE_I": "presets",
-    "generate_dataset": "presets",
     "ReplaySource": "replay",
     "Segment": "replay",
     "Session": "replay",
     "build_session": "replay",
-    "MULTIPLE_TASKS": "tasks",
-    "TASKS": "tasks",
-    "TaskOptions": "tasks",
-    "build_task": "tasks",
 }
 
 __all__ = list(_EXPORTS)

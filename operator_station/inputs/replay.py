@@ -16,7 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from operator_station.inputs.base import InputSource, register_source
-from operator_station.inputs.min_jerk import min_jerk_profile
+from shared.min_jerk import min_jerk_profile
 from shared.channels import CHANNEL_NAMES
 from shared.errors import ConfigError
 from shared.trajectory import Trajectory
@@ -194,3 +194,17 @@ class ReplaySource(InputSource):
     @property
     def duration_s(self) -> float:
         return float(self._t_rel[-1])
+
+
+@register_source("dataset")
+def dataset_source(*, dataset: str | None = None, split: str = "test", rest_s: float = 5.0, loop: bool = True) -> InputSource:
+    """The trajectories of a dataset split (``teleop dataset``) played one after another, ``rest_s`` [s] apart."""
+    from shared.dataset import load_dataset
+
+    if not dataset:
+        raise ConfigError("--input dataset needs --dataset PATH")
+    ds = load_dataset(dataset, with_human=False)
+    trajs = ds.test if split == "test" else ds.train
+    if not trajs:
+        raise ConfigError(f"dataset {dataset!r} has no {split!r} trajectories")
+    return ReplaySource(build_session(list(trajs), rest_s=rest_s), loop=loop)

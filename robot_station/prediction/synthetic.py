@@ -10,15 +10,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shared.min_jerk import min_jerk_profile
 from shared.trajectory import Trajectory
 
 __all__ = ["SyntheticTasks", "minimum_jerk"]
 
 
 def minimum_jerk(tau: np.ndarray) -> np.ndarray:
-    """s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on tau in [0, 1] (clipped), shape of ``tau``."""
-    x = np.clip(tau, 0.0, 1.0)
-    return x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
+    """s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on tau in [0, 1] (clipped), shape of ``tau``
+    (:func:`shared.min_jerk.min_jerk_profile`)."""
+    return min_jerk_profile(tau)
 
 
 @dataclass(frozen=True)

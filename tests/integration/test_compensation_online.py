@@ -13,7 +13,7 @@ pytest.importorskip("placo")
 
 @pytest.mark.slow
 def test_prescient_robot_station_through_the_emulator(tmp_path) -> None:
-    from operator_station.inputs.presets import generate_dataset
+    from operator_station.humans.presets import generate_dataset
     from lab.experiments.compensation import CompensationExperimentConfig, train_library
     from lab.experiments.online import run_online
     from lab.experiments.scoring import score_motions

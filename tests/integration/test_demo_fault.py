@@ -23,7 +23,7 @@ OUTAGE_AT_S, OUTAGE_S = 6.0, 2.0
 
 @pytest.mark.slow
 def test_compensation_resumes_after_an_emulator_restart_and_garbage_is_not_executed(tmp_path: Path) -> None:
-    from operator_station.inputs.presets import generate_dataset
+    from operator_station.humans.presets import generate_dataset
     from shared.channels import lower_bounds, upper_bounds
     from shared.dataset import save_dataset
     from lab.demo import DemoConfig, pick_motions, prepare_model, run_once

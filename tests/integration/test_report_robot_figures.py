@@ -21,7 +21,7 @@ R = [CHANNEL_INDEX[n] for n in RIGHT_HAND]
 def test_robot_figures_of_a_short_prescient_session(tmp_path: Path) -> None:
     import matplotlib.image as mpimg
 
-    from operator_station.inputs.presets import generate_dataset
+    from operator_station.humans.presets import generate_dataset
     from shared.dataset import save_dataset
     from lab.demo import DemoConfig, pick_motions, prepare_model, run_once
     from shared.errors import DecodeError

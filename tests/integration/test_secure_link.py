@@ -624,7 +624,7 @@ def test_the_demo_runs_in_secure_mode(tmp_path: Path) -> None:
     signed commands and refused none."""
     pytest.importorskip("placo")
     pytest.importorskip("mujoco")
-    from operator_station.inputs.presets import generate_dataset
+    from operator_station.humans.presets import generate_dataset
     from shared.dataset import save_dataset
     from lab.demo import DemoConfig, pick_motions, prepare_model, run_once
 

@@ -37,9 +37,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import lfilter
 
-from operator_station.inputs.human_body import HumanBody, trunk_rotation
-from operator_station.inputs.min_jerk import Submovement, superpose
-from operator_station.inputs.tasks import REST, REST_OFFSET_FROM_SHOULDER_M, Phase, Posture, TaskPlan
+from operator_station.human_body import HumanBody, trunk_rotation
+from shared.min_jerk import Submovement, superpose
+from operator_station.humans.tasks import REST, REST_OFFSET_FROM_SHOULDER_M, Phase, Posture, TaskPlan
 from operator_station.retargeting import HUMAN_CHANNELS, HUMAN_JOINTS, Retargeting
 from shared.channels import channel
 from shared.errors import ConfigError
@@ -338,7 +338,7 @@ def generate_motion(
     """One trial of ``plan`` as a human-space motion.
 
     Args:
-        plan: the task plan (from :func:`operator_station.inputs.tasks.build_task`).
+        plan: the task plan (from :func:`operator_station.humans.tasks.build_task`).
         rng: all randomness of the trial.
         speed_factor: overall speed (> 1 faster); every duration is divided by it [-].
         config: operator variability; defaults to :class:`OperatorConfig`.

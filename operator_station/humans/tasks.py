@@ -9,7 +9,7 @@ as a person does when they move until the robot's hand touches the object.
 Each builder returns a :class:`TaskPlan`: a start state and a list of :class:`Phase` (one movement each, then
 a hold). Builders draw the trial-to-trial scatter of object positions and the choice of strategy from the
 ``rng`` they are given; the motor variability (timing, speed, curvature, hesitations, corrections, tremor,
-noise) is added by :mod:`operator_station.inputs.operator_model`.
+noise) is added by :mod:`operator_station.humans.operator_model`.
 """
 
 from __future__ import annotations

@@ -16,8 +16,8 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from operator_station.inputs.operator_model import OperatorConfig, generate_motion
-from operator_station.inputs.tasks import (
+from operator_station.humans.operator_model import OperatorConfig, generate_motion
+from operator_station.humans.tasks import (
     BOTTLE_TABLE_M,
     MULTIPLE_TASKS,
     OBSTACLE_STYLES_TEST,
