@@ -259,6 +259,12 @@ class OperatorLink:
             self._pub_estop.put(msg.encode())
         return msg
 
+    def robot_took_run(self) -> bool:
+        """Whether the robot's newest announcement names this run as its current one (it executes our commands)."""
+        with self._lock:
+            ra = self._robot_announcement
+        return ra is not None and ra[0].info.get("operator_run") == self.run_tag
+
     def estop_acknowledged(self, ack_run: Any, ack_seq: Any, seq: int) -> bool:
         """Whether the robot's acknowledgement (``estop_ack_run``, ``estop_ack_seq`` of its telemetry) covers
         this run's stop or reset ``seq``: it must name this run and a seq at least as new."""

@@ -67,6 +67,8 @@ class OperatorStationConfig:
         clock_drift_ppm: artificial rate error of this station's clock [ppm].
         clock_steps: artificial steps of this station's clock while running.
         warmup_s: wait after opening the session before the first command (Zenoh declarations propagate) [s].
+        robot_wait_s: then wait at most this long for the robot to take this run as its current one (it
+            announces so; commands sent before would be refused), re-announcing meanwhile [s]; then start anyway.
         link: the link's settings.
         estop_at_s: send an emergency stop this long after the start [s] (tests; None: never).
         estop_reset_at_s: send its explicit reset this long after the start [s] (None: never).
@@ -82,6 +84,7 @@ class OperatorStationConfig:
     clock_drift_ppm: float = 0.0
     clock_steps: tuple[ClockStep, ...] = ()
     warmup_s: float = 0.5
+    robot_wait_s: float = 10.0
     link: OperatorLinkConfig = field(default_factory=OperatorLinkConfig)
     estop_at_s: float | None = None
     estop_reset_at_s: float | None = None
@@ -102,8 +105,23 @@ class OperatorStationConfig:
             raise ConfigError(f"announce_period_s = {self.announce_period_s!r} must be > 0 s")
         if abs(self.clock_drift_ppm) > 1e4:
             raise ConfigError(f"clock_drift_ppm = {self.clock_drift_ppm!r} must be within +-1e4 ppm")
-        if self.warmup_s < 0:
-            raise ConfigError(f"warmup_s = {self.warmup_s!r} must be >= 0 s")
+        if self.warmup_s < 0 or self.robot_wait_s < 0:
+            raise ConfigError(f"warmup_s = {self.warmup_s!r} and robot_wait_s = {self.robot_wait_s!r} must be >= 0 s")
+
+
+def _wait_for_robot(link: OperatorLink, timeout_s: float, stop: threading.Event, announce: Callable[[], None]) -> None:
+    """Until the robot announces this run as its current one (the round trip of the announcement), at most
+    ``timeout_s`` [s]; re-announces every 0.2 s meanwhile (an announcement must name the robot's process, which the
+    link learns from the robot's announcement)."""
+    t_end = time.monotonic() + timeout_s
+    while not link.robot_took_run() and not stop.is_set() and time.monotonic() < t_end:
+        announce()
+        stop.wait(0.2)
+    if link.robot_took_run():
+        log.info("the robot executes this run (%s)", link.run_tag)
+    elif timeout_s > 0 and not stop.is_set():
+        log.warning("the robot has not taken this run as its current one within %.0f s: commanding anyway (they are "
+                    "refused until it does; is the robot running, and the emulator between?)", timeout_s)  # fmt: skip
 
 
 def run(
@@ -196,6 +214,7 @@ def run(
     ) as link, Presence(session, keys, "operator", time.monotonic_ns) as presence:  # ages: not the station clock
         announce("starting")
         stop.wait(cfg.warmup_s)
+        _wait_for_robot(link, cfg.robot_wait_s, stop, lambda: announce("starting"))
         t_start_mono = time.monotonic_ns()
         t0 = clock.now_ns()
         source.start(t0)

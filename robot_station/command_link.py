@@ -235,6 +235,8 @@ class RobotLink:
         self._run_tag = ""
         self._superseded: OrderedDict[str, None] = OrderedDict()
         self._announce_seq_of_run = -1
+        self._t_run_taken_ns: int | None = None
+        self._t_introduced_ns: int | None = None
 
         # commands (dedup state of the current run)
         self._queue: deque[ReceivedCommand] = deque()
@@ -435,6 +437,7 @@ class RobotLink:
             self._n_operator_restarts += 1
         self._run_id, self._run_tag = run_id, run_tag(run_id)
         self._announce_seq_of_run = -1
+        self._t_run_taken_ns = None
         self._seen.clear()
         self._seen_order.clear()
         self._newest_seq = -1
@@ -577,6 +580,8 @@ class RobotLink:
                 then(msg)
         except (DecodeError, ValidationError) as e:
             self._rejected_other.reject(f"announcement_{e.reason}", str(e))
+            if e.reason == "other_robot_run":
+                self._introduce(t_ns)
             return
         except Exception as e:
             self._rejected_other.reject("announcement_error", repr(e))
@@ -596,6 +601,11 @@ class RobotLink:
                 self._playout_effective_seq = msg.playout_effective_seq
             self._operator_announcement = msg
             self._t_operator_announcement_ns = t_ns
+            taken_now = self._t_run_taken_ns is None
+            if taken_now:
+                self._t_run_taken_ns = t_ns
+        if taken_now:
+            self.publish_announcement()  # tell the operator at once that its run is the current one
         if switched:
             # a new operator process may run on another host or after a clock step: its offset is learnt
             # afresh (about 2 s, uncompensated meanwhile) instead of the previous run's being used for it
@@ -604,6 +614,13 @@ class RobotLink:
                 self._clock_fit = None
             log.warning("operator restarted (new run %s): only its commands are executed from now on; the clock "
                         "offset estimate restarts", self._run_tag)  # fmt: skip
+
+    def _introduce(self, t_ns: int) -> None:
+        """An operator that does not know this robot process yet: announce it now (at most every 0.2 s), so
+        that its next announcement can name this robot's run."""
+        if self._t_introduced_ns is None or t_ns - self._t_introduced_ns >= 200_000_000:
+            self._t_introduced_ns = t_ns
+            self.publish_announcement()
 
     def _check_playout_latency(self, msg: Announcement) -> None:
         """The announced L must lie in [0, max_playout_latency_s] and, within a run, change only at a later
@@ -738,7 +755,8 @@ class RobotLink:
             self._announce_seq += 1
             status_now, info_now = self._announce_status, dict(self._announce_info)
         c = self.clock_estimate()
-        info_now.update(clock_theta_ns=c.theta_ns, clock_theta_std_ns=c.theta_std_ns, clock_converged=int(c.converged))
+        info_now.update(clock_theta_ns=c.theta_ns, clock_theta_std_ns=c.theta_std_ns, clock_converged=int(c.converged),
+                        operator_run=self.current_run())  # fmt: skip
         msg = Announcement(station="robot", seq=seq, t_ns=self.clock.now_ns(), run_id=self.run_id, status=status_now,
                            info=info_now)  # fmt: skip
         try:
