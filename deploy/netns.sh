@@ -61,9 +61,17 @@ up() {
   echo "netns.sh: $p-op ($(addr op "$n")) <-> $p-em ($(addr em "$n")) <-> $p-rb ($(addr rb "$n"))"
 }
 
+# the project's interpreter: $PYTHON, else the virtual environment deploy/setup.sh made, else python3
+default_python() {
+  local venv
+  venv="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/.venv/bin/python"
+  if [ -n "${PYTHON:-}" ]; then echo "$PYTHON"; elif [ -x "$venv" ]; then echo "$venv"; else echo python3; fi
+}
+
 certs() {  # certs DIR N: one deployment whose certificates name the emulator's and the robot's addresses
   local dir=$1 n=$2
-  local PY=${PYTHON:-python3}
+  local PY
+  PY=$(default_python)
   "$PY" -m shared.certs --out "$dir" --host "10.199.$n.2" --host "10.199.$((n + 1)).2" --host "10.199.$((n + 1)).1"
 }
 
@@ -92,7 +100,7 @@ case "$cmd" in
     up "$p" "$n"
     trap 'kill $(jobs -p) 2>/dev/null || true; wait || true; down "$p"' EXIT
     em_op="10.199.$n.2"; em_rb="10.199.$((n + 1)).2"
-    PY=${PYTHON:-python3}
+    PY=$(default_python)
     out=$(mktemp -d)
     # the emulator listens on the namespaces' addresses (beyond loopback): every hop in secure mode
     certs "$out/secure" "$n" >/dev/null
