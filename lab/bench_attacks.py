@@ -60,6 +60,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
 from lab.attack_figures import TickSample, backlog_s, counter_delta, longest_tick_gap_ms, peak_growth_mb, values_seen
 from shared.errors import ConfigError, PrescientError
 
@@ -586,24 +587,28 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-realtime", action="store_true",
                    help="run the robot's control loop with normal scheduling (default: SCHED_FIFO 50 where permitted)")
     p.add_argument("--work-dir", default=None, metavar="DIR", help="certificates, logs and statistics (default: a temporary folder)")
+    add_floor_arguments(p, short_flag="--short")
     a = p.parse_args(argv)
     try:
         cfg = AttackBenchConfig.short() if a.short else AttackBenchConfig()
         cfg = dataclasses.replace(cfg, flood_rate_hz=a.flood_rate_hz, cameras=cfg.cameras and not a.no_cameras,
                                   realtime_priority=None if a.no_realtime else cfg.realtime_priority,
                                   **({"window_s": a.window_s} if a.window_s is not None else {}))  # fmt: skip
-        with tempfile.TemporaryDirectory(prefix="prescient-attacks-") as tmp:
+        floor_cfg = floor_config_from_args(a, short=a.short)
+        with FloorRun(floor_cfg) as floor, tempfile.TemporaryDirectory(prefix="prescient-attacks-") as tmp:
             work = Path(a.work_dir) if a.work_dir else Path(tmp)
             out = run_bench(cfg, work, progress=lambda s: print(f"[{time.strftime('%H:%M:%S')}] attacks: {s}", file=sys.stderr, flush=True))
     except PrescientError as e:
         print(f"teleop bench attacks: {e}", file=sys.stderr)
         return 1
+    out.update(machine_floor=floor.figures, load_processes=floor_cfg.load_processes)
     Path(a.json).parent.mkdir(parents=True, exist_ok=True)
     Path(a.json).write_text(json.dumps(out, indent=2, default=str) + "\n")
     for name, v in out["figures"].items():
         t = out["targets"].get(name)
         mark = "" if t is None else f"  (target {t['bound']}: {'met' if t['met'] else 'MISSED'})"
         print(f"{name}: {v if not isinstance(v, float) else round(v, 3)}{mark}")
+    print("\n".join(floor_lines(floor.figures)))
     print(f"all targets met: {out['all_met']} ({out['wall_s']:.0f} s, load {out['machine']['load_avg_1min']:.1f})")
     return 0 if out["all_met"] else 2
 

@@ -14,6 +14,9 @@ Figures per profile (errors = estimate - truth):
 - ``converged_after_s``: the time from the probe's start after which the absolute error stays below twice
   the profile's p95 target (paper 2 x 10 ms, loopback 2 x 0.5 ms, queueing 2 x 5 ms) until the end.
 
+``machine_floor``: the machine's floor, measured once before the first profile (:mod:`lab.machine_floor`;
+``--floor-s``, ``--load N``).
+
 Targets: paper |mean| < 2 ms and p95 < 10 ms; loopback without delay p95 < 0.5 ms; queueing (750 ms +
 Exp(20 ms) both ways) p95 < 5 ms; converged within 15 s on each. Remember that any difference between the
 mean delays of the two directions is invisible to the estimator (see :mod:`shared.clock_sync`); these
@@ -33,6 +36,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
+from shared.errors import ConfigError
 
 __all__ = ["PROFILE_TARGETS_P95_MS", "truth_theta_ns", "clock_figures", "run_profile", "main"]
 
@@ -243,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="run the emulator, the operator station and the probe under SCHED_FIFO when permitted "
                    "(default on: on a loaded machine, late timestamps of a starved process bias the offset)")
     p.add_argument("--log-dir", default=None, help="keep the processes' logs here")
+    add_floor_arguments(p)
     args = p.parse_args(argv if argv is None else args_list)
     step = tuple(float(x) for x in args.step.split(":")) if args.step else None
     figures: dict[str, Any] = {"offset_s": args.offset_s, "drift_ppm": args.drift_ppm, "profiles": {}}
@@ -250,21 +257,25 @@ def main(argv: list[str] | None = None) -> int:
         from tqdm import tqdm
 
         names = [n.strip() for n in args.profiles.split(",") if n.strip()]
-        for name in tqdm(names, desc="profiles", unit="profile", file=sys.stderr):
-            fig = run_profile(name, duration_s=args.duration_s, offset_s=args.offset_s, drift_ppm=args.drift_ppm,
-                              ping_rate_hz=args.ping_rate_hz, steady_after_s=args.steady_after_s,
-                              step=step, log_dir=Path(args.log_dir) if args.log_dir else None,  # type: ignore[arg-type]
-                              seed=args.seed, realtime=args.realtime)
-            figures["profiles"][_LABEL.get(name, name)] = fig
-            line = (f"{_LABEL.get(name, name):<9} offset_error_ms_mean {fig['offset_error_ms_mean']:+.3f}  "
-                    f"offset_error_ms_p95 {fig['offset_error_ms_p95']:.3f} (target {fig['target_p95_ms']:g})  "
-                    f"converged_after_s {fig['converged_after_s']:.2f}  pongs {fig['pongs_received']}/{fig['pings_sent']}")
-            if "reconverged_after_step_s" in fig:
-                line += f"  step detected {fig['steps_detected']}, re-converged {fig['reconverged_after_step_s']:.2f} s"
-            tqdm.write(line)
-    except (RuntimeError, ValueError) as e:
+        floor = FloorRun(floor_config_from_args(args))
+        with floor:
+            for name in tqdm(names, desc="profiles", unit="profile", file=sys.stderr):
+                fig = run_profile(name, duration_s=args.duration_s, offset_s=args.offset_s, drift_ppm=args.drift_ppm,
+                                  ping_rate_hz=args.ping_rate_hz, steady_after_s=args.steady_after_s,
+                                  step=step, log_dir=Path(args.log_dir) if args.log_dir else None,  # type: ignore[arg-type]
+                                  seed=args.seed, realtime=args.realtime)
+                figures["profiles"][_LABEL.get(name, name)] = fig
+                line = (f"{_LABEL.get(name, name):<9} offset_error_ms_mean {fig['offset_error_ms_mean']:+.3f}  "
+                        f"offset_error_ms_p95 {fig['offset_error_ms_p95']:.3f} (target {fig['target_p95_ms']:g})  "
+                        f"converged_after_s {fig['converged_after_s']:.2f}  pongs {fig['pongs_received']}/{fig['pings_sent']}")
+                if "reconverged_after_step_s" in fig:
+                    line += f"  step detected {fig['steps_detected']}, re-converged {fig['reconverged_after_step_s']:.2f} s"
+                tqdm.write(line)
+    except (RuntimeError, ValueError) as e:  # ConfigError is a ValueError
         print(f"teleop bench clock: {e}", file=sys.stderr)
         return 1
+    figures.update(machine_floor=floor.figures, load_processes=floor.cfg.load_processes)
+    print("\n".join(floor_lines(floor.figures)))
     Path(args.json).parent.mkdir(parents=True, exist_ok=True)
     Path(args.json).write_text(json.dumps(figures, indent=2))
     return 0

@@ -64,6 +64,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from shared.errors import ConfigError, PrescientError
+from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
 from lab.video_windows import CameraStream, freeze_episodes, video_window_figures
 
 __all__ = ["FaultSpec", "FAULTS", "CI_SUBSET", "FaultCampaignConfig", "run_campaign", "fault_figures", "main"]
@@ -743,6 +744,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="with --policy prescient, watch up to this long beyond SETTLE after a fault for compensation "
                    "to resume (ends earlier once it has, or 3 s after a recognition without it) [s] (default 20)")
     p.add_argument("--work-dir", default=None, metavar="DIR", help="process logs and statistics (default: beside --json)")
+    add_floor_arguments(p, short_flag="--ci")
     a = p.parse_args(argv)
     try:
         faults = CI_SUBSET if a.ci else tuple(f for f in a.faults.split(",") if f)
@@ -751,11 +753,15 @@ def main(argv: list[str] | None = None) -> int:
                                   playout_latency_ms=a.playout_latency_ms,
                                   compensation_wait_s=a.compensation_wait_s)  # fmt: skip
         work = Path(a.work_dir) if a.work_dir else Path(a.json).with_suffix("")
-        fig = run_campaign(cfg, work, log=lambda s: print(s, file=sys.stderr))
+        floor_cfg = floor_config_from_args(a, short=a.ci)
+        with FloorRun(floor_cfg) as floor:
+            fig = run_campaign(cfg, work, log=lambda s: print(s, file=sys.stderr))
     except PrescientError as e:
         print(f"teleop bench faults: {e}", file=sys.stderr)
         return 1
+    fig.update(machine_floor=floor.figures, load_processes=floor_cfg.load_processes)
     Path(a.json).write_text(json.dumps(fig, indent=2, default=str) + "\n")
+    print("\n".join(floor_lines(floor.figures)))
     summary = {k: fig[k] for k in ("crashes", "bad_commands_executed", "commands_sent", "commands_accepted", "commands_lost")}
     print(json.dumps(summary))
     for r in fig["faults"]:

@@ -7,9 +7,12 @@ emulator (:mod:`lab.bench_peer`). Both peers stamp send and arrival with the mac
 Figures:
 
 - ``release_error_ms_p50`` / ``_p99``: end to end, (arrival - send) - intended delay, over every message of
-  both directions (target p99 < 2 ms). It includes both Zenoh hops and the release thread's lateness.
+  both directions (target: p99 at most max(2 ms, the machine floor's sleep-jitter p99 + 1 ms),
+  ``release_error_bound_ms``). It includes both Zenoh hops and the release thread's lateness.
 - per direction, the delivered one-way delay's mean and standard deviation against the profile's
-  (targets: mean within 5 ms and standard deviation within 5 ms; a constant direction within 1 ms).
+  (targets: mean within 5 ms and standard deviation within 5 ms; a constant direction within 1 ms plus the
+  floor's sleep-jitter p50, ``tolerance_ms``, the fixed part in ``tolerance_fixed_ms``).
+- ``machine_floor``: the machine's floor measured before the processes start (:mod:`lab.machine_floor`).
 - ``lost_fraction``: messages sent and never delivered (0 without a loss profile).
 - ``reordered_adjacent_fraction`` (forward): how often a command arrived before the one sent just before it.
 """
@@ -27,10 +30,19 @@ from typing import Any
 import numpy as np
 
 from shared.delay_profiles import ConstantDelay, load_profile, profile_names
+from lab.machine_floor import FloorConfig, FloorRun, add_floor_arguments, bound_ms, floor_config_from_args, floor_lines
 from lab.process_group import ProcessGroup
+from shared.errors import ConfigError
 from shared.transport import free_tcp_port
 
-__all__ = ["run_bench", "summarise", "main"]
+__all__ = ["RELEASE_P99_FIXED_MS", "RELEASE_P99_MARGIN_MS", "run_bench", "summarise", "main"]
+
+#: the fixed bound of the release error's p99 [ms] and the margin over the floor's sleep-jitter p99 [ms]
+RELEASE_P99_FIXED_MS = 2.0
+RELEASE_P99_MARGIN_MS = 1.0
+#: a constant direction's mean within this [ms] plus the floor's sleep-jitter p50; a jittered one within 5 ms
+CONSTANT_MEAN_FIXED_MS = 1.0
+JITTERED_TOLERANCE_MS = 5.0
 
 
 def _wait_ready(proc, timeout_s: float = 20.0) -> None:  # type: ignore[no-untyped-def]
@@ -44,12 +56,14 @@ def _wait_ready(proc, timeout_s: float = 20.0) -> None:  # type: ignore[no-untyp
     raise RuntimeError(f"the emulator did not start:\n{proc.tail()}")
 
 
-def _direction_figures(rows: list[list[Any]], sent: int, mean_ms: float, std_ms: float, constant: bool) -> dict[str, Any]:
+def _direction_figures(rows: list[list[Any]], sent: int, mean_ms: float, std_ms: float, constant: bool,
+                       floor_p50_ms: float | None = None) -> dict[str, Any]:
     a = np.array(rows, dtype=np.float64).reshape(-1, 5)
     originals = a[a[:, 4] == 0] if a.size else a
     delay_ms = (originals[:, 2] - originals[:, 1]) * 1e-6
     unique = len(np.unique(a[:, 0])) if a.size else 0
-    tol_ms = 1.0 if constant else 5.0
+    fixed_ms = CONSTANT_MEAN_FIXED_MS if constant else JITTERED_TOLERANCE_MS
+    tol_ms = fixed_ms + (floor_p50_ms or 0.0) if constant else fixed_ms
     missing = sorted(set(range(sent)) - set(int(x) for x in a[:, 0])) if sent else []
     out: dict[str, Any] = {
         "sent": sent,
@@ -62,12 +76,13 @@ def _direction_figures(rows: list[list[Any]], sent: int, mean_ms: float, std_ms:
         "profile_delay_ms_mean": mean_ms,
         "profile_delay_ms_std": std_ms,
         "tolerance_ms": tol_ms,
+        "tolerance_fixed_ms": fixed_ms,
         "missing_seqs": missing[:20],
     }
     out["mean_error_ms"] = out["delay_ms_mean"] - mean_ms
     out["std_error_ms"] = out["delay_ms_std"] - std_ms
     out["mean_ok"] = bool(abs(out["mean_error_ms"]) <= tol_ms)
-    out["std_ok"] = bool(abs(out["std_error_ms"]) <= tol_ms)
+    out["std_ok"] = bool(abs(out["std_error_ms"]) <= fixed_ms)
     if a.size:
         order = np.argsort(a[:, 2], kind="stable")
         seq_in_arrival = a[order, 0]
@@ -85,16 +100,20 @@ def _adjacent_reorder(rows: np.ndarray) -> float:
     return float(np.mean([b < a for a, b in pairs])) if pairs else float("nan")
 
 
-def summarise(profile_name: str, operator_out: dict, robot_out: dict, netem_stats: dict | None) -> dict[str, Any]:
-    """The bench figures from the two peers' records (see the module docstring)."""
+def summarise(profile_name: str, operator_out: dict, robot_out: dict, netem_stats: dict | None,
+              floor: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The bench figures from the two peers' records (see the module docstring); ``floor`` is the
+    ``machine_floor`` block the bounds are judged against (None: the fixed bounds alone)."""
     prof = load_profile(profile_name)
+    floor = floor or {}
+    p50 = floor.get("sleep_jitter_ms_p50")
     fwd = _direction_figures(
         robot_out["arrivals"], operator_out["sent"], prof.forward.delay.mean_ms, prof.forward.delay.std_ms,
-        isinstance(prof.forward.delay, ConstantDelay),
+        isinstance(prof.forward.delay, ConstantDelay), p50,
     )
     bwd = _direction_figures(
         operator_out["arrivals"], robot_out["sent"], prof.backward.delay.mean_ms, prof.backward.delay.std_ms,
-        isinstance(prof.backward.delay, ConstantDelay),
+        isinstance(prof.backward.delay, ConstantDelay), p50,
     )
     rows = np.array(robot_out["arrivals"] + operator_out["arrivals"], dtype=np.float64).reshape(-1, 5)
     rows = rows[rows[:, 3] >= 0]
@@ -110,13 +129,17 @@ def summarise(profile_name: str, operator_out: dict, robot_out: dict, netem_stat
         }
     sent = operator_out["sent"] + robot_out["sent"]
     unique = fwd["delivered_unique"] + bwd["delivered_unique"]
+    p99 = float(np.percentile(err_ms, 99))
+    bound = bound_ms(RELEASE_P99_FIXED_MS, floor.get("sleep_jitter_ms_p99"), RELEASE_P99_MARGIN_MS)
     out = {
         "profile": profile_name,
         "release_error_ms_p50": float(np.median(err_ms)),
         "release_error_ms_p99": float(np.percentile(err_ms, 99)),
         "release_error_ms_max": float(err_ms.max()),
         "release_error_ms_by_direction": per_dir,
-        "release_error_p99_ok": bool(np.percentile(err_ms, 99) < 2.0),
+        "release_error_bound_ms": bound,
+        "release_error_bound_fixed_ms": RELEASE_P99_FIXED_MS,
+        "release_error_p99_ok": bool(p99 <= bound),
         "lost_fraction": float(1.0 - unique / sent),
         "forward": fwd,
         "backward": bwd,
@@ -141,14 +164,16 @@ def run_bench(
     seed: int = 0,
     log_dir: Path | None = None,
     realtime: bool = True,
+    floor: FloorConfig | None = None,
 ) -> dict[str, Any]:
-    """Run the three processes and return the figures."""
+    """Run the machine floor (``floor``; default 10 s, no load), then the three processes; return the figures."""
     prof = load_profile(profile)
     max_delay_s = max(
         prof.forward.delay.mean_ms + 6 * prof.forward.delay.std_ms, prof.backward.delay.mean_ms + 6 * prof.backward.delay.std_ms
     ) * 1e-3
     drain_s = max_delay_s + 1.5
-    with tempfile.TemporaryDirectory(prefix="bench-netem-") as tmp:
+    floor_run = FloorRun(floor)
+    with floor_run, tempfile.TemporaryDirectory(prefix="bench-netem-") as tmp:
         work = Path(log_dir) if log_dir else Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
         rt = ["--realtime"] if realtime else ["--no-realtime"]
@@ -179,16 +204,19 @@ def run_bench(
         robot_out = json.loads((work / "robot.json").read_text())
         stats_path = work / "netem_stats.json"
         netem_stats = json.loads(stats_path.read_text()) if stats_path.is_file() else None
-    out = summarise(profile, operator_out, robot_out, netem_stats)
-    out.update(realtime=realtime, duration_s=duration_s, command_rate_hz=command_rate_hz, frame_rate_hz=frame_rate_hz, seed=seed)
+    out = summarise(profile, operator_out, robot_out, netem_stats, floor_run.figures)
+    out.update(machine_floor=floor_run.figures, load_processes=floor_run.cfg.load_processes, realtime=realtime, duration_s=duration_s, command_rate_hz=command_rate_hz, frame_rate_hz=frame_rate_hz, seed=seed)
     return out
 
 
 def _print(fig: dict[str, Any]) -> None:
     print(f"profile {fig['profile']}{' (SCHED_FIFO)' if fig['realtime'] else ''}: {fig['duration_s']:g} s, commands {fig['command_rate_hz']:g} Hz "
           f"({fig['command_payload_bytes']} B), frames {fig['frame_rate_hz']:g} Hz ({fig['frame_payload_bytes']} B)")
+    for line in floor_lines(fig["machine_floor"]):
+        print(line)
     print(f"release_error_ms_p50 {fig['release_error_ms_p50']:.3f}  release_error_ms_p99 {fig['release_error_ms_p99']:.3f}"
-          f"  (max {fig['release_error_ms_max']:.3f}; target p99 < 2 ms: {'ok' if fig['release_error_p99_ok'] else 'MISSED'})")
+          f"  (max {fig['release_error_ms_max']:.3f}; target p99 <= {fig['release_error_bound_ms']:.3f} ms = max(2, "
+          f"floor sleep p99 + 1): {'ok' if fig['release_error_p99_ok'] else 'MISSED'})")
     for d in ("forward", "backward"):
         f = fig[d]
         print(f"{d:<8} delay mean {f['delay_ms_mean']:.2f} ms (profile {f['profile_delay_ms_mean']:.2f}, "
@@ -216,14 +244,16 @@ def main(argv: list[str] | None = None) -> int:
                    help="run the emulator and both peers under SCHED_FIFO when permitted (root or CAP_SYS_NICE; "
                    "default on, as the emulator runs by default)")
     p.add_argument("--log-dir", default=None, help="keep the processes' logs and records here")
+    add_floor_arguments(p)
     args = p.parse_args(argv)
     try:
         fig = run_bench(
             profile=args.profile, duration_s=args.duration_s, command_rate_hz=args.command_rate_hz,
             frame_rate_hz=args.frame_rate_hz, frame_bytes=args.frame_bytes, seed=args.seed,
             log_dir=Path(args.log_dir) if args.log_dir else None, realtime=args.realtime,
+            floor=floor_config_from_args(args),
         )
-    except RuntimeError as e:
+    except (RuntimeError, ConfigError) as e:
         print(f"teleop bench netem: {e}", file=sys.stderr)
         return 1
     _print(fig)

@@ -5,7 +5,8 @@ and query the prediction one round trip ahead. Separately: one recognition over 
 the received prefix, and the online re-recognition, which also rebuilds the posteriors from the prior.
 Both the default per-channel filter and the correlated one are measured. Figures are wall-clock medians and
 99th percentiles on whatever machine runs it (shared machines give noisy tails), plus the process CPU time
-(``*_cpu_*``, less sensitive to other processes) and the load average at the end.
+(``*_cpu_*``, less sensitive to other processes) and the load average at the end; ``machine_floor``: the
+machine's floor measured before the timed loops (:mod:`lab.machine_floor`; ``--floor-s``, ``--load N``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import time
 
 import numpy as np
 
+from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
 from robot_station.prediction.blas_threads import rerun_single_threaded
 from robot_station.prediction.config import OnlineConfig, PrompConfig
 from robot_station.prediction.motions import motion_segment
@@ -118,15 +120,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--preset", default="multiple-tasks", help="generated preset when no --dataset (default multiple-tasks)")
     ap.add_argument("--seed", type=int, default=0, help="dataset seed when generating")
     ap.add_argument("--motions", type=int, default=6, help="test motions to run through (default 6)")
+    add_floor_arguments(ap)
     args = ap.parse_args(argv)
+    floor_cfg = floor_config_from_args(args)  # before the re-run: a bad --floor-s fails at once
     code = rerun_single_threaded("lab.bench_predictor", argv)  # one BLAS thread, as the robot station runs
     if code is not None:
         return code
     lib, motions = _library_and_motions(args.model, args.dataset, args.preset, args.seed)
-    res = bench(lib, motions, n_motions=args.motions)
+    with FloorRun(floor_cfg) as floor:
+        res = bench(lib, motions, n_motions=args.motions)
+    res.update(machine_floor=floor.figures, load_processes=floor_cfg.load_processes)
     os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
     with open(args.json, "w", encoding="utf-8") as fh:
         json.dump(res, fh, indent=1)
+    print("\n".join(floor_lines(floor.figures)))
     print(json.dumps(res, indent=1))
     return 0
 

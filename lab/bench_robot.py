@@ -12,7 +12,9 @@ forces to the tracking error; ``contact_tick_fraction`` reports how often a hand
 - ``hand_tracking_error_mm_p50`` / ``_p95`` / ``_max``: distance between the hand reference executed at a tick
   and the hand achieved under physics at the end of that tick, both hands, ticks in ``running`` mode only [mm];
 - ``com_margin_mm_min``: smallest signed distance of the physics CoM ground projection to the support polygon's
-  edge (> 0: inside) [mm].
+  edge (> 0: inside) [mm];
+- ``machine_floor``: the machine's floor measured before the station starts (:mod:`lab.machine_floor`;
+  ``--floor-s``, ``--load N``).
 """
 
 from __future__ import annotations
@@ -24,7 +26,9 @@ import time
 
 import numpy as np
 
+from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
 from robot_station.cameras import select_gl_backend
+from shared.errors import ConfigError
 
 __all__ = ["run_bench", "main"]
 
@@ -149,13 +153,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
                    help="run the control loop with SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE; default off)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_floor_arguments(p)
     a = p.parse_args(argv)
-    figures = run_bench(duration_s=a.duration_s, scene=a.scene, seed=a.seed, head_size=a.head_size,
-                        external_size=a.external_size, fps=a.fps, cameras=not a.no_cameras,
-                        camera_mode=a.camera_mode, render_nice=a.render_nice,
-                        realtime_priority=a.realtime_priority,
-                        progress=not a.no_progress)  # fmt: skip
+    try:
+        floor_cfg = floor_config_from_args(a)
+    except ConfigError as e:
+        print(f"teleop bench robot: {e}", file=sys.stderr)
+        return 2
+    with FloorRun(floor_cfg) as floor:
+        figures = run_bench(duration_s=a.duration_s, scene=a.scene, seed=a.seed, head_size=a.head_size,
+                            external_size=a.external_size, fps=a.fps, cameras=not a.no_cameras,
+                            camera_mode=a.camera_mode, render_nice=a.render_nice,
+                            realtime_priority=a.realtime_priority,
+                            progress=not a.no_progress)  # fmt: skip
+    figures.update(machine_floor=floor.figures, load_processes=floor_cfg.load_processes)
     text = json.dumps(figures, indent=2)
+    print("\n".join(floor_lines(floor.figures)))
     print(text)
     if a.json:
         with open(a.json, "w") as f:

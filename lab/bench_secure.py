@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
 from shared.certs import CertsConfig, build_deployment, write_deployment
 from shared.channels import lower_bounds, upper_bounds
 from shared.command_auth import CommandSigner, CommandVerifier, Keyring, SigningKey
@@ -113,12 +114,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--messages", type=int, default=500, help="commands delivered per transport (default 500)")
     p.add_argument("--rate-hz", type=float, default=100.0, help="delivery rate [Hz] (default 100)")
     p.add_argument("--json", metavar="PATH", help="also write the figures here")
+    add_floor_arguments(p)
     a = p.parse_args(argv)
-    out: dict[str, object] = {"signatures": bench_signatures(a.commands)}
-    with tempfile.TemporaryDirectory() as tmp:
-        write_deployment(build_deployment(CertsConfig(robot_id="bench"), now=dt.datetime.now(dt.timezone.utc)), tmp)
-        out["delivery_tcp"] = bench_delivery(a.messages, a.rate_hz, None)
-        out["delivery_tls_mtls_acl"] = bench_delivery(a.messages, a.rate_hz, Path(tmp))
+    floor_cfg = floor_config_from_args(a)
+    with FloorRun(floor_cfg) as floor:
+        out: dict[str, object] = {"signatures": bench_signatures(a.commands)}
+        with tempfile.TemporaryDirectory() as tmp:
+            write_deployment(build_deployment(CertsConfig(robot_id="bench"), now=dt.datetime.now(dt.timezone.utc)), tmp)
+            out["delivery_tcp"] = bench_delivery(a.messages, a.rate_hz, None)
+            out["delivery_tls_mtls_acl"] = bench_delivery(a.messages, a.rate_hz, Path(tmp))
+    out.update(machine_floor=floor.figures, load_processes=floor_cfg.load_processes)
+    print("\n".join(floor_lines(floor.figures)))
     s = out["signatures"]
     print(f"sign   p50 {s['sign']['p50_us']:.1f} us  p99 {s['sign']['p99_us']:.1f} us  (n={s['sign']['n']})")  # type: ignore[index]
     print(f"verify p50 {s['verify']['p50_us']:.1f} us  p99 {s['verify']['p99_us']:.1f} us")  # type: ignore[index]

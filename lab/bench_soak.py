@@ -26,6 +26,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
 from shared.errors import ConfigError, PrescientError
 
 __all__ = ["SoakConfig", "rss_tree_bytes", "memory_figures", "run_soak", "main"]
@@ -199,14 +200,20 @@ def main(argv: list[str] | None = None) -> int:
                    help="run the robot's control loop with SCHED_FIFO priority N (1-99; root or CAP_SYS_NICE; default off)")
     p.add_argument("--json", metavar="PATH", default=None, help="write the figures here (JSON)")
     p.add_argument("--work-dir", default="soak", metavar="DIR", help="process logs and statistics (default ./soak)")
+    add_floor_arguments(p)
     a = p.parse_args(argv)
     try:
         cfg = SoakConfig(minutes=a.minutes, sample_s=a.sample_s, cameras=not a.no_cameras, profile=a.profile,
                          realtime_priority=a.realtime_priority)
-        fig = run_soak(cfg, Path(a.work_dir), log=lambda s: print(s, file=sys.stderr))
+        floor_cfg = floor_config_from_args(a)
+        with FloorRun(floor_cfg, log=lambda s: print(s, file=sys.stderr)) as floor:
+            fig = run_soak(cfg, Path(a.work_dir), log=lambda s: print(s, file=sys.stderr))
     except PrescientError as e:
         print(f"teleop bench soak: {e}", file=sys.stderr)
         return 1
+    fig.update(machine_floor=floor.figures, load_processes=floor_cfg.load_processes)
+    (Path(a.work_dir) / "soak.json").write_text(json.dumps(fig, indent=2, default=str) + "\n")
+    print("\n".join(floor_lines(floor.figures)))
     if a.json:
         Path(a.json).write_text(json.dumps(fig, indent=2, default=str) + "\n")
     print(json.dumps({k: fig[k] for k in ("total_growth_mb", "total_slope_mb_per_min", "memory_flat", "robot_ticks",

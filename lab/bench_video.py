@@ -37,6 +37,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
 from operator_station.playout_latency import PlayoutLatencyConfig
 from operator_station.video_pipeline import OperatorVideoPipeline, VideoPipelineConfig, VideoPipelineStats
 from shared.channels import CHANNEL_INDEX, LEFT_HAND, N_CHANNELS, RIGHT_HAND
@@ -517,7 +518,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--link-priority", type=int, default=None, metavar="N",
                    help="run the emulated link's release thread with SCHED_FIFO priority N (1-99)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_floor_arguments(p)
     a = p.parse_args(argv)
+    floor_cfg = floor_config_from_args(a)
     lat = PlayoutLatencyConfig() if a.latency_ms is None else PlayoutLatencyConfig(fixed_latency_ns=int(a.latency_ms * 1e6))
     cfg = VideoBenchConfig(
         duration_s=a.duration_s, fps=a.fps, delay_ms=a.delay_ms, jitter_ms=a.jitter_ms, loss=a.loss,
@@ -526,8 +529,12 @@ def main(argv: list[str] | None = None) -> int:
         gil_switch_interval_s=None if a.switch_interval_ms <= 0 else a.switch_interval_ms / 1e3,
         display_realtime_priority=a.display_priority, link_realtime_priority=a.link_priority,
     )
-    result = run(cfg, progress=True)
-    print(json.dumps(_finite(summary(result)), indent=1, default=str))
+    with FloorRun(floor_cfg) as floor:
+        result = run(cfg, progress=True)
+    figures = summary(result)
+    figures.update(machine_floor=floor.figures, load_processes=floor_cfg.load_processes)
+    print("\n".join(floor_lines(floor.figures)))
+    print(json.dumps(_finite(figures), indent=1, default=str))
     return 0
 
 

@@ -42,6 +42,8 @@ import numpy as np
 from shared.errors import ConfigError
 
 __all__ = [
+    "MAX_FLOOR_S",
+    "SHORT_FLOOR_S",
     "FloorConfig",
     "CpuTimes",
     "jitter_figures",
@@ -60,8 +62,10 @@ __all__ = [
     "main",
 ]
 
-#: the most time the floor may take [s]
+#: the most time the floor may take [s], and its default
 MAX_FLOOR_S = 10.0
+#: the floor of the benches' short CI forms (``--short``, ``--ci``) [s]
+SHORT_FLOOR_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -330,11 +334,13 @@ class FloorRun:
 
 
 # ------------------------------------------------------------------------------------------ command line
-def add_floor_arguments(p: argparse.ArgumentParser, *, load: bool = True, default_floor_s: float = MAX_FLOOR_S) -> None:
-    """``--floor-s`` (and ``--load N`` when ``load``) on a bench's parser."""
-    p.add_argument("--floor-s", type=float, default=default_floor_s, metavar="S",
+def add_floor_arguments(p: argparse.ArgumentParser, *, load: bool = True, short_flag: str | None = None) -> None:
+    """``--floor-s`` (and ``--load N`` when ``load``) on a bench's parser. With ``short_flag`` (e.g. ``--short``)
+    the option defaults to None: resolve it with :func:`resolve_floor_s`."""
+    default = f"{MAX_FLOOR_S:g}" + (f", {SHORT_FLOOR_S:g} with {short_flag}" if short_flag else "")
+    p.add_argument("--floor-s", type=float, default=None if short_flag else MAX_FLOOR_S, metavar="S",
                    help=f"time [s] spent measuring the machine's floor before the bench (sleep and condition-wait "
-                   f"lateness of 5 ms waits, half each; 0 to {MAX_FLOOR_S:g}, default {default_floor_s:g}; "
+                   f"lateness of 5 ms waits, half each; 0 to {MAX_FLOOR_S:g}, default {default}; "
                    f"0 skips it and the fixed bounds apply alone)")  # fmt: skip
     if load:
         p.add_argument("--load", type=int, default=0, metavar="N",
@@ -342,9 +348,11 @@ def add_floor_arguments(p: argparse.ArgumentParser, *, load: bool = True, defaul
                        "before the floor to the end of the bench, to reproduce a noisy machine (default 0)")
 
 
-def floor_config_from_args(a: argparse.Namespace) -> FloorConfig:
-    """The :class:`FloorConfig` of parsed ``--floor-s`` / ``--load`` options."""
-    return FloorConfig(duration_s=a.floor_s, load_processes=getattr(a, "load", 0))
+def floor_config_from_args(a: argparse.Namespace, *, short: bool = False) -> FloorConfig:
+    """The :class:`FloorConfig` of parsed ``--floor-s`` / ``--load`` options (``--floor-s`` left unset:
+    :data:`SHORT_FLOOR_S` for a bench's short form, else :data:`MAX_FLOOR_S`)."""
+    floor_s = a.floor_s if a.floor_s is not None else (SHORT_FLOOR_S if short else MAX_FLOOR_S)
+    return FloorConfig(duration_s=floor_s, load_processes=getattr(a, "load", 0))
 
 
 def main(argv: list[str] | None = None) -> int:
