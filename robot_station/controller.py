@@ -53,20 +53,12 @@ __all__ = [
     "support_polygon",
 ]
 
-#: bent-knee stance with the torso upright (STACK.md); the hands rest where the operator's rest posture puts
-#: them (``shared.dataset.NOMINAL_COMMAND``: (0.11, +-0.16, 0.55) m, here (0.114, +-0.161, 0.543) m), the
-#: fingers turned in and down in front of the table's front edge, so that no hand, finger or forearm touches
-#: an object, a stand or the table of any scene variant or goal position at rest (the collision boxes of
-#: ``robot_station.scene.ARM_COLLISION_BOXES`` end at x = 0.207 m, below the table top; the nearest bottle
-#: side is at x = 0.22 m). The earlier stance (hands forward at (0.246, +-0.149, 0.638) m) held the right
-#: hand's fingers inside the bottle of 5 of the 17 Goals positions and of the demo's first motion [rad]
+#: bent-knee stance with the torso upright (STACK.md) and arms forward, hands above a table [rad]
 DEFAULT_STANCE: Mapping[str, float] = {
     "l_hip_pitch": 0.25, "l_knee": -0.5, "l_ankle_pitch": -0.25,
     "r_hip_pitch": 0.25, "r_knee": -0.5, "r_ankle_pitch": -0.25,
-    "l_shoulder_pitch": 0.022, "l_shoulder_roll": 0.596, "l_shoulder_yaw": 0.785, "l_elbow": 0.974,
-    "l_wrist_pitch": 0.39, "l_wrist_yaw": 0.06,
-    "r_shoulder_pitch": 0.022, "r_shoulder_roll": 0.596, "r_shoulder_yaw": 0.785, "r_elbow": 0.974,
-    "r_wrist_pitch": 0.39, "r_wrist_yaw": 0.06,
+    "l_shoulder_pitch": -0.5, "l_shoulder_roll": 0.35, "l_shoulder_yaw": 0.0, "l_elbow": 0.9,
+    "r_shoulder_pitch": -0.5, "r_shoulder_roll": 0.35, "r_shoulder_yaw": 0.0, "r_elbow": 0.9,
     "neck_pitch": -0.25,
 }  # fmt: skip
 

@@ -8,14 +8,10 @@ trajectory's own goal, e.g. a Goals dataset bottle). Variants are registered by 
 built for a task and goal (``"Task@x,y,z"``) or loaded from a JSON file holding the same fields as
 :class:`SceneVariant` (see ``deploy/scenes/``).
 
-Collision classes (MuJoCo collides two geoms when ``contype`` of one shares a bit with ``conaffinity`` of the
-other): the movable objects (box, bottle; contype 1, conaffinity 3) touch everything; the static world
-(floor, table, stands, obstacles; contype 1, conaffinity 1) touches the objects and the arms' collision boxes;
-the arms' collision boxes (forearms and hands, :data:`ARM_COLLISION_BOXES`; contype 2, conaffinity 1) touch the
-objects and the static world, so a hand pushed down onto the table stops on it; the rest of the robot's meshes
-(contype 2, conaffinity 0) touch only the objects: the base is held kinematically, so the feet need no floor
-contact. The forearm, wrist and hand meshes are drawn but do not collide (their boxes do). Robot
-self-collision is off.
+Collision classes: the robot (contype 2, conaffinity 0) touches only the movable objects (contype 1,
+conaffinity 3); the static world (floor, table, stands, obstacles; contype 1, conaffinity 1) touches the
+objects but not the robot, whose base is held kinematically (its feet need no floor contact) and whose hands
+pass through furniture rather than fight the controller. Robot self-collision is off.
 """
 
 from __future__ import annotations
@@ -55,8 +51,6 @@ __all__ = [
     "TASK_SCENES",
     "build_scene_spec",
     "ROBOT_PREFIX",
-    "CollisionBox",
-    "ARM_COLLISION_BOXES",
     "HEAD_CAMERA",
     "EXTERNAL_CAMERA",
     "BOX_SIZE_M",
@@ -83,40 +77,6 @@ TABLE_FRONT_BEHIND_STAND_X_M = 0.50
 _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 2, 0
 _OBJECT_CONTYPE, _OBJECT_CONAFFINITY = 1, 3
 _STATIC_CONTYPE, _STATIC_CONAFFINITY = 1, 1
-_ARM_BOX_CONTYPE, _ARM_BOX_CONAFFINITY = 2, 1
-#: geom group of the arms' collision boxes: not drawn by the cameras (they draw groups 0 to 2)
-_COLLISION_GROUP = 3
-
-
-@dataclass(frozen=True)
-class CollisionBox:
-    """A box standing in for a robot link's mesh in collisions (the mesh is still drawn).
-
-    Attributes:
-        body: URDF link (MuJoCo body) name, without :data:`ROBOT_PREFIX`.
-        centre: box centre in the body frame [m].
-        quat: box orientation in the body frame (w, x, y, z).
-        half_size: half extents along the box's own axes [m].
-    """
-
-    body: str
-    centre: tuple[float, float, float]
-    quat: tuple[float, float, float, float]
-    half_size: tuple[float, float, float]
-
-
-#: the oriented bounding boxes (principal axes of the mesh's vertices) of the iCubGazeboV2_5 forearm and hand
-#: meshes (the hand's includes the fingers and the thumb), in their body frames. The wrist link
-#: (``*_wrist_1``) lies inside the two. Collision against boxes instead of the meshes' convex hulls is cheaper
-#: and does not depend on the decimation (:mod:`robot_station.meshes`).
-ARM_COLLISION_BOXES: tuple[CollisionBox, ...] = (
-    CollisionBox("l_forearm", (0.0442, -0.0032, 0.0068), (0.713, 0.6766, -0.1424, 0.1167), (0.0735, 0.043, 0.0357)),
-    CollisionBox("l_hand", (0.0616, 0.0055, 0.0423), (0.7516, -0.621, -0.1616, -0.1529), (0.0847, 0.0674, 0.0219)),
-    CollisionBox("r_forearm", (-0.0439, -0.0018, 0.0071), (0.7209, -0.6726, 0.1089, 0.1267), (0.0733, 0.044, 0.038)),
-    CollisionBox("r_hand", (-0.0594, 0.006, 0.0402), (0.751, -0.6236, 0.159, 0.1475), (0.0818, 0.0665, 0.0217)),
-)
-#: links whose meshes are drawn only (their collision is :data:`ARM_COLLISION_BOXES`)
-_VISUAL_ONLY_LINKS = frozenset({"l_forearm", "l_wrist_1", "l_hand", "r_forearm", "r_wrist_1", "r_hand"})
 
 
 @dataclass(frozen=True)
@@ -483,16 +443,6 @@ def _attach_robot(spec, mesh_reduction: float) -> None:
         if g.name.startswith(ROBOT_PREFIX) or _belongs_to_robot(g):
             g.contype, g.conaffinity = _ROBOT_CONTYPE, _ROBOT_CONAFFINITY
             g.rgba = grey
-            if g.parent is not None and g.parent.name.removeprefix(ROBOT_PREFIX) in _VISUAL_ONLY_LINKS:
-                g.contype = g.conaffinity = 0
-    for cb in ARM_COLLISION_BOXES:
-        body = spec.body(ROBOT_PREFIX + cb.body)
-        if body is None:
-            raise SimulationError(f"the attached robot has no {cb.body!r} body for its collision box; the URDF changed?")
-        body.add_geom(name=f"{ROBOT_PREFIX}{cb.body}_collision", type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(cb.centre),
-                      quat=list(cb.quat), size=list(cb.half_size), contype=_ARM_BOX_CONTYPE,
-                      conaffinity=_ARM_BOX_CONAFFINITY, group=_COLLISION_GROUP, mass=0.0, density=0.0,
-                      rgba=[0.9, 0.2, 0.2, 0.4])  # fmt: skip
     for b in spec.bodies:
         if b.name.startswith(ROBOT_PREFIX):
             b.gravcomp = 1.0  # gravity compensation of every robot body (the real iCub's low-level control)
