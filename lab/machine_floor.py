@@ -51,6 +51,9 @@ __all__ = [
     "steal_fraction",
     "parse_cpu_model",
     "bound_ms",
+    "floor_p99_ms",
+    "delay_bound_ms",
+    "QUIET_FLOOR_P99_MS",
     "sleep_errors_ms",
     "condition_wait_errors_ms",
     "measure_floor",
@@ -155,6 +158,26 @@ def bound_ms(fixed_ms: float, floor_ms: float | None, margin_ms: float) -> float
     """A timing bound that holds on a slower machine: ``max(fixed_ms, floor_ms + margin_ms)`` [ms]
     (``fixed_ms`` alone when the floor was not measured)."""
     return float(fixed_ms) if floor_ms is None else float(max(fixed_ms, floor_ms + margin_ms))
+
+
+#: the floor's p99 of the quiet machine the fixed margins of delivered delays were set on [ms]
+QUIET_FLOOR_P99_MS = 1.0
+
+
+def floor_p99_ms(floor: dict[str, Any]) -> float | None:
+    """The worse of the floor's two p99 (sleep, condition wait) [ms]; ``None`` if the floor was not measured."""
+    vals = [v for v in (floor.get("sleep_jitter_ms_p99"), floor.get("condition_wait_ms_p99")) if v is not None]
+    return max(vals) if vals else None
+
+
+def delay_bound_ms(nominal_ms: float, fixed_margin_ms: float, floor: dict[str, Any], *, wakeups: int = 2) -> float:
+    """Upper bound of a delivered delay's median [ms]: the profile's ``nominal_ms`` plus ``fixed_margin_ms`` (the
+    hops and the stations' own latency on a quiet machine, whose floor p99 was at most
+    :data:`QUIET_FLOOR_P99_MS`), plus, for each of the ``wakeups`` on the path (the emulator's release, the
+    receiver's), this machine's floor p99 beyond the quiet one's."""
+    p99 = floor_p99_ms(floor)
+    excess = 0.0 if p99 is None else max(0.0, p99 - QUIET_FLOOR_P99_MS)
+    return float(nominal_ms + fixed_margin_ms + wakeups * excess)
 
 
 # ------------------------------------------------------------------------------------------ measuring loops

@@ -16,6 +16,8 @@ from lab.machine_floor import (
     FloorRun,
     add_floor_arguments,
     bound_ms,
+    delay_bound_ms,
+    floor_p99_ms,
     floor_config_from_args,
     floor_lines,
     jitter_figures,
@@ -58,6 +60,16 @@ def test_cpu_model_and_bound():
     assert bound_ms(2.0, 0.4, 1.0) == 2.0  # quiet machine: the fixed bound
     assert bound_ms(2.0, 2.9, 1.0) == pytest.approx(3.9)  # noisy machine: floor + margin
     assert bound_ms(2.0, None, 1.0) == 2.0
+
+
+def test_delivered_delay_bound_grows_with_the_floor_beyond_a_quiet_one():
+    quiet = {"sleep_jitter_ms_p99": 0.6, "condition_wait_ms_p99": 0.9}
+    noisy = {"sleep_jitter_ms_p99": 2.9, "condition_wait_ms_p99": 3.0}
+    assert floor_p99_ms(noisy) == 3.0 and floor_p99_ms({}) is None
+    assert delay_bound_ms(250.0, 5.0, quiet) == 255.0  # a quiet machine: the fixed margin alone
+    assert delay_bound_ms(250.0, 5.0, noisy) == pytest.approx(259.0)  # 2 wake-ups, each 2 ms later
+    assert delay_bound_ms(250.0, 5.0, noisy, wakeups=1) == pytest.approx(257.0)
+    assert delay_bound_ms(250.0, 5.0, {"sleep_jitter_ms_p99": None, "condition_wait_ms_p99": None}) == 255.0
 
 
 def test_sleep_loop_with_injected_clock():

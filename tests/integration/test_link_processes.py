@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from lab.bench_clock import truth_theta_ns
+from lab.machine_floor import FloorConfig, bound_ms, delay_bound_ms, measure_floor
 from shared.channels import lower_bounds, upper_bounds
 from shared.keys import Keys
 from shared.messages import Command, VideoFrame, new_run_id
@@ -38,6 +39,7 @@ def test_emulator_and_stations_deliver_the_profile_and_survive_garbage(
     tmp_path: Path, spawn, loopback_endpoint, wait_line  # type: ignore[no-untyped-def]
 ) -> None:
     wait_for_line = wait_line
+    floor = measure_floor(FloorConfig(duration_s=1.0))  # this machine's floor, before the processes start
     keys = Keys("itest")
     profile_file = tmp_path / "itest.json"
     profile_file.write_text(json.dumps(PROFILE))
@@ -100,7 +102,9 @@ def test_emulator_and_stations_deliver_the_profile_and_survive_garbage(
     assert rs["commands_received"] > 500
     # measured end to end, so the stations' own send and receive latency adds a little (more when the machine
     # is loaded: the processes ask for SCHED_FIFO, which CI grants as root)
-    assert 144.0 < rs["tau_f_ms"]["p50"] < 165.0, rs["tau_f_ms"]
+    # (a quiet machine: within 15 ms above; a slower one: each wake-up later by its floor's excess)
+    tau_f_bound = delay_bound_ms(150.0, 15.0, floor)
+    assert 144.0 < rs["tau_f_ms"]["p50"] < tau_f_bound, (tau_f_bound, floor, rs["tau_f_ms"])
     assert rs["tau_f_ms"]["std"] == pytest.approx(15.0, abs=8.0)
     assert rs["commands_out_of_order"] > 0  # independent per-message delays reorder
     # no second path around the emulator (it would deliver every command twice, almost without delay)
@@ -108,7 +112,9 @@ def test_emulator_and_stations_deliver_the_profile_and_survive_garbage(
     # the backward direction is constant: the emulator scheduled exactly 150 ms and released on time
     back = netem_out["backward"]
     assert back["intended_delay_ms"]["min"] >= 20.0 - 1e-6
-    assert netem_out["forward"]["release_error_ms"]["p50"] < 2.0
+    # what the emulator guarantees for its release error's p99 (max(2 ms, floor sleep p99 + 1 ms)) holds its p50
+    release_bound = bound_ms(2.0, floor["sleep_jitter_ms_p99"], 1.0)
+    assert netem_out["forward"]["release_error_ms"]["p50"] < release_bound, (release_bound, floor)
 
     # the clock estimate against the truth (operator clock offset +3.2 s, 50 ppm)
     rows = np.array([r[:3] for r in robot_out["rows"] if r[3]], dtype=np.float64)

@@ -16,6 +16,7 @@ pytest.importorskip("placo")
 pytest.importorskip("mujoco")
 
 from lab.bench_clock import truth_theta_ns  # noqa: E402
+from lab.machine_floor import FloorConfig, delay_bound_ms, measure_floor  # noqa: E402
 
 PROFILE = {
     "name": "itest_rs",
@@ -26,6 +27,7 @@ PROFILE = {
 
 @pytest.mark.slow
 def test_real_stations_through_the_emulator(tmp_path: Path, spawn, loopback_endpoint, wait_line) -> None:  # type: ignore[no-untyped-def]
+    floor = measure_floor(FloorConfig(duration_s=1.0))  # this machine's floor, before the processes start
     (tmp_path / "p.json").write_text(json.dumps(PROFILE))
     e_robot, e_op = loopback_endpoint(), loopback_endpoint()
     robot = spawn("robot", "robot_station", ["--listen", e_robot, "--robot-id", "itest", "--duration-s", "14",
@@ -49,7 +51,9 @@ def test_real_stations_through_the_emulator(tmp_path: Path, spawn, loopback_endp
     op_out = json.loads((tmp_path / "op.json").read_text())
     assert link["commands_received"] > 300
     # end to end: the stations' own latency adds a little, more on a loaded machine
-    assert 194.0 < link["tau_f_ms"]["p50"] < 225.0, link["tau_f_ms"]
+    # (a quiet machine: within 25 ms above; a slower one: each wake-up later by its floor's excess)
+    tau_f_bound = delay_bound_ms(200.0, 25.0, floor)
+    assert 194.0 < link["tau_f_ms"]["p50"] < tau_f_bound, (tau_f_bound, floor, link["tau_f_ms"])
     assert link["playout_latency_ns"] == 450_000_000
     assert link["clock"]["converged"]
     # the robot's final estimate against the true offset (the robot clock is the machine's monotonic clock;

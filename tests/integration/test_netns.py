@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+from lab.machine_floor import FloorConfig, delay_bound_ms, measure_floor
+
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "deploy" / "netns.sh"
 
@@ -59,6 +61,8 @@ def test_messages_cross_three_namespaces_only_through_the_emulator(tmp_path: Pat
         procs.append(p)
         return p
 
+    # this machine's floor, before anything else runs: the delay bounds below grow with it
+    floor = measure_floor(FloorConfig(duration_s=1.0))
     up = subprocess.run(["bash", str(SCRIPT), "up", prefix, str(n)], capture_output=True, text=True)
     assert up.returncode == 0, up.stderr
     try:
@@ -100,7 +104,10 @@ def test_messages_cross_three_namespaces_only_through_the_emulator(tmp_path: Pat
         back_ms = [(a[2] - a[1]) * 1e-6 for a in op_out["arrivals"]]
         assert 230 < sum(fwd_ms) / len(fwd_ms) < 270  # Normal(250 ms, 33 ms)
         back_ms.sort()
-        assert 249 < back_ms[0] and back_ms[len(back_ms) // 2] < 255, back_ms  # 250 ms constant
+        # 250 ms constant: never early; the median 5 ms above on a quiet machine (two TLS hops), more by each
+        # wake-up's lateness beyond a quiet floor's on a slower one
+        back_bound = delay_bound_ms(250.0, 5.0, floor)
+        assert 249 < back_ms[0] and back_ms[len(back_ms) // 2] < back_bound, (back_bound, floor, back_ms)
     finally:
         for p in procs:
             if p.poll() is None:
