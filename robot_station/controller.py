@@ -53,12 +53,22 @@ __all__ = [
     "support_polygon",
 ]
 
-#: bent-knee stance with the torso upright (STACK.md) and arms forward, hands above a table [rad]
+#: bent-knee stance with the torso upright (STACK.md) and the arms in the operator's rest posture: the hands at
+#: (0.135, +-0.163, 0.560) m, within 2.5 cm of where a retargeted operator at rest puts them (generated motions
+#: start at (0.112, +-0.160, 0.546) m, shoulder yaw 0.105 rad, elbow 1.17 rad; ``shared.dataset.NOMINAL_COMMAND``),
+#: the wrists turned out (pitch -0.15 rad) and up (yaw -0.3 rad) so that the fingers point forward, above the
+#: table top (their lowest point 17 mm above it). At rest the robot touches no object of any scene variant or
+#: Goals position, and its first commands (the operator's rest) move the hands by about 2 cm. (The earlier
+#: stance held the hands forward at (0.246, +-0.149, 0.638) m, the fingers reaching x = 0.398 m: in the bottle
+#: of 5 of the 17 Goals positions of seed 0 and in the demo's first bottle, which the 0.5 s resume blend to the
+#: operator's rest then knocked over.) [rad]
 DEFAULT_STANCE: Mapping[str, float] = {
     "l_hip_pitch": 0.25, "l_knee": -0.5, "l_ankle_pitch": -0.25,
     "r_hip_pitch": 0.25, "r_knee": -0.5, "r_ankle_pitch": -0.25,
-    "l_shoulder_pitch": -0.5, "l_shoulder_roll": 0.35, "l_shoulder_yaw": 0.0, "l_elbow": 0.9,
-    "r_shoulder_pitch": -0.5, "r_shoulder_roll": 0.35, "r_shoulder_yaw": 0.0, "r_elbow": 0.9,
+    "l_shoulder_pitch": 0.17, "l_shoulder_roll": 0.30, "l_shoulder_yaw": 0.0, "l_elbow": 1.2,
+    "l_wrist_pitch": -0.15, "l_wrist_yaw": -0.3,
+    "r_shoulder_pitch": 0.17, "r_shoulder_roll": 0.30, "r_shoulder_yaw": 0.0, "r_elbow": 1.2,
+    "r_wrist_pitch": -0.15, "r_wrist_yaw": -0.3,
     "neck_pitch": -0.25,
 }  # fmt: skip
 

@@ -5,11 +5,14 @@ command: mode ``idle``, the controller holding its initial posture) in every sce
 and at every Goals position of seed 0 (``operator_station`` presets, 7 training and 10 test grasp points);
 the bottle must keep its tilt below 5 degrees and move less than 1 cm.
 
-Cases marked ``xfail`` are the ones that fail today (``strict``: they fail the suite once fixed, so the mark
-is then removed). Measured with the stance of ``robot_station.controller.DEFAULT_STANCE`` (hands forward at
-(0.246, +-0.149, 0.638) m): the convex hull of the right hand's collision mesh (fingers included) reaches
-x = 0.398 m and y = -0.134 m, inside the bottle of 5 of the 17 Goals positions; 3 of them knock it over
-within 1 s (tilt 90 degrees, about 155 mm away), as does the left hand in ``bottle_far_left`` (161 mm).
+Before the rest stance of :data:`robot_station.controller.DEFAULT_STANCE` became the operator's rest posture,
+the hands rested forward at (0.246, +-0.149, 0.638) m: the convex hull of the right hand's collision mesh
+(fingers included) reached x = 0.398 m and y = -0.134 m, inside the bottle of 5 of the 17 Goals positions;
+2 of them fell within 1 s (tilt 90 degrees, about 155 mm away), as did the bottle of ``bottle_far_left``
+(left hand, 161 mm). The demo's fall came from the same overlap: its first bottle (Multiple Tasks seed 0,
+``BottleTable_test_000``) was pushed 4.8 mm at spawn, then knocked over when the first commands (the
+operator's rest posture, the hands 16 cm further back and 10 cm lower) arrived and the 0.5 s resume blend
+pulled the fingers out of it; lying on its side it rolled to the table's edge (the second test).
 
 Run as a script to print the table: ``python3 tests/test_bottle_at_rest.py [seconds]``.
 """
@@ -27,9 +30,11 @@ MAX_TILT_DEG = 5.0
 MAX_DISPLACEMENT_M = 0.01
 SCENE_DIR = Path(__file__).resolve().parents[1] / "deploy" / "scenes"
 
-#: Goals grasp points of seed 0 whose bottle the resting right hand knocks over today (index in train + test)
-_FALLS_TODAY = {4, 8}
-#: touched today but still within the limits: train 0 (3.2 mm), train 1 (1.0 mm), test 5 (0.3 mm)
+#: Goals positions of seed 0 the resting right hand still touches: test grasp point (0.229, -0.220, 0.600) m, 11 cm
+#: in front of the resting hand (0.135, -0.163, 0.560) m, so its bottle's near side (x = 0.229 m) is within
+#: reach of the fingers (15 cm long, to x = 0.287 m) pointing forward; no forward-pointing rest hand clears both
+#: it and the box of ``bottle_box`` (right edge y = -0.14 m): pushed 21.8 mm, tilt at most 2.6 degrees
+_TOUCHED_AT_REST = {13}
 
 
 def _goal_positions() -> list[tuple[float, float, float]]:
@@ -44,22 +49,24 @@ def _goal_positions() -> list[tuple[float, float, float]]:
 def _cases() -> list:
     cases = [pytest.param("bottle_table", id="bottle_table"), pytest.param("bottle_box", id="bottle_box"),
              pytest.param("obstacles", id="obstacles"),
-             pytest.param(str(SCENE_DIR / "bottle_far_left.json"), id="bottle_far_left",
-                          marks=pytest.mark.xfail(strict=True, reason="the resting left hand's fingers knock it over"))]  # fmt: skip
+             pytest.param(str(SCENE_DIR / "bottle_far_left.json"), id="bottle_far_left")]  # fmt: skip
     for i, g in enumerate(_goal_positions()):
-        marks = [pytest.mark.xfail(strict=True, reason="the resting right hand's fingers knock it over")] if i in _FALLS_TODAY else []
+        marks = [pytest.mark.xfail(strict=True, reason="within reach of the resting right hand's fingers")] if i in _TOUCHED_AT_REST else []
         cases.append(pytest.param("BottleTable@" + ",".join(f"{v:.6f}" for v in g), id=f"goals_{i:02d}", marks=marks))
     return cases
 
 
-def bottle_at_rest(scene: str, duration_s: float = DURATION_S) -> dict[str, float]:
-    """Tick the robot station with no command for ``duration_s`` of simulation in ``scene``.
+def bottle_at_rest(scene: str, duration_s: float = DURATION_S, *, command: np.ndarray | None = None,
+                   command_from_s: float = 1.0) -> dict[str, float]:
+    """Tick the robot station with no command for ``duration_s`` of simulation in ``scene``; with ``command`` (20
+    channels), that command every tick from ``command_from_s`` on (an operator holding still) [s].
 
     Returns:
         ``tilt_deg`` (angle of the bottle's axis from the vertical at the end), ``max_tilt_deg`` (over the run),
         ``displacement_m`` (of its centre from where it was spawned, at the end), ``robot_contacts_max``
         (most contacts between a robot geom and an object in one tick).
     """
+    from robot_station.policy import IncomingCommand
     from robot_station.station import RobotStation, StationConfig
 
     st = RobotStation(StationConfig(scene=scene, cameras=(), telemetry=False))
@@ -67,8 +74,11 @@ def bottle_at_rest(scene: str, duration_s: float = DURATION_S) -> dict[str, floa
     b = m.body("bottle").id
     p0 = d.xpos[b].copy()
     max_tilt, contacts = 0.0, 0
+    first = int(round(command_from_s * 100))
     for k in range(int(round(duration_s * 100))):
-        st.tick(k * 10_000_000)
+        t_ns = k * 10_000_000
+        cmds = [IncomingCommand(k - first, t_ns, command.copy(), t_ns, "run")] if command is not None and k >= first else []
+        st.tick(t_ns, cmds)
         if k % 10 == 0:
             max_tilt = max(max_tilt, float(np.degrees(np.arccos(np.clip(d.xmat[b][8], -1.0, 1.0)))))
             contacts = max(contacts, st.sim.robot_object_contacts())
@@ -84,6 +94,28 @@ def test_a_bottle_left_alone_stays_upright_with_the_robot_at_rest(scene):
     assert r["max_tilt_deg"] < MAX_TILT_DEG and r["displacement_m"] < MAX_DISPLACEMENT_M, f"{scene}: {r}"
 
 
+def _demo_first_motion():
+    """The first motion of the demo (``lab/demo.py``: the first BottleTable test motion of Multiple Tasks, seed
+    0): its scene and its first sample (the operator at rest)."""
+    try:
+        from operator_station.humans.presets import generate_dataset
+    except ImportError:
+        from operator_station.inputs.presets import generate_dataset
+    ds = generate_dataset("multiple-tasks", 0)
+    t = sorted((t for t in ds.test if t.task == "BottleTable"), key=lambda t: t.name)[0]
+    return "BottleTable@" + ",".join(f"{float(v):.6f}" for v in t.meta["goal_m"]), np.asarray(t.values[0], dtype=float)
+
+
+@pytest.mark.slow
+def test_the_operators_rest_posture_arriving_leaves_the_demos_first_bottle_standing():
+    """What the demo does before its first motion: the robot idles, then the operator's rest commands arrive and
+    the robot blends to them (0.5 s); the bottle of the first motion must not move."""
+    scene, rest = _demo_first_motion()
+    r = bottle_at_rest(scene, 10.0, command=rest, command_from_s=2.0)
+    assert r["max_tilt_deg"] < MAX_TILT_DEG and r["displacement_m"] < MAX_DISPLACEMENT_M, f"{scene}: {r}"
+    assert r["robot_contacts_max"] == 0
+
+
 if __name__ == "__main__":
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else DURATION_S
     for p in _cases():
@@ -91,3 +123,7 @@ if __name__ == "__main__":
         ok = r["max_tilt_deg"] < MAX_TILT_DEG and r["displacement_m"] < MAX_DISPLACEMENT_M
         print(f"{p.id:16s} tilt {r['tilt_deg']:6.2f} deg (max {r['max_tilt_deg']:6.2f})  displacement "
               f"{1e3 * r['displacement_m']:6.1f} mm  robot-object contacts {r['robot_contacts_max']}  {'ok' if ok else 'FAILS'}")  # fmt: skip
+    scene, rest = _demo_first_motion()
+    r = bottle_at_rest(scene, seconds, command=rest, command_from_s=2.0)
+    print(f"demo start       tilt {r['tilt_deg']:6.2f} deg (max {r['max_tilt_deg']:6.2f})  displacement "
+          f"{1e3 * r['displacement_m']:6.1f} mm  robot-object contacts {r['robot_contacts_max']}")
