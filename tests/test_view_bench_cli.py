@@ -13,7 +13,7 @@ pytestmark = pytest.mark.slow
 
 def test_bench_video_prints_figures(capsys):
     rc = teleop(["bench", "video", "--duration-s", "2.5", "--delay-ms", "60", "--jitter-ms", "5", "--no-view",
-                 "--latency-ms", "120"])
+                 "--latency-ms", "120", "--floor-s", "1"])
     assert rc == 0
     out = capsys.readouterr().out
     figures = json.loads(out[out.index("{"):])
