@@ -8,10 +8,13 @@ trajectory's own goal, e.g. a Goals dataset bottle). Variants are registered by 
 built for a task and goal (``"Task@x,y,z"``) or loaded from a JSON file holding the same fields as
 :class:`SceneVariant` (see ``deploy/scenes/``).
 
-Collision classes: the robot (contype 2, conaffinity 0) touches only the movable objects (contype 1,
-conaffinity 3); the static world (floor, table, stands, obstacles; contype 1, conaffinity 1) touches the
-objects but not the robot, whose base is held kinematically (its feet need no floor contact) and whose hands
-pass through furniture rather than fight the controller. Robot self-collision is off.
+Collision classes (MuJoCo makes a contact between two geoms when the ``contype`` of either shares a bit with
+the ``conaffinity`` of the other): the movable objects (box, bottle; contype 1, conaffinity 3) touch
+everything; the static world (floor, table, stands, obstacles; contype 1, conaffinity 1) touches the objects
+and the arms; the forearms, wrists and hands (:data:`ARM_LINKS`; contype 2, conaffinity 1) touch the objects
+and the static world, so a hand pushed onto the table stops on it; the rest of the robot (contype 2,
+conaffinity 0) touches the objects only: the base is held kinematically, so the feet need no floor contact.
+Robot self-collision is off. A robot geom collides as the convex hull of its (decimated) mesh.
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ __all__ = [
     "TASK_SCENES",
     "build_scene_spec",
     "ROBOT_PREFIX",
+    "ARM_LINKS",
     "HEAD_CAMERA",
     "EXTERNAL_CAMERA",
     "BOX_SIZE_M",
@@ -78,6 +82,9 @@ TABLE_FRONT_BEHIND_STAND_X_M = 0.50
 _ROBOT_CONTYPE, _ROBOT_CONAFFINITY = 2, 0
 _OBJECT_CONTYPE, _OBJECT_CONAFFINITY = 1, 3
 _STATIC_CONTYPE, _STATIC_CONAFFINITY = 1, 1
+_ARM_CONTYPE, _ARM_CONAFFINITY = 2, 1
+#: the robot's links that touch the static world (table, stands, obstacles) as well as the objects
+ARM_LINKS: tuple[str, ...] = ("l_forearm", "l_wrist_1", "l_hand", "r_forearm", "r_wrist_1", "r_hand")
 
 
 @dataclass(frozen=True)
@@ -256,7 +263,7 @@ SCENE_VARIANTS: Mapping[str, SceneVariant] = {
             "obstacles", "Obstacles: reach the bottle on the table around obstacles between the robot and it",
             bottle_xy_m=bottle_xy_from_grasp(TASK_GOALS_M["BottleTable"]),
             obstacles=(Obstacle((0.24, -0.02, 0.56), (0.04, 0.08, 0.12)),
-                       Obstacle((0.24, -0.20, 0.54), (0.04, 0.06, 0.08))),
+                       Obstacle((0.32, -0.20, 0.54), (0.04, 0.06, 0.08))),
         ),
     )
 }  # fmt: skip
@@ -442,7 +449,8 @@ def _attach_robot(spec, mesh_reduction: float) -> None:
     grey = [0.82, 0.82, 0.84, 1]
     for g in spec.geoms:
         if g.name.startswith(ROBOT_PREFIX) or _belongs_to_robot(g):
-            g.contype, g.conaffinity = _ROBOT_CONTYPE, _ROBOT_CONAFFINITY
+            arm = g.parent is not None and g.parent.name.removeprefix(ROBOT_PREFIX) in ARM_LINKS
+            g.contype, g.conaffinity = (_ARM_CONTYPE, _ARM_CONAFFINITY) if arm else (_ROBOT_CONTYPE, _ROBOT_CONAFFINITY)
             g.rgba = grey
     for b in spec.bodies:
         if b.name.startswith(ROBOT_PREFIX):
