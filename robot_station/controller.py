@@ -54,10 +54,10 @@ __all__ = [
 ]
 
 #: bent-knee stance with the torso upright (STACK.md) and the arms in the operator's rest posture: the hands at
-#: (0.135, +-0.163, 0.560) m, within 2.5 cm of where a retargeted operator at rest puts them (generated motions
+#: (0.137, +-0.164, 0.559) m, within 2.5 cm of where a retargeted operator at rest puts them (generated motions
 #: start at (0.112, +-0.160, 0.546) m, shoulder yaw 0.105 rad, elbow 1.17 rad; ``shared.dataset.NOMINAL_COMMAND``),
-#: the wrists turned out (pitch -0.15 rad) and up (yaw -0.3 rad) so that the fingers point forward, above the
-#: table top (their lowest point 17 mm above it). At rest the robot touches no object of any scene variant or
+#: the wrists turned out (pitch -0.25 rad) and up (yaw -0.3 rad) so that the fingers point forward, above the
+#: table top (their lowest point 22 mm above it). At rest the robot touches no object of any scene variant or
 #: Goals position, and its first commands (the operator's rest) move the hands by about 2 cm. (The earlier
 #: stance held the hands forward at (0.246, +-0.149, 0.638) m, the fingers reaching x = 0.398 m: in the bottle
 #: of 5 of the 17 Goals positions of seed 0 and in the demo's first bottle, which the 0.5 s resume blend to the
@@ -66,9 +66,9 @@ DEFAULT_STANCE: Mapping[str, float] = {
     "l_hip_pitch": 0.25, "l_knee": -0.5, "l_ankle_pitch": -0.25,
     "r_hip_pitch": 0.25, "r_knee": -0.5, "r_ankle_pitch": -0.25,
     "l_shoulder_pitch": 0.17, "l_shoulder_roll": 0.30, "l_shoulder_yaw": 0.0, "l_elbow": 1.2,
-    "l_wrist_pitch": -0.15, "l_wrist_yaw": -0.3,
+    "l_wrist_pitch": -0.25, "l_wrist_yaw": -0.3,
     "r_shoulder_pitch": 0.17, "r_shoulder_roll": 0.30, "r_shoulder_yaw": 0.0, "r_elbow": 1.2,
-    "r_wrist_pitch": -0.15, "r_wrist_yaw": -0.3,
+    "r_wrist_pitch": -0.25, "r_wrist_yaw": -0.3,
     "neck_pitch": -0.25,
 }  # fmt: skip
 

@@ -71,8 +71,8 @@ BOTTLE_MASS_KG = 0.3
 #: low stand, mid stand and shelf top heights follow from the goals; their footprint (x, y) [m]
 STAND_FOOTPRINT_M = (0.16, 0.26)
 #: the box under a bottle is this far from the bottle's axis (x, y) [m]: the bottle's foot stays on the box
-#: top, and the box's right edge (y = -0.14 m) clears the right hand's fingers at rest (to y = -0.128 m; hand at
-#: (0.135, -0.163, 0.560) m, see ``robot_station.controller.DEFAULT_STANCE``)
+#: top, and the box's right edge (y = -0.14 m) clears the right hand's fingers at rest (to y = -0.133 m; hand at
+#: (0.137, -0.164, 0.559) m, see ``robot_station.controller.DEFAULT_STANCE``)
 BOX_UNDER_BOTTLE_OFFSET_M = (0.02, 0.06)
 #: a goal this close to its task's nominal height keeps the task's support (stand, shelf or table) [m]
 SUPPORT_SNAP_M = 0.04

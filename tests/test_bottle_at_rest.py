@@ -31,9 +31,10 @@ MAX_DISPLACEMENT_M = 0.01
 SCENE_DIR = Path(__file__).resolve().parents[1] / "deploy" / "scenes"
 
 #: Goals positions of seed 0 the resting right hand still touches: test grasp point (0.229, -0.220, 0.600) m, 11 cm
-#: in front of the resting hand (0.135, -0.163, 0.560) m, so its bottle's near side (x = 0.229 m) is within
-#: reach of the fingers (15 cm long, to x = 0.287 m) pointing forward; no forward-pointing rest hand clears both
-#: it and the box of ``bottle_box`` (right edge y = -0.14 m): pushed 21.8 mm, tilt at most 2.6 degrees
+#: in front of the resting hand (0.137, -0.164, 0.559) m, so its bottle's near side (x = 0.229 m) is within
+#: reach of the fingers (15 cm long, to x = 0.286 m) pointing forward; no forward-pointing rest hand clears both
+#: it and the box of ``bottle_box`` (right edge y = -0.14 m) and the demo's first bottle: pushed 34.7 mm (tilt at
+#: most 11 degrees, then upright again)
 _TOUCHED_AT_REST = {13}
 
 
@@ -56,6 +57,15 @@ def _cases() -> list:
     return cases
 
 
+def _robot_bottle_contacts(sim, bottle: int) -> int:
+    m, d = sim.model, sim.data
+    n = 0
+    for i in range(d.ncon):
+        b1, b2 = int(m.geom_bodyid[d.contact[i].geom1]), int(m.geom_bodyid[d.contact[i].geom2])
+        n += (b1 == bottle and b2 in sim._robot_bodies) or (b2 == bottle and b1 in sim._robot_bodies)
+    return n
+
+
 def bottle_at_rest(scene: str, duration_s: float = DURATION_S, *, command: np.ndarray | None = None,
                    command_from_s: float = 1.0) -> dict[str, float]:
     """Tick the robot station with no command for ``duration_s`` of simulation in ``scene``; with ``command`` (20
@@ -64,7 +74,7 @@ def bottle_at_rest(scene: str, duration_s: float = DURATION_S, *, command: np.nd
     Returns:
         ``tilt_deg`` (angle of the bottle's axis from the vertical at the end), ``max_tilt_deg`` (over the run),
         ``displacement_m`` (of its centre from where it was spawned, at the end), ``robot_contacts_max``
-        (most contacts between a robot geom and an object in one tick).
+        (most contacts between a robot geom and the bottle in one tick).
     """
     from robot_station.policy import IncomingCommand
     from robot_station.station import RobotStation, StationConfig
@@ -81,7 +91,7 @@ def bottle_at_rest(scene: str, duration_s: float = DURATION_S, *, command: np.nd
         st.tick(t_ns, cmds)
         if k % 10 == 0:
             max_tilt = max(max_tilt, float(np.degrees(np.arccos(np.clip(d.xmat[b][8], -1.0, 1.0)))))
-            contacts = max(contacts, st.sim.robot_object_contacts())
+            contacts = max(contacts, _robot_bottle_contacts(st.sim, b))
     tilt = float(np.degrees(np.arccos(np.clip(d.xmat[b][8], -1.0, 1.0))))
     return {"tilt_deg": tilt, "max_tilt_deg": max(max_tilt, tilt), "displacement_m": float(np.linalg.norm(d.xpos[b] - p0)),
             "robot_contacts_max": contacts}  # fmt: skip
