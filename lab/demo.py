@@ -204,7 +204,7 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
     ep_op = f"{scheme}/127.0.0.1:{free_tcp_port()}"
     rec = run_dir / "operator.mcap"
     t0 = time.monotonic()
-    scene = scene_of_motions(dataset_dir, motions)
+    scene = scene_of_motions(dataset_dir, motions, out_dir=run_dir, log=log)
     robot_args = ["--listen", ep_robot, "--policy", policy, "--watchdog-ms", f"{cfg.watchdog_ms:g}",
                   "--scene", scene, "--stats-json", str(run_dir / "robot.json"),
                   "--record-session", str(run_dir / "robot.mcap")]  # the robot side's recording (robot_station/recorder.py)
@@ -226,7 +226,7 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
         op_args += ["--secure", str(sec / "operator")]
     codes: dict[str, int | None] = {}
     with ProcessGroup(run_dir / "logs") as group:
-        log(f"{name} run: starting the robot station (--policy {policy}, --scene {scene}: the first motion's)")
+        log(f"{name} run: starting the robot station (--policy {policy}, --scene {scene})")
         robot = group.start("robot", "robot_station", robot_args)
         _wait_line(robot, "running: scene", cfg.startup_timeout_s)
         netem = group.start("netem", "netem", netem_args)
@@ -284,16 +284,35 @@ def _secure_deployment(out: Path, log: Callable[[str], None]) -> Path:
     return sec
 
 
-def scene_of_motions(dataset_dir: Path, motions: Sequence[str]) -> str:
-    """The robot's ``--scene`` for a session playing ``motions``: the scene of the first motion's task with its
-    object at the goal that motion aims at (its manifest entry's ``goal_m``, robot frame [m]; see
-    :func:`robot_station.scene.scene_for_task`). One robot process has one scene: motions of other tasks
-    played after the first are played in it."""
+def scene_of_motions(dataset_dir: Path, motions: Sequence[str], *, out_dir: Path | None = None,
+                     log: Callable[[str], None] | None = None) -> str:
+    """The robot's ``--scene`` for a session playing ``motions``.
+
+    With ``out_dir``: one scene holding the objects of every motion, each where that motion's goal (its manifest
+    entry's ``goal_m``, robot frame [m]) puts it (:func:`robot_station.scene.scene_for_tasks`), written to
+    ``out_dir/scene.json``; when the motions' objects cannot share one scene (two tasks needing the same kind
+    of object, the table in two places, objects in the same place), ``log`` says why and the scene is the first
+    motion's (:func:`robot_station.scene.scene_for_task`), in which the other motions are played. Without
+    ``out_dir``: the first motion's scene."""
     man = json.loads((dataset_dir / "manifest.json").read_text())
-    entry = {e["name"]: e for e in man["trajectories"]}[motions[0]]
-    if "goal_m" not in entry:
-        return str(entry["task"])
-    return f"{entry['task']}@" + ",".join(f"{float(v):.6f}" for v in entry["goal_m"])
+    entries = {e["name"]: e for e in man["trajectories"]}
+    entry = entries[motions[0]]
+    first = str(entry["task"]) if "goal_m" not in entry else (
+        f"{entry['task']}@" + ",".join(f"{float(v):.6f}" for v in entry["goal_m"]))  # fmt: skip
+    if out_dir is None:
+        return first
+    from robot_station.scene import scene_for_tasks
+
+    goals = [(str(entries[m]["task"]), entries[m].get("goal_m")) for m in motions]
+    try:
+        variant = scene_for_tasks(goals, name="session")
+    except ConfigError as e:
+        if log is not None:
+            log(f"scene: the motions' objects cannot share one scene ({e}); playing them in the first motion's scene")
+        return first
+    path = Path(out_dir) / "scene.json"
+    path.write_text(json.dumps(variant.to_mapping(), indent=2) + "\n")
+    return str(path)
 
 
 def _session_length_s(dataset_dir: Path, motions: Sequence[str], cfg: DemoConfig) -> float:
