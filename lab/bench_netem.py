@@ -165,6 +165,7 @@ def run_bench(
     log_dir: Path | None = None,
     realtime: bool = True,
     floor: FloorConfig | None = None,
+    spin_ms: float = 0.0,
 ) -> dict[str, Any]:
     """Run the machine floor (``floor``; default 10 s, no load), then the three processes; return the figures."""
     prof = load_profile(profile)
@@ -184,7 +185,7 @@ def run_bench(
                 "netem",
                 ["--operator-listen", ea, "--robot-listen", eb, "--profile", profile, "--seed", str(seed),
                  "--annotate", "--stats-json", str(work / "netem_stats.json"), "--stats-period-s", "0",
-                 *rt],
+                 "--spin-ms", str(spin_ms), *rt],
             )
             _wait_ready(em)
             common = [*rt, "--duration-s", str(duration_s), "--drain-s", f"{drain_s:.2f}", "--warmup-s", "1.5"]
@@ -205,7 +206,7 @@ def run_bench(
         stats_path = work / "netem_stats.json"
         netem_stats = json.loads(stats_path.read_text()) if stats_path.is_file() else None
     out = summarise(profile, operator_out, robot_out, netem_stats, floor_run.figures)
-    out.update(machine_floor=floor_run.figures, load_processes=floor_run.cfg.load_processes, realtime=realtime, duration_s=duration_s, command_rate_hz=command_rate_hz, frame_rate_hz=frame_rate_hz, seed=seed)
+    out.update(spin_ms=spin_ms, machine_floor=floor_run.figures, load_processes=floor_run.cfg.load_processes, realtime=realtime, duration_s=duration_s, command_rate_hz=command_rate_hz, frame_rate_hz=frame_rate_hz, seed=seed)
     return out
 
 
@@ -244,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="run the emulator and both peers under SCHED_FIFO when permitted (root or CAP_SYS_NICE; "
                    "default on, as the emulator runs by default)")
     p.add_argument("--log-dir", default=None, help="keep the processes' logs and records here")
+    p.add_argument("--spin-ms", type=float, default=0.0, metavar="MS",
+                   help="the emulator's --spin-ms: yield the processor this long before each release [ms] (default 0)")
     add_floor_arguments(p)
     args = p.parse_args(argv)
     try:
@@ -251,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
             profile=args.profile, duration_s=args.duration_s, command_rate_hz=args.command_rate_hz,
             frame_rate_hz=args.frame_rate_hz, frame_bytes=args.frame_bytes, seed=args.seed,
             log_dir=Path(args.log_dir) if args.log_dir else None, realtime=args.realtime,
-            floor=floor_config_from_args(args),
+            floor=floor_config_from_args(args), spin_ms=args.spin_ms,
         )
     except (RuntimeError, ConfigError) as e:
         print(f"teleop bench netem: {e}", file=sys.stderr)

@@ -50,6 +50,8 @@ class NetemConfig:
         realtime: run the process under SCHED_FIFO (if permitted) for a tighter release schedule.
         realtime_priority: its SCHED_FIFO priority (1-99).
         keep_congestion_control: re-publish with the sender's congestion control instead of BLOCK.
+        spin_s: yield the processor for this long before each release instead of a timed wake-up [s]
+            (:class:`netem.link.NetemLink`); 0: timed wake-ups only.
         secure_dir: the emulator's folder of a secure deployment (``teleop certs``): both sessions use TLS with
             mutual authentication under the emulator's own certificate, a listening side becomes a router with
             deny-by-default access control (docs/security.md). None: plain transport.
@@ -67,6 +69,7 @@ class NetemConfig:
     realtime_priority: int = 10
     keep_congestion_control: bool = False
     secure_dir: str | None = None
+    spin_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.operator_side.listen or self.operator_side.connect):
@@ -107,7 +110,7 @@ def run(cfg: NetemConfig, *, duration_s: float | None = None, stop: threading.Ev
     with open_op() as op_s, open_rb() as rb_s:
         with NetemLink(
             op_s, rb_s, keys, cfg.profile, seed=cfg.seed, annotate=cfg.annotate, stats_period_s=cfg.stats_period_s,
-            keep_congestion_control=cfg.keep_congestion_control,
+            keep_congestion_control=cfg.keep_congestion_control, spin_s=cfg.spin_s,
         ) as link:
             log.info(
                 "netem: forwarding %s, profile %r (%s); operator side %s, robot side %s",
@@ -168,6 +171,9 @@ def _run_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=True,
                    help="SCHED_FIFO scheduling when permitted (default on; release lateness p99 about 0.2 ms instead "
                    "of 1 to 4 ms on a busy virtual machine); falls back to the default scheduler otherwise")
+    p.add_argument("--spin-ms", type=float, default=0.0, metavar="MS",
+                   help="yield the processor for this long before each release instead of waking on a timer [ms] "
+                   "(tighter releases without SCHED_FIFO, at the cost of CPU; default 0: timed wake-ups only)")
     p.add_argument("--keep-congestion-control", action="store_true",
                    help="re-publish with the sender's congestion control (DROP for commands and video) instead of "
                    "BLOCK; with DROP, samples are lost whenever the emulator is starved of CPU")
@@ -199,6 +205,7 @@ def _main_run(argv: list[str]) -> int:
             realtime=args.realtime,
             keep_congestion_control=args.keep_congestion_control,
             secure_dir=args.secure,
+            spin_s=args.spin_ms * 1e-3,
         )
     except PrescientError as e:
         print(f"teleop netem: {e}", file=sys.stderr)

@@ -89,6 +89,10 @@ class NetemLink:
             for. Losses are the profile's business.
         stats_period_s: how often statistics are published [s] (0: never).
         now_ns: the time source of the schedule [ns] (monotonic).
+        spin_s: the release thread sleeps until this long before a release is due, then yields the processor
+            (``time.sleep(0)``) until the due time instead of relying on a timed wake-up [s]: a timed wake-up of a
+            normal-priority thread on a busy machine is late by the scheduler's latency, a yielding thread is
+            already runnable. 0: timed wake-ups only.
     """
 
     def __init__(
@@ -103,9 +107,13 @@ class NetemLink:
         keep_congestion_control: bool = False,
         stats_period_s: float = 1.0,
         now_ns: Callable[[], int] = time.monotonic_ns,
+        spin_s: float = 0.0,
     ) -> None:
         if stats_period_s < 0:
             raise ConfigError(f"stats_period_s = {stats_period_s!r} must be >= 0 s")
+        if not 0.0 <= spin_s <= 0.01:
+            raise ConfigError(f"spin_s = {spin_s!r} must be in [0, 0.01] s")
+        self._spin_ns = int(spin_s * 1e9)
         self.keys = keys
         self.annotate = annotate
         self.keep_congestion_control = keep_congestion_control
@@ -220,18 +228,25 @@ class NetemLink:
         return pub
 
     def _release_loop(self) -> None:
+        spin_ns = self._spin_ns
         while True:
             with self._cv:
                 while not self._closed:
                     if self._heap:
                         wait_ns = self._heap[0].t_release_ns - self._now_ns()
-                        if wait_ns <= 0:
+                        if wait_ns <= spin_ns:
                             break
-                        self._cv.wait(wait_ns * 1e-9)
+                        self._cv.wait((wait_ns - spin_ns) * 1e-9)
                     else:
                         self._cv.wait(0.5)
                 if self._closed:
                     return
+                t_due_ns = self._heap[0].t_release_ns
+            while self._now_ns() < t_due_ns:  # (only with spin_ns > 0) yield until due, runnable all along
+                time.sleep(0)
+            with self._cv:
+                if not self._heap or self._heap[0].t_release_ns > self._now_ns():
+                    continue  # the head changed while yielding (an earlier message arrived): schedule again
                 due = heapq.heappop(self._heap)
             self._release(due)
 
