@@ -23,7 +23,7 @@ __all__ = ["run", "write_snapshots", "main"]
 log = logging.getLogger("robot_station")
 
 #: the interpreter's thread switch interval in the robot station [s]
-SWITCH_INTERVAL_S = 0.001
+SWITCH_INTERVAL_S = 0.0002
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -102,7 +102,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
 
     station = RobotStation(station_config)
     # the control loop shares the interpreter lock with the link's callback threads: a thread that waits for it
-    # forces a switch after this interval (Python's default 5 ms would let a burst of callbacks delay a tick)
+    # forces a switch after this interval (Python's default 5 ms, even 1 ms, let a flood of callbacks delay a tick)
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     clock = MonotonicClock(offset_ns=clock_offset_ns, drift_ppm=clock_drift_ppm)
     keys = Keys(robot_id)
