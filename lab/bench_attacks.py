@@ -137,6 +137,7 @@ class _Probe:
         from shared.clock import MonotonicClock
 
         self.link = OperatorLink(session, keys, MonotonicClock(), sign=signer)
+        self.key_id: str = signer.key_id  # the genuine operator's key id (what a forger copies)
         self.ticks: list[TickSample] = []
         self.rss: list[tuple[int, float]] = []
         self.sent: list[tuple[int, bytes]] = []  # (t_ns, payload) of every genuine command
@@ -278,7 +279,7 @@ def _restart_estop(group, folders: dict[str, Path], robot_ep: str, work: Path, c
             "ack_ms": stops[0]["ack_ms"] if stops else None, "run1_estops": runs[0].get("estops", [])}
 
 
-def _window(probe: _Probe, name: str, attack: Callable[[], dict] | None, cfg: AttackBenchConfig) -> dict:
+def _window(name: str, attack: Callable[[], dict] | None, cfg: AttackBenchConfig) -> dict:
     t0 = time.monotonic_ns()
     info = attack() if attack is not None else {}
     rest = cfg.window_s - (time.monotonic_ns() - t0) * 1e-9
@@ -303,7 +304,7 @@ def _attacks(probe: _Probe, folders: dict[str, Path], robot_ep: str, keys, cfg: 
         spare = _plain_tls_session(folders["spare"], folders["ca"], robot_ep, listen=False)
     except TransportError:
         spare = None
-    genuine_key_id = probe.link._sign.key_id if probe.link._sign is not None else ""  # type: ignore[attr-defined]
+    genuine_key_id = probe.key_id
     untrusted = CommandSigner(SigningKey.generate(), robot_id=keys.robot_id)
     mid = 0.5 * (lower_bounds() + upper_bounds())
     run_id = probe.link.run_id
@@ -398,7 +399,7 @@ def _attacks(probe: _Probe, folders: dict[str, Path], robot_ep: str, keys, cfg: 
     try:
         for name, attack in plan:
             progress(f"window {name} ({cfg.window_s:.0f} s)")
-            windows.append(_window(probe, name, attack, cfg))
+            windows.append(_window(name, attack, cfg))
             if probe.paused.is_set():
                 time.sleep(0.3)  # what was sent has arrived before the counters are read
                 windows[-1]["t1_ns"] = time.monotonic_ns()
@@ -417,7 +418,7 @@ def _attacks(probe: _Probe, folders: dict[str, Path], robot_ep: str, keys, cfg: 
     return windows
 
 
-def _rogue_server(group, folders: dict[str, Path], work: Path, cfg: AttackBenchConfig) -> dict:  # type: ignore[no-untyped-def]
+def _rogue_server(group, folders: dict[str, Path], cfg: AttackBenchConfig) -> dict:  # type: ignore[no-untyped-def]
     """Step 3: a relay with the spare certificate where the operator expects the emulator."""
     from shared.keys import Keys
     from shared.transport import free_tcp_port
@@ -547,7 +548,7 @@ def run_bench(cfg: AttackBenchConfig, work: Path, *, progress: Callable[[str], N
             probe.close()
             op_session.close()
         progress("rogue server")
-        rogue = _rogue_server(group, folders, work, cfg)
+        rogue = _rogue_server(group, folders, cfg)
         progress("insecure listen")
         insecure = _insecure_listen(group)
         robot.stop()
@@ -559,9 +560,9 @@ def run_bench(cfg: AttackBenchConfig, work: Path, *, progress: Callable[[str], N
         "targets": {k: {"bound": f"{op} {b}" if op != "gap" else f"<= baseline + {b}", "met": checks[k]}
                     for k, (op, b) in TARGETS.items()},  # fmt: skip
         "all_met": all(checks.values()),
-        "windows": [{k: v for k, v in x.items()} for x in windows],
+        "windows": windows,
         "restart": restart, "rogue": rogue, "insecure": insecure,
-        "robot": {"link": rs.get("link", {}), "counters": {k: v for k, v in rs.get("counters", {}).items()},
+        "robot": {"link": rs.get("link", {}), "counters": rs.get("counters", {}),
                   "ticks": rs.get("ticks"), "late_ticks": rs.get("late_ticks")},
         "config": dataclasses.asdict(cfg),
         "wall_s": time.monotonic() - t_start,

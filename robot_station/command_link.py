@@ -7,7 +7,7 @@
   signed part of every message; a run once superseded never becomes current again, and no operator timestamp
   decides it). Every incoming payload is checked cheapest first, so that neither a large message nor a flood
   reaches the control loop: its key's size limit on the raw payload length (before it is copied), a limited
-  unpacker (:func:`shared.messages.decode_as`), the run id, a bound on timestamps ahead of the operator's clock
+  unpacker (:func:`shared.messages.open_envelope`), the run id, a bound on timestamps ahead of the operator's clock
   (once the clock estimate has converged), then the optional ``verify`` hook (signature, replay window and a
   verification budget: :class:`shared.command_auth.CommandVerifier`); duplicates are dropped by sequence
   number, the arrival is stamped on the robot clock and valid commands queued for :meth:`RobotLink.poll`
@@ -60,7 +60,6 @@ from shared.messages import (
     VideoFrame,
     Envelope,
     check_payload_size,
-    decode_as,
     new_run_id,
     open_envelope,
     run_tag,
@@ -340,7 +339,7 @@ class RobotLink:
             check_payload_size("command", len(sample.payload))  # before the payload is copied
             env = open_envelope(Command, sample.payload.to_bytes())  # unpacked, fields not yet validated
             with self._lock:
-                run_id, tag = self._run_id, self._run_tag
+                run_id = self._run_id
             if env.run_id != run_id:
                 raise ValidationError(
                     "command of a run that is not the current operator run" if run_id is not None else
@@ -481,11 +480,9 @@ class RobotLink:
             check_payload_size("clock_pong", len(sample.payload))
             env = open_envelope(ClockPong, sample.payload.to_bytes())
             with self._lock:
-                current = self._run_id
+                current, t1 = self._run_id, self._pending_pings.get(env.seq)
             if env.run_id != current:
                 raise ValidationError("clock pong not of the current operator run", reason="not_current_run")
-            with self._lock:
-                t1 = self._pending_pings.get(env.seq)
             if t1 is None:
                 raise ValidationError("clock pong answers no pending ping", reason="unmatched")
             then = self._admit(env)

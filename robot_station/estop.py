@@ -22,7 +22,27 @@ States (:data:`ESTOP_STATES`): ``"clear"``, ``"stopping"`` (decelerating, actuat
 
 from __future__ import annotations
 
-__all__ = ["EStop", "ESTOP_STATES"]
+from typing import NamedTuple
+
+__all__ = ["EStop", "EStopInput", "ESTOP_STATES"]
+
+
+class EStopInput(NamedTuple):
+    """One e-stop message as the station's tick takes it (a plain ``(seq, engage)`` pair is one of a single run).
+
+    Attributes:
+        seq: its sequence number within its run.
+        engage: True to stop, False to reset.
+        run: public tag of its operator run.
+        from_current_run: it came from the current run (a reset counts only then).
+        t_arrival_ns: robot clock at arrival [ns] (None: unknown).
+    """
+
+    seq: int
+    engage: bool
+    run: str = ""
+    from_current_run: bool = True
+    t_arrival_ns: int | None = None
 
 ESTOP_STATES = ("clear", "stopping", "disabled")
 

@@ -39,7 +39,7 @@ import numpy as np
 from robot_station.cameras import DEFAULT_CAMERAS, CameraConfig, CaptureState, Frame
 from robot_station.controller import ControllerConfig, ControllerOutput, WholeBodyController
 from robot_station.deadman import Deadman, DeadmanConfig
-from robot_station.estop import EStop
+from robot_station.estop import EStop, EStopInput
 from robot_station.model import JOINT_NAMES
 from robot_station.pacing import WINDOW, Pacer
 from robot_station.policy import IncomingCommand, make_policy, source_label
@@ -222,9 +222,9 @@ class RobotStation:
             theta_converged: whether theta may be used.
             playout_latency_ns: the operator's fixed playout latency L [ns], or None until announced.
             clock: robot clock read after physics to stamp the captured state (defaults to ``now_ns``).
-            estops: emergency stop messages received since the previous tick, in arrival order, as (seq, engage,
-                run, from_current_run[, t_arrival_ns]) (``run``: the operator run's public tag; a reset counts only
-                from the current run) or (seq, engage) for a single-run source.
+            estops: emergency stop messages received since the previous tick, in arrival order, as
+                :class:`robot_station.estop.EStopInput` (its leading fields as a plain tuple: ``(seq, engage)`` for a
+                single-run source).
         """
         n_rej0 = sum(self.rejected.values())
         valid, fresh = self._accept(commands)
@@ -233,7 +233,7 @@ class RobotStation:
 
         stopped_now: list[tuple[str, int, int | None]] = []
         for e in estops:  # the emergency stop comes first (category 1), whatever the mode and the run
-            seq, engage, run, current, t_arrival = (*e, "", True, None) if len(e) == 2 else (*e, None)[:5]
+            seq, engage, run, current, t_arrival = EStopInput(*e)
             if not self.estop.on_message(seq, engage, now_ns, run=run, from_current_run=current):
                 continue
             if engage:
@@ -482,7 +482,7 @@ def run_station(
             incoming = [IncomingCommand(c.seq, c.t_operator_ns, c.values, c.t_arrival_ns, getattr(c, "run", ""))
                         for c in commands]  # fmt: skip
             poll_estops = getattr(source, "poll_estops", None)
-            estops = [_estop_tuple(m) for m in poll_estops()] if poll_estops is not None else []
+            estops = [_estop_input(m) for m in poll_estops()] if poll_estops is not None else []
             res = station.tick(now, incoming, clock=clock, estops=estops,
                                **(context(now) if context is not None else {}))  # fmt: skip
             if feed is not None:
@@ -522,13 +522,12 @@ def run_station(
     return LoopReport(pacer.stats.summary(), station.counters(), solve_ms, cam_report, {})
 
 
-def _estop_tuple(item: Any) -> tuple:
-    """(seq, engage, run, from_current_run, t_arrival_ns) of a :class:`robot_station.command_link.ReceivedEStop`, or of a
-    (message, arrival) pair from a single-run source."""
+def _estop_input(item: Any) -> EStopInput:
+    """The tick's view of a :class:`robot_station.command_link.ReceivedEStop`, or of a (message, arrival) pair from
+    a single-run source."""
     if isinstance(item, tuple):
-        msg = item[0]
-        return (msg.seq, msg.engage)
-    return (item.msg.seq, item.msg.engage, item.run, item.from_current_run, item.t_arrival_ns)
+        return EStopInput(item[0].seq, item[0].engage)
+    return EStopInput(item.msg.seq, item.msg.engage, item.run, item.from_current_run, item.t_arrival_ns)
 
 
 def _set_realtime(priority: int) -> None:

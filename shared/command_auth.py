@@ -330,9 +330,7 @@ class CommandVerifier:
         ``lane``: "current" for a message of the robot's current operator run, "other" otherwise (its own
         budget, :class:`VerifyBudget`)."""
         verdict = self._admit(msg.TYPE, msg.run_id, msg.key_id, bool(msg.signature), msg.seq, lane)
-        if verdict is None and (msg.signature or msg.key_id):
-            verdict = self._verify(msg)
-        return self._count(verdict)
+        return self._count(verdict if verdict is not None else self._verify(msg))
 
     def _count(self, verdict: Rejection | None) -> Rejection | None:
         with self._lock:
@@ -355,7 +353,7 @@ class CommandVerifier:
     def verify_admitted(self, msg: Signed) -> None:
         """The signature of a message :meth:`admit` let through, and its record in the replay window. Raises
         :class:`shared.errors.ValidationError` (``bad_signature``, ``replayed``), counted."""
-        verdict = self._verify(msg) if (msg.signature or msg.key_id) else None
+        verdict = self._verify(msg)
         if self._count(verdict) is not None:
             raise ValidationError(f"{msg.TYPE} seq {msg.seq} refused: {verdict.value}", reason=verdict.value)  # type: ignore[union-attr]
 
@@ -395,6 +393,9 @@ class CommandVerifier:
         return None
 
     def _verify(self, msg: Signed) -> Rejection | None:
+        """The signature and the replay window's record (nothing for an unsigned message :meth:`_admit` let pass)."""
+        if not msg.signature and not msg.key_id:
+            return None
         public = self.keyring.get(msg.key_id)
         if public is None:
             return Rejection.UNKNOWN_KEY

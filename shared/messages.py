@@ -648,21 +648,17 @@ def decode(payload: bytes | bytearray | memoryview) -> _Message:
         DecodeError: with ``reason`` in {"oversized", "malformed", "version", "unknown_type", "missing",
             "unknown_field", "type", "nan", "range", "shape", "channels", "not_jpeg", "wrong_type", "run_id"}.
     """
-    return _decode(bytes(payload), None)
-
-
-def _decode(data: bytes, expected: str | None) -> _Message:
-    """Decode ``data``; with ``expected`` (a type name) the unpacker is limited to that type's sizes."""
-    cls, body = _unpack(data, expected)
+    cls, body = _unpack(bytes(payload), None)
     return cls._from_fields(body, context=cls.TYPE)
 
 
 def _unpack(data: bytes, expected: str | None) -> tuple[type[_Message], dict[str, Any]]:
     """The message class and its raw fields (version and type checked and removed), before field validation."""
+    if expected is not None:
+        check_payload_size(expected, len(data))
+    elif len(data) > _MAX_ANY:
+        raise DecodeError(f"payload of {len(data)} bytes exceeds the largest message ({_MAX_ANY})", reason="oversized")
     limit = MAX_PAYLOAD_BYTES[expected] if expected is not None else _MAX_ANY
-    if len(data) > limit:
-        what = f"{expected} payload" if expected is not None else "payload"
-        raise DecodeError(f"{what} of {len(data)} bytes exceeds its limit of {limit}", reason="oversized")
     arrays = _MAX_ARRAY_ITEMS[expected] if expected is not None else max(_MAX_ARRAY_ITEMS.values())
     try:
         # container and string limits: a declared length beyond them is refused before anything is allocated;
@@ -687,11 +683,7 @@ def _unpack(data: bytes, expected: str | None) -> tuple[type[_Message], dict[str
     cls = _TOP_LEVEL.get(kind) if isinstance(kind, str) else None
     if cls is None:
         raise DecodeError(f"unknown message type {kind!r}; known: {sorted(_TOP_LEVEL)}", reason="unknown_type")
-    if len(data) > MAX_PAYLOAD_BYTES[cls.TYPE]:
-        raise DecodeError(
-            f"{cls.TYPE} payload of {len(data)} bytes exceeds its limit of {MAX_PAYLOAD_BYTES[cls.TYPE]}",
-            reason="oversized",
-        )
+    check_payload_size(cls.TYPE, len(data))
     return cls, body
 
 
@@ -717,7 +709,7 @@ class Envelope:
 
     def message(self) -> Any:
         """The validated message (raises :class:`shared.errors.DecodeError` as :func:`decode_as` does)."""
-        return self.cls._from_fields(dict(self._body), context=self.cls.TYPE)
+        return self.cls._from_fields(self._body, context=self.cls.TYPE)
 
 
 def open_envelope(cls: type[M], payload: bytes | bytearray | memoryview) -> Envelope:
@@ -735,7 +727,4 @@ def open_envelope(cls: type[M], payload: bytes | bytearray | memoryview) -> Enve
 
 def decode_as(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
     """Decode a payload that must be of type ``cls`` (the unpacker limited to that type's sizes)."""
-    msg = _decode(bytes(payload), cls.TYPE)
-    if not isinstance(msg, cls):
-        raise DecodeError(f"expected a {cls.TYPE!r} message, got {msg.TYPE!r}", reason="wrong_type")
-    return msg
+    return open_envelope(cls, payload).message()
