@@ -62,6 +62,7 @@ import numpy as np
 
 from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
 from lab.attack_figures import TickSample, backlog_s, counter_delta, longest_tick_gap_ms, peak_growth_mb, values_seen
+from lab.topology import Loopback, start_station
 from shared.errors import ConfigError, PrescientError
 
 __all__ = ["AttackBenchConfig", "TARGETS", "run_bench", "main"]
@@ -132,7 +133,7 @@ class _Probe:
     """The genuine operator (signed commands at 100 Hz, pongs, announcements) and the robot's ticks as its
     telemetry tells them; the robot process's resident memory sampled at 20 Hz."""
 
-    def __init__(self, session, keys, signer, robot_pid: int) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, session, keys, signer, robot_pid: int) -> None:
         from operator_station.command_link import OperatorLink
         from shared.clock import MonotonicClock
 
@@ -202,7 +203,7 @@ class _Probe:
         return False
 
 
-def _flood(pub, payloads: Callable[[int], bytes], rate_hz: float, duration_s: float) -> int:  # type: ignore[no-untyped-def]
+def _flood(pub, payloads: Callable[[int], bytes], rate_hz: float, duration_s: float) -> int:
     """Put ``payloads(i)`` at ``rate_hz`` for ``duration_s`` in batches every 10 ms; returns how many were put."""
     n, t0 = 0, time.monotonic()
     per_batch = max(1, int(round(rate_hz / 100.0)))
@@ -231,7 +232,7 @@ def _make_deployment(out: Path) -> dict[str, Path]:
     return {name: out / name for name in ("robot", "operator", "emulator", "spare")} | {"ca": out / "ca" / "ca.pem"}
 
 
-def _secure_session(folder: Path, ep: str, side: str):  # type: ignore[no-untyped-def]
+def _secure_session(folder: Path, ep: str, side: str):
     from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
     from shared.transport import TransportConfig
 
@@ -239,7 +240,7 @@ def _secure_session(folder: Path, ep: str, side: str):  # type: ignore[no-untype
     return dep, open_secure_session(dep, secure_transport(dep, TransportConfig(connect=(ep,)), side=side))  # type: ignore[arg-type]
 
 
-def _plain_tls_session(folder: Path, ca: Path, ep: str, *, listen: bool):  # type: ignore[no-untyped-def]
+def _plain_tls_session(folder: Path, ca: Path, ep: str, *, listen: bool):
     """A session holding ``folder``'s certificate that trusts the whole deployment (the most its holder can do)."""
     from shared.transport import TransportConfig, open_session
 
@@ -251,21 +252,17 @@ def _plain_tls_session(folder: Path, ca: Path, ep: str, *, listen: bool):  # typ
     return open_session(cfg)
 
 
-def _restart_estop(group, folders: dict[str, Path], robot_ep: str, work: Path, cfg: AttackBenchConfig, progress) -> dict:  # type: ignore[no-untyped-def]
+def _restart_estop(group, folders: dict[str, Path], topo: Loopback, work: Path, cfg: AttackBenchConfig, progress) -> dict:
     """Step 1: two operator runs through the emulator; returns what run 2's stop did (robot figures come later)."""
-    from shared.transport import free_tcp_port
-
-    emu_ep = f"tls/127.0.0.1:{free_tcp_port()}"
-    emu = group.start("emulator", "netem", ["--secure", str(folders["emulator"]), "--operator-listen", emu_ep,
-                                            "--robot-connect", robot_ep, "--profile", "none", "--no-realtime"])  # fmt: skip
-    emu.wait_for_line("netem: ready", timeout_s=60.0)
+    emu = start_station(group, "emulator", "netem", ["--secure", str(folders["emulator"]), *topo.netem_args("none"),
+                                                     "--no-realtime"], timeout_s=60.0)  # fmt: skip
     runs = []
     T = cfg.operator_run_s
     for run, times in ((1, ["--estop-at", f"{0.3 * T:.2f}", "--estop-reset-at", f"{0.65 * T:.2f}"]),
                        (2, ["--estop-at", f"{0.5 * T:.2f}"])):  # fmt: skip
         progress(f"operator run {run} ({T:.0f} s)")
         stats = work / f"operator{run}.json"
-        op = group.start(f"operator{run}", "operator_station", ["--secure", str(folders["operator"]), "--connect", emu_ep,
+        op = group.start(f"operator{run}", "operator_station", ["--secure", str(folders["operator"]), *topo.operator_args(),
                                                                  "--duration-s", f"{T:.2f}", *times, "--live-view", "none",
                                                                  "--stats-json", str(stats)])  # fmt: skip
         code = group.wait_for(op, T + 60.0)
@@ -289,7 +286,7 @@ def _window(name: str, attack: Callable[[], dict] | None, cfg: AttackBenchConfig
     return {"name": name, "t0_ns": t0, "t1_ns": t1, **info}
 
 
-def _attacks(probe: _Probe, folders: dict[str, Path], robot_ep: str, keys, cfg: AttackBenchConfig, progress) -> list[dict]:  # type: ignore[no-untyped-def]
+def _attacks(probe: _Probe, folders: dict[str, Path], robot_ep: str, keys, cfg: AttackBenchConfig, progress) -> list[dict]:
     """Step 2: the windows (see the module docstring)."""
     import zenoh
 
@@ -418,7 +415,7 @@ def _attacks(probe: _Probe, folders: dict[str, Path], robot_ep: str, keys, cfg: 
     return windows
 
 
-def _rogue_server(group, folders: dict[str, Path], cfg: AttackBenchConfig) -> dict:  # type: ignore[no-untyped-def]
+def _rogue_server(group, folders: dict[str, Path], cfg: AttackBenchConfig) -> dict:
     """Step 3: a relay with the spare certificate where the operator expects the emulator."""
     from shared.keys import Keys
     from shared.transport import free_tcp_port
@@ -439,7 +436,7 @@ def _rogue_server(group, folders: dict[str, Path], cfg: AttackBenchConfig) -> di
     return {"received": n, "all_keys_received": len(got), "operator_exit_code": code, "operator_said": tail}
 
 
-def _insecure_listen(group) -> dict:  # type: ignore[no-untyped-def]
+def _insecure_listen(group) -> dict:
     """Step 4: a plain robot asked to listen on every interface."""
     from shared.transport import free_tcp_port
 
@@ -518,23 +515,23 @@ def run_bench(cfg: AttackBenchConfig, work: Path, *, progress: Callable[[str], N
     """Run the campaign (see the module docstring); returns figures, targets, per-window detail."""
     from shared.keys import Keys
     from lab.process_group import ProcessGroup
-    from shared.transport import free_tcp_port
 
     work.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
     folders = _make_deployment(work / "secure")
-    robot_ep = f"tls/127.0.0.1:{free_tcp_port()}"
+    topo = Loopback.allocate(secure=True)
+    robot_ep = topo.robot_ep
     keys = Keys("icub")
     with ProcessGroup(work / "logs") as group:
         progress("robot station (secure)")
         robot_stats = work / "robot.json"
-        robot = group.start("robot", "robot_station", ["--secure", str(folders["robot"]), "--listen", robot_ep,
+        robot = start_station(group, "robot", "robot_station", ["--secure", str(folders["robot"]), *topo.robot_args(),
                                                        "--stats-json", str(robot_stats),
                                                        *([] if cfg.cameras else ["--no-cameras"]),
                                                        *(["--realtime-priority", str(cfg.realtime_priority)]
-                                                         if cfg.realtime_priority and _can_realtime() else [])])  # fmt: skip
-        robot.wait_for_line("running: scene", timeout_s=120.0)
-        restart = _restart_estop(group, folders, robot_ep, work, cfg, progress)
+                                                         if cfg.realtime_priority and _can_realtime() else [])],
+                              timeout_s=120.0)  # fmt: skip
+        restart = _restart_estop(group, folders, topo, work, cfg, progress)
         dep_op, op_session = _secure_session(folders["operator"], robot_ep, "operator")
         probe = _Probe(op_session, keys, dep_op.signer(), robot.popen.pid)
         try:

@@ -38,7 +38,6 @@ from typing import Any
 import numpy as np
 
 from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
-from shared.errors import ConfigError
 
 __all__ = ["PROFILE_TARGETS_P95_MS", "truth_theta_ns", "clock_figures", "run_profile", "main"]
 
@@ -123,7 +122,7 @@ def _probe(argv: list[str]) -> int:
     rows: list[tuple[int, int, int, bool]] = []
     samples: list[tuple[int, float, int, bool]] = []  # t_robot_ns, offset_ns, round_trip_ns, step
 
-    def on_sample(cs, stepped: bool) -> None:  # type: ignore[no-untyped-def]
+    def on_sample(cs, stepped: bool) -> None:
         samples.append((cs.t_robot_ns, cs.offset_ns, cs.round_trip_ns, stepped))
 
     transport = TransportConfig(connect=tuple(args.connect))
@@ -156,36 +155,26 @@ def run_profile(
 ) -> dict[str, Any]:
     """Run emulator + operator station + robot probe with ``profile``; return the figures."""
     from lab.process_group import ProcessGroup
-    from shared.transport import free_tcp_port
+    from lab.topology import Loopback, start_station
 
     if not 0 < ping_rate_hz <= 20.0:
         raise ValueError(f"ping rate {ping_rate_hz} Hz must be in (0, 20]")
     with tempfile.TemporaryDirectory(prefix="bench-clock-") as tmp:
         work = Path(log_dir) / profile if log_dir else Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        ea, eb = f"tcp/127.0.0.1:{free_tcp_port()}", f"tcp/127.0.0.1:{free_tcp_port()}"
+        topo = Loopback.allocate()  # the robot side is a probe that connects to the emulator
         with ProcessGroup(work) as pg:
-            em = pg.start("netem", "netem", ["--operator-listen", ea, "--robot-listen", eb, "--profile", profile,
-                                             "--seed", str(seed), "--stats-period-s", "0",
-                                             "--realtime" if realtime else "--no-realtime"])
-            deadline = time.monotonic() + 20
-            while "netem: ready" not in em.tail(50):
-                if time.monotonic() > deadline or not em.running:
-                    raise RuntimeError(f"the emulator did not start:\n{em.tail()}")
-                time.sleep(0.05)
-            op_args = ["--connect", ea, "--clock-offset-s", str(offset_s), "--clock-drift-ppm", str(drift_ppm),
+            em = start_station(pg, "netem", "netem", [*topo.netem_args(profile, robot_side="listen"), "--seed", str(seed),
+                                                      "--stats-period-s", "0", "--realtime" if realtime else "--no-realtime"],
+                               timeout_s=20.0)  # fmt: skip
+            op_args = [*topo.operator_args(), "--clock-offset-s", str(offset_s), "--clock-drift-ppm", str(drift_ppm),
                        "--playout-latency-ms", "900", "--motions", "1", "--stats-json", str(work / "operator.json")]
             if step is not None:
                 op_args += ["--clock-step", f"{step[0]}:{step[1]}"]
             if realtime:
                 op_args.append("--realtime")
-            op = pg.start("operator", "operator_station", op_args)
-            deadline = time.monotonic() + 60
-            while "operator: running" not in op.tail(50):
-                if time.monotonic() > deadline or not op.running:
-                    raise RuntimeError(f"the operator station did not start:\n{op.tail()}")
-                time.sleep(0.05)
-            probe = pg.start("probe", "lab.bench_clock", ["--probe", "--connect", eb, "--duration-s", str(duration_s),
+            op = start_station(pg, "operator", "operator_station", op_args, timeout_s=60.0)
+            probe = pg.start("probe", "lab.bench_clock", ["--probe", "--connect", topo.robot_ep, "--duration-s", str(duration_s),
                                                              "--ping-rate-hz", str(ping_rate_hz), "--out", str(work / "probe.json"),
                                                              *(["--realtime"] if realtime else [])])
             code = pg.wait_for(probe, duration_s + 30)

@@ -210,9 +210,9 @@ def fault_figures(ticks: np.ndarray, modes: Sequence[str], blend: np.ndarray, t_
             ``fallback_ticks_after_fault``: ticks per reason while running between the fault's end and
             compensating again (or the window's end): why the robot was not compensating.
     """
-    modes = np.asarray(modes, dtype=object)
+    mode_at = np.asarray(modes, dtype=object)
     w = (ticks >= t_start_ns) & (ticks < t_window_end_ns)
-    out: dict[str, Any] = {"modes": sorted({str(m) for m in modes[w]})}
+    out: dict[str, Any] = {"modes": sorted({str(m) for m in mode_at[w]})}
 
     def first(mask: np.ndarray, t_from: int) -> int | None:
         idx = np.flatnonzero(mask & (ticks >= t_from) & (ticks < t_window_end_ns))
@@ -352,25 +352,24 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
 
     from shared.keys import Keys
     from lab.process_group import ProcessGroup
-    from shared.transport import free_tcp_port
+    from lab.topology import Loopback, start_station
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     keys = Keys(cfg.robot_id)
-    ep_robot = f"tcp/127.0.0.1:{free_tcp_port()}"
-    ep_op = f"tcp/127.0.0.1:{free_tcp_port()}"
+    topo = Loopback.allocate()
+    ep_robot, ep_op = topo.robot_ep, topo.operator_ep
     specs = [FAULTS[n] for n in cfg.faults]
     total_s = cfg.settle_s * (len(specs) + 1) + sum(
         s.duration_s + (8.0 if s.kind == "restart" else 0.0) + (CLOCK_STEP_FOLLOW_S if s.kind.endswith("clock_step") else 0.0)
         for s in specs)  # fmt: skip  (without start-up, the wait for a converged clock and the prescient extension)
     n_robot = n_op = 0
-    robot_args = ["--listen", ep_robot, "--policy", cfg.policy, "--robot-id", cfg.robot_id]
+    robot_args = [*topo.robot_args(), "--policy", cfg.policy, "--robot-id", cfg.robot_id]
     if not cfg.cameras:
         robot_args.append("--no-cameras")
     if cfg.library:
         robot_args += ["--library", cfg.library]
-    netem_args = ["--operator-listen", ep_op, "--robot-connect", ep_robot, "--profile", cfg.profile, "--seed",
-                  str(cfg.seed), "--robot-id", cfg.robot_id, "--stats-period-s", "0"]  # fmt: skip
+    netem_args = [*topo.netem_args(cfg.profile), "--seed", str(cfg.seed), "--robot-id", cfg.robot_id, "--stats-period-s", "0"]  # fmt: skip
     clock_steps = [s for s in specs if s.kind == "operator_clock_step"]
     robot_step = next((s for s in specs if s.kind == "robot_clock_step"), None)
     # with cameras the robot's clock estimate converges (and the operator's video is played out at L) some
@@ -393,16 +392,15 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
             extra = []
             if n_robot == 1 and robot_step is not None:
                 extra = ["--clock-step", f"{robot_step_at_s:.3f}:{robot_step.params['delta_s']}"]
-            p = group.start(f"robot_{n_robot}", "robot_station", [*robot_args, "--stats-json", str(path), *extra])
-            p.wait_for_line("running: scene", cfg.startup_timeout_s)
-            return p
+            return start_station(group, f"robot_{n_robot}", "robot_station", [*robot_args, "--stats-json", str(path), *extra],
+                                 timeout_s=cfg.startup_timeout_s)  # fmt: skip
 
         def start_operator(step_at_s: float | None) -> Any:
             nonlocal n_op
             n_op += 1
             path = out_dir / f"operator_{n_op}.json"
             stats_files["operator"].append(path)
-            args = ["--connect", ep_op, "--robot-id", cfg.robot_id, "--stats-json", str(path), "--seed", str(n_op),
+            args = [*topo.operator_args(), "--robot-id", cfg.robot_id, "--stats-json", str(path), "--seed", str(n_op),
                     "--playout-latency-ms", f"{cfg.playout_latency_ms:g}", "--rest-s", f"{cfg.operator_rest_s:g}",
                     "--live-view", "none"]  # fmt: skip
             if cfg.cameras:
@@ -410,14 +408,10 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
                 args += ["--record-session", str(recordings[-1])]
             if step_at_s is not None:
                 args += ["--clock-step", f"{step_at_s:.3f}:{clock_steps[0].params['delta_s']}"]
-            p = group.start(f"operator_{n_op}", "operator_station", args)
-            p.wait_for_line("operator: running", cfg.startup_timeout_s)
-            return p
+            return start_station(group, f"operator_{n_op}", "operator_station", args, timeout_s=cfg.startup_timeout_s)
 
         def start_netem(k: int) -> Any:
-            p = group.start(f"netem_{k}", "netem", netem_args)
-            p.wait_for_line("netem: ready", cfg.startup_timeout_s)
-            return p
+            return start_station(group, f"netem_{k}", "netem", netem_args, timeout_s=cfg.startup_timeout_s)
 
         log(f"faults: starting the robot station ({cfg.policy} policy), the emulator ({cfg.profile}) and the operator")
         procs = {"robot": start_robot()}
@@ -583,7 +577,7 @@ def run_campaign(cfg: FaultCampaignConfig, out_dir: Path, *, log: Callable[[str]
         r["duration_s"] = (r["t_end_ns"] - r["t_start_ns"]) * 1e-9
     sent = sum(int(s.get("commands_sent", 0)) for s in op_stats if s)
     accepted = sum(int(s["counters"]["commands_accepted"]) for s in robot_stats if s)
-    rejected = {}
+    rejected: dict[str, int] = {}
     for s in robot_stats:
         if s:
             for k, v in s["counters"]["commands_rejected"].items():

@@ -124,26 +124,24 @@ def run_soak(cfg: SoakConfig, out_dir: Path, *, log: Callable[[str], None] = pri
     from tqdm import tqdm
 
     from lab.process_group import ProcessGroup
-    from shared.transport import free_tcp_port
+    from lab.topology import Loopback, start_station
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    ep_robot, ep_op = f"tcp/127.0.0.1:{free_tcp_port()}", f"tcp/127.0.0.1:{free_tcp_port()}"
+    topo = Loopback.allocate()
     run_s = cfg.minutes * 60.0
     robot_json, op_json = out_dir / "robot.json", out_dir / "operator.json"
-    robot_args = ["--listen", ep_robot, "--stats-json", str(robot_json)] + ([] if cfg.cameras else ["--no-cameras"])
+    robot_args = [*topo.robot_args(), "--stats-json", str(robot_json)] + ([] if cfg.cameras else ["--no-cameras"])
     if cfg.realtime_priority is not None:
         robot_args += ["--realtime-priority", str(cfg.realtime_priority)]
     series: dict[str, list[tuple[float, float]]] = {"robot": [], "netem": [], "operator": []}
 
     with ProcessGroup(out_dir / "logs") as group:
-        procs = {"robot": group.start("robot", "robot_station", robot_args)}
-        procs["robot"].wait_for_line("running: scene", 90.0)
-        procs["netem"] = group.start("netem", "netem", ["--operator-listen", ep_op, "--robot-connect", ep_robot,
-                                                        "--profile", cfg.profile, "--stats-period-s", "0"])  # fmt: skip
-        procs["netem"].wait_for_line("netem: ready", 90.0)
-        procs["operator"] = group.start("operator", "operator_station", ["--connect", ep_op, "--stats-json", str(op_json)])
-        procs["operator"].wait_for_line("operator: running", 90.0)
+        procs = {"robot": start_station(group, "robot", "robot_station", robot_args, timeout_s=90.0)}
+        procs["netem"] = start_station(group, "netem", "netem", [*topo.netem_args(cfg.profile), "--stats-period-s", "0"],
+                                       timeout_s=90.0)  # fmt: skip
+        procs["operator"] = start_station(group, "operator", "operator_station",
+                                          [*topo.operator_args(), "--stats-json", str(op_json)], timeout_s=90.0)  # fmt: skip
         log(f"soak: running {cfg.minutes:g} min ({'with' if cfg.cameras else 'without'} cameras)")
         t0 = time.monotonic()
         bar = tqdm(total=round(run_s), unit="s", desc="soak", disable=not progress, file=sys.stderr, mininterval=2.0)
@@ -174,9 +172,9 @@ def run_soak(cfg: SoakConfig, out_dir: Path, *, log: Callable[[str], None] = pri
         "memory_flat": total_growth < cfg.max_growth_mb,
         "robot_ticks": ticks,
         "robot_late_ticks": late,
-        "robot_late_fraction": None if not ticks else late / ticks,
+        "robot_late_fraction": None if not ticks or late is None else late / ticks,
         "robot_pacing": {k: v for k, v in robot.items() if k not in ("counters", "cameras", "link")},
-        "loop_on_time": bool(ticks) and late / ticks < 0.01,
+        "loop_on_time": bool(ticks) and late is not None and late / ticks < 0.01,
         "exit_codes": codes,
         "samples": {n: [[round(a, 2), round(b, 3)] for a, b in s] for n, s in series.items()},
     }

@@ -28,8 +28,8 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from shared.errors import ConfigError, PrescientError
-from lab.process_group import ManagedProcess, ProcessGroup
-from shared.transport import free_tcp_port
+from lab.process_group import ProcessGroup
+from lab.topology import Loopback, start_station
 
 __all__ = ["DemoConfig", "RunResult", "prepare_dataset", "prepare_model", "pick_motions", "scene_of_motions", "run_once",
            "run_demo", "main"]
@@ -177,10 +177,6 @@ class RunResult:
     wall_s: float
 
 
-def _wait_line(proc: ManagedProcess, text: str, timeout_s: float) -> None:
-    proc.wait_for_line(text, timeout_s, poll_s=0.1)
-
-
 def _read_json(p: Path) -> dict[str, Any] | None:
     try:
         return json.loads(p.read_text())
@@ -199,23 +195,21 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
 
     run_dir = out / "runs" / name
     run_dir.mkdir(parents=True, exist_ok=True)
-    scheme = "tls" if cfg.secure else "tcp"
-    ep_robot = f"{scheme}/127.0.0.1:{free_tcp_port()}"
-    ep_op = f"{scheme}/127.0.0.1:{free_tcp_port()}"
+    topo = Loopback.allocate(secure=cfg.secure)
     rec = run_dir / "operator.mcap"
     t0 = time.monotonic()
     scene = scene_of_motions(dataset_dir, motions, out_dir=run_dir, log=log)
-    robot_args = ["--listen", ep_robot, "--policy", policy, "--watchdog-ms", f"{cfg.watchdog_ms:g}",
+    robot_args = [*topo.robot_args(), "--policy", policy, "--watchdog-ms", f"{cfg.watchdog_ms:g}",
                   "--scene", scene, "--stats-json", str(run_dir / "robot.json"),
                   "--record-session", str(run_dir / "robot.mcap")]  # the robot side's recording (robot_station/recorder.py)
     if policy == "prescient":
         robot_args += ["--library", str(model)]
-    netem_args = ["--operator-listen", ep_op, "--robot-connect", ep_robot, "--profile", cfg.profile,
-                  "--seed", str(cfg.seed), "--stats-period-s", "0", "--stats-json", str(run_dir / "netem.json")]  # fmt: skip
+    netem_args = [*topo.netem_args(cfg.profile), "--seed", str(cfg.seed), "--stats-period-s", "0",
+                  "--stats-json", str(run_dir / "netem.json")]  # fmt: skip
     meta = {"run": name, "policy": policy, "theta_true_ns": int(round(cfg.theta_true_s * 1e9)), "profile": cfg.profile,
             "seed": cfg.seed}  # fmt: skip
     robot_args += ["--meta", json.dumps(meta)]
-    op_args = ["--connect", ep_op, "--dataset", str(dataset_dir), "--motions", ",".join(motions),
+    op_args = [*topo.operator_args(), "--dataset", str(dataset_dir), "--motions", ",".join(motions),
                "--rest-s", str(cfg.rest_s), "--lead-in-s", str(cfg.lead_in_s), "--clock-offset-s", str(cfg.theta_true_s),
                "--record-session", str(rec), "--record", str(video), "--live-view", cfg.live_view, "--web-port", "0",
                "--meta", json.dumps(meta), "--stats-json", str(run_dir / "operator.json")]  # fmt: skip
@@ -227,14 +221,11 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
     codes: dict[str, int | None] = {}
     with ProcessGroup(run_dir / "logs") as group:
         log(f"{name} run: starting the robot station (--policy {policy}, --scene {scene})")
-        robot = group.start("robot", "robot_station", robot_args)
-        _wait_line(robot, "running: scene", cfg.startup_timeout_s)
-        netem = group.start("netem", "netem", netem_args)
-        _wait_line(netem, "netem: ready", cfg.startup_timeout_s)
+        robot = start_station(group, "robot", "robot_station", robot_args, timeout_s=cfg.startup_timeout_s)
+        start_station(group, "netem", "netem", netem_args, timeout_s=cfg.startup_timeout_s)
         log(f"{name} run: emulator up ({Path(cfg.profile).stem} profile); starting the operator station "
             f"(clock offset {cfg.theta_true_s:+.1f} s), motions {', '.join(motions)}")  # fmt: skip
-        op = group.start("operator", "lab.operator_session", op_args)
-        _wait_line(op, "operator: running", cfg.startup_timeout_s)
+        op = start_station(group, "operator", "lab.operator_session", op_args, timeout_s=cfg.startup_timeout_s)
         url = next((ln.split(" at ", 1)[1] for ln in op.tail(50).splitlines() if "operator: live view at" in ln), None)
         if url:
             log(f"{name} run: the operator's live view is at {url}")

@@ -22,7 +22,6 @@ cores for the control loop).
 from __future__ import annotations
 
 import threading
-import time
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,23 +31,22 @@ import numpy as np
 
 from lab.experiments.session import Session
 from lab.experiments.simulated_link import SimulatedRun
+from operator_station.inputs.base import InputSource
 from shared.errors import PrescientError, TransportError
 
 __all__ = ["SessionSource", "ReceivedCommands", "OnlineRun", "read_robot_recording", "run_online"]
 
 
-class SessionSource:
-    """An operator input source that replays a session on the operator's clock (``InputSource`` interface).
+class SessionSource(InputSource):
+    """An operator input source that replays a session on the operator's clock.
 
     Args:
         session: what to play; session time 0 is the operator time given to :meth:`start`.
     """
 
-    channels = None  # set in __init__
-
     def __init__(self, session: Session) -> None:
         self.session = session
-        self.channels = session.channels
+        self.channels = tuple(session.channels)
         self.t0_ns: int | None = None
         self._done = False
 
@@ -148,17 +146,6 @@ class OnlineRun:
     ticks_source: str = "telemetry"
 
 
-def _wait_for_text(path: Path, text: str, timeout_s: float, proc: Any) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if path.exists() and text in path.read_text(errors="replace"):
-            return
-        if not proc.running:
-            raise TransportError(f"{path.stem} exited before printing {text!r}:\n{proc.tail()}")
-        time.sleep(0.1)
-    raise TransportError(f"{path.stem} did not print {text!r} within {timeout_s:g} s:\n{proc.tail()}")
-
-
 def run_online(
     session: Session,
     out_dir: Path,
@@ -190,16 +177,16 @@ def run_online(
     """
     from operator_station.station import OperatorStationConfig, run as run_operator
     from lab.process_group import ProcessGroup
-    from shared.transport import TransportConfig, free_tcp_port
+    from lab.topology import Loopback, start_station
+    from shared.transport import TransportConfig
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    e_op = f"tcp/127.0.0.1:{free_tcp_port()}"
-    e_robot = f"tcp/127.0.0.1:{free_tcp_port()}"
+    topo = Loopback.allocate()
     duration_s = float(session.t_s[-1]) + tail_s
     # the robot and the emulator are stopped when the operator is done; their own duration is only a backstop,
     # generous because a loaded host can take a minute to start the robot station (a short one cut the session)
     backstop_s = duration_s + 300.0
-    robot_args = ["--listen", e_robot, "--robot-id", robot_id, "--duration-s", f"{backstop_s:.1f}", "--no-cameras",
+    robot_args = [*topo.robot_args(), "--robot-id", robot_id, "--duration-s", f"{backstop_s:.1f}", "--no-cameras",
                   "--policy", policy, "--stats-json", str(out_dir / f"robot_{policy}.json")]  # fmt: skip
     rec_path = out_dir / f"robot_{policy}.mcap"
     if record:
@@ -214,15 +201,12 @@ def run_online(
             telemetry.append((int(tel.t_robot_ns), np.asarray(tel.reference, dtype=float).copy(), dict(tel.info)))
 
     with ProcessGroup(out_dir / "logs") as group:
-        robot = group.start(f"robot_{policy}", "robot_station", robot_args)
-        _wait_for_text(robot.log_path, "running", 90.0, robot)
-        em = group.start(f"netem_{policy}", "netem", ["--operator-listen", e_op, "--robot-connect", e_robot, "--robot-id", robot_id,
-                                                      "--profile", profile, "--seed", str(seed),
-                                                      "--duration-s", f"{backstop_s:.1f}"])  # fmt: skip
-        _wait_for_text(em.log_path, "netem: ready", 60.0, em)
+        start_station(group, f"robot_{policy}", "robot_station", robot_args, timeout_s=90.0)
+        start_station(group, f"netem_{policy}", "netem", [*topo.netem_args(profile), "--robot-id", robot_id, "--seed", str(seed),
+                                                          "--duration-s", f"{backstop_s:.1f}"], timeout_s=60.0)  # fmt: skip
         source = SessionSource(session)
         cfg = OperatorStationConfig(
-            transport=TransportConfig(mode="peer", connect=(e_op,)), robot_id=robot_id, playout_latency_ms=playout_latency_ms,
+            transport=TransportConfig(mode="peer", connect=(topo.operator_ep,)), robot_id=robot_id, playout_latency_ms=playout_latency_ms,
             clock_offset_s=theta_true_s, warmup_s=1.0,
         )
         try:
