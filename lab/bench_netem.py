@@ -45,7 +45,7 @@ CONSTANT_MEAN_FIXED_MS = 1.0
 JITTERED_TOLERANCE_MS = 5.0
 
 
-def _wait_ready(proc, timeout_s: float = 20.0) -> None:  # type: ignore[no-untyped-def]
+def _wait_ready(proc, timeout_s: float = 20.0) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if "netem: ready" in proc.tail(200):

@@ -17,6 +17,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 from tqdm import tqdm
@@ -79,7 +80,7 @@ def bench_delivery(n_messages: int, rate_hz: float, deployment_dir: Path | None)
     done = threading.Event()
     lock = threading.Lock()
 
-    def on_sample(sample) -> None:  # type: ignore[no-untyped-def]
+    def on_sample(sample) -> None:
         t = time.monotonic_ns()
         seq = Command.decode(sample.payload.to_bytes()).seq
         with lock:
@@ -92,7 +93,8 @@ def bench_delivery(n_messages: int, rate_hz: float, deployment_dir: Path | None)
         router.declare_subscriber(keys.command, on_sample)
         pub = client.declare_publisher(keys.command)
         deadline = time.monotonic() + 5.0
-        while not pub.matching_status.matching and time.monotonic() < deadline:
+        # zenoh's type stub says bool; at run time it is a MatchingStatus with .matching
+        while not cast(Any, pub.matching_status).matching and time.monotonic() < deadline:
             time.sleep(0.01)
         period_s = 1.0 / rate_hz
         for seq in tqdm(range(n_messages), desc="delivery " + ep.split("/")[0], unit="msg", leave=False):

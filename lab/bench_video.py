@@ -211,7 +211,7 @@ def _robot_source(
     theta_ns: int,
     theta_est_ns: int,
     latency_ns: Callable[[], int | None],
-    publish: Callable[[str, bytes], None],
+    publish: Callable[[str, bytes], object],
     *,
     progress: bool = False,
 ) -> _SourceReport:
@@ -454,7 +454,12 @@ def _run_over_zenoh(
     out = ctx.Queue()
     child = ctx.Process(target=_robot_process, args=(cfg, endpoint, theta_ns, theta_est_ns, out), daemon=True)
     child.start()
-    stack.callback(lambda: (child.is_alive() and child.terminate(), child.join(5)))
+    def stop_child() -> None:
+        if child.is_alive():
+            child.terminate()
+        child.join(5)
+
+    stack.callback(stop_child)
     try:
         status, rep = out.get(timeout=cfg.duration_s + cfg.delay_ms / 1e3 + 10 * cfg.jitter_ms / 1e3 + 30)
     except Exception as e:
@@ -467,7 +472,7 @@ def _run_over_zenoh(
 
 def summary(result: VideoBenchResult) -> dict[str, Any]:
     """The figures of a run as a flat dict (ms, cm, counts): the pipeline's and the source's."""
-    out = {
+    out: dict[str, Any] = {
         "frames_sent": result.frames_sent,
         "link_lost": result.frames_lost_by_link,
         "link_duplicated": result.frames_duplicated_by_link,

@@ -13,7 +13,7 @@ computed is listed with the reason instead of being guessed.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -123,7 +123,7 @@ def load_robot_run(name: str, rec: RecordedSession) -> RobotRunData:
     )  # fmt: skip
 
 
-def info_array(info: list[Mapping[str, Any]], key: str) -> np.ndarray:
+def info_array(info: Sequence[Mapping[str, Any]], key: str) -> np.ndarray:
     """One numeric info field of every tick, NaN where absent or None (recorded as ``""``), shape (k,)."""
     return np.array([float(i[key]) if isinstance(i.get(key), (int, float)) else np.nan for i in info])
 

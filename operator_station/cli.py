@@ -16,6 +16,7 @@ import signal
 import sys
 import threading
 from pathlib import Path
+from typing import Any
 
 
 from operator_station.inputs.base import InputSource
@@ -42,8 +43,9 @@ def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motio
     import operator_station.humans.source  # noqa: F401  (registers "synthetic")
     from operator_station.inputs import make_source
 
-    options = {"synthetic": {"task": task, "seed": seed, "n_motions": n_motions},
-               "dataset": {"dataset": dataset, "split": split}}.get(kind, {})  # fmt: skip
+    by_kind: dict[str, dict[str, Any]] = {"synthetic": {"task": task, "seed": seed, "n_motions": n_motions},
+                                          "dataset": {"dataset": dataset, "split": split}}  # fmt: skip
+    options = by_kind.get(kind, {})
     return make_source(kind, rest_s=rest_s, **options)
 
 

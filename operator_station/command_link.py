@@ -124,7 +124,7 @@ class OperatorLink:
         clock: Clock,
         *,
         config: OperatorLinkConfig | None = None,
-        on_frame: Callable[[ReceivedFrame], None] | None = None,
+        on_frame: Callable[[ReceivedFrame], object] | None = None,
         sign: Callable[[Any], tuple[str, bytes]] | None = None,
         run_id: str | None = None,
     ) -> None:

@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 #: acceptance bounds of the calibration figures (issue 4) [m] and [m/s]
-CALIBRATION_BOUNDS = {
+CALIBRATION_BOUNDS: dict[str, Any] = {
     "delayed_rms_hand_m": (0.02, 0.06),
     "test_to_train_mean_rms_hand_m_min": 0.015,
     "test_to_train_mean_second_half_rms_hand_m_min": 0.010,

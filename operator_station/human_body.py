@@ -23,7 +23,11 @@ from shared.errors import ConfigError
 __all__ = ["HumanBody", "trunk_rotation"]
 
 
-def trunk_rotation(pitch_rad: np.ndarray, yaw_rad: np.ndarray, roll_rad: np.ndarray) -> np.ndarray:
+#: an angle or an array of them [rad]
+Angle = float | np.ndarray
+
+
+def trunk_rotation(pitch_rad: Angle, yaw_rad: Angle, roll_rad: Angle) -> np.ndarray:
     """Rotation of the trunk in the body frame, shape (..., 3, 3).
 
     R = Ry(pitch) @ Rx(roll) @ Rz(-yaw), the order of the iCub torso chain (pitch, then roll, then yaw):
@@ -118,7 +122,7 @@ class HumanBody:
         return np.stack(np.broadcast_arrays(x, np.zeros_like(x), z), axis=-1)
 
     def shoulders(
-        self, pelvis: np.ndarray, torso_pitch_rad: np.ndarray, torso_yaw_rad: np.ndarray, torso_roll_rad: np.ndarray
+        self, pelvis: np.ndarray, torso_pitch_rad: Angle, torso_yaw_rad: Angle, torso_roll_rad: Angle
     ) -> tuple[np.ndarray, np.ndarray]:
         """Left and right shoulder positions, each shape (..., 3) [m]."""
         R = trunk_rotation(torso_pitch_rad, torso_yaw_rad, torso_roll_rad)

@@ -513,7 +513,7 @@ class JitterBuffer:
             head_t = None
             if head is not None:
                 head_t = max(head.due_ns, s.last_scheduled_ns) if s.last is not None else head.due_ns
-            if head_t is not None and head_t <= now_ns and (fz is None or head_t <= fz[1]):
+            if head is not None and head_t is not None and head_t <= now_ns and (fz is None or head_t <= fz[1]):
                 heapq.heappop(s.heap)
                 del s.queued[head.meta.seq]
                 out.append(self._show(s, head, head_t))

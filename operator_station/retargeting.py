@@ -106,6 +106,13 @@ class RetargetingConfig:
                 raise ConfigError(f"RetargetingConfig.{nm} = {rng!r} must be (low, high) with low < high")
 
 
+def _joint_limit(limit_rad: float | None, joint: str) -> float:
+    """A joint channel's robot limit [rad]; every joint channel of shared.channels has both."""
+    if limit_rad is None:
+        raise ConfigError(f"joint channel {joint!r} has no robot limit in shared.channels; give robot_lower/robot_upper")
+    return limit_rad
+
+
 class Retargeting:
     """The map R from human-space measurements to robot command references (and its inverse for hands)."""
 
@@ -117,13 +124,14 @@ class Retargeting:
         #: limb ratio robot / human [-]
         self.k_arm = c.robot_arm_length_m / c.human.arm_length_m
         ch = {x.name: x for x in COMMAND_CHANNELS}
-        self._joint_lo = np.array([ch[j].robot_lower + c.joint_margin_rad for j in HUMAN_JOINTS])
-        self._joint_hi = np.array([ch[j].robot_upper - c.joint_margin_rad for j in HUMAN_JOINTS])
+        self._joint_lo = np.array([_joint_limit(ch[j].robot_lower, j) + c.joint_margin_rad for j in HUMAN_JOINTS])
+        self._joint_hi = np.array([_joint_limit(ch[j].robot_upper, j) - c.joint_margin_rad for j in HUMAN_JOINTS])
         self._joint_off = np.array([c.joint_offsets_rad.get(j, 0.0) for j in HUMAN_JOINTS])
 
     # ---- robot body -------------------------------------------------------------------------------------
     def robot_shoulders(
-        self, waist_z_m: np.ndarray, torso_pitch_rad: np.ndarray, torso_yaw_rad: np.ndarray, torso_roll_rad: np.ndarray
+        self, waist_z_m: float | np.ndarray, torso_pitch_rad: float | np.ndarray, torso_yaw_rad: float | np.ndarray,
+        torso_roll_rad: float | np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """iCub left and right shoulder positions, each (..., 3) [m].
 

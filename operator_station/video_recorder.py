@@ -111,7 +111,7 @@ class VideoRecorder:
             except OSError as e:
                 raise PrescientError(f"could not start ffmpeg to record {self.path}: {e}") from e
         else:
-            fourcc = cv2.VideoWriter_fourcc(*"mp4v")
+            fourcc = cv2.VideoWriter.fourcc(*"mp4v")
             self._writer = cv2.VideoWriter(str(self.path), fourcc, self.fps, (width, height))
             if not self._writer.isOpened():
                 raise PrescientError(f"OpenCV could not open {self.path} for writing (mp4v); try backend='ffmpeg'")

@@ -70,6 +70,8 @@ class StateBuffer:
         """Publish a state (writer side)."""
         f = self._floats
         nq, nm = self.nq, self.nmocap
+        if s.sim is None:
+            raise RenderError("a capture state without its simulation state cannot be rendered; publish the full state")
         self._ints[0] += 1  # odd: writing
         self._ints[1] = s.t_robot_ns
         self._ints[2] = s.reference_seq
@@ -139,7 +141,11 @@ def _child_main(variant: SceneVariant, mesh_reduction: float, cameras: Sequence[
 
         cams = CameraThread(model, cameras, buf.read, send)
         # the loop runs in this process's main thread; a watcher stops it when the parent asks
-        threading.Thread(target=lambda: (stop_evt.wait(), cams.request_stop()), daemon=True).start()
+        def stop_when_asked() -> None:
+            stop_evt.wait()
+            cams.request_stop()
+
+        threading.Thread(target=stop_when_asked, daemon=True).start()
 
         def announce_ready() -> None:  # once the renderers exist (or failed)
             cams._ready.wait()
@@ -181,7 +187,7 @@ class CameraProcess(CameraCounters):
         self._ctx = mp.get_context("spawn")  # never fork a process holding Zenoh and GL threads
         self._parent_conn, self._child_conn = self._ctx.Pipe(duplex=False)
         self._stop_evt = self._ctx.Event()
-        self._proc = None
+        self._proc: mp.process.BaseProcess | None = None
         self._rx: threading.Thread | None = None
         self._ready = threading.Event()
         self.error: BaseException | None = None
@@ -194,13 +200,13 @@ class CameraProcess(CameraCounters):
             self.buffer.write(state)
 
     def start(self, timeout_s: float = 60.0) -> "CameraProcess":
-        self._proc = self._ctx.Process(
+        proc = self._proc = self._ctx.Process(
             target=_child_main, name="prescient-cameras", daemon=True,
             args=(self.variant, self.mesh_reduction, self.cameras, self.buffer.name, self.buffer.nq,
                   self.buffer.nmocap, self._child_conn, self._stop_evt, self.nice),
         )  # fmt: skip
         try:
-            self._proc.start()
+            proc.start()
         except RuntimeError as e:  # e.g. spawn from a script without an `if __name__ == "__main__":` guard
             self.buffer.close()
             raise RenderError(f"cannot start the render process: {e}") from e

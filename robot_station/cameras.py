@@ -96,7 +96,7 @@ class CaptureState:
 
     Attributes:
         t_robot_ns: robot-clock time of this state [ns].
-        sim: the MuJoCo state to render.
+        sim: the MuJoCo state to render (None in frames handed back by the render process, which keep it).
         l_hand, r_hand: achieved hand positions (3,) each [m], robot frame.
         com: achieved centre of mass (3,) [m].
         l_hand_ref, r_hand_ref: hand references being executed (3,) each [m].
@@ -105,7 +105,7 @@ class CaptureState:
     """
 
     t_robot_ns: int
-    sim: SimState
+    sim: SimState | None
     l_hand: np.ndarray
     r_hand: np.ndarray
     com: np.ndarray
@@ -278,7 +278,7 @@ class CameraThread(CameraCounters):
             seq = {c.name: 0 for c in self.cameras}
             while not self._stop.is_set():
                 now = time.monotonic_ns()
-                name = min(due, key=due.get)
+                name = min(due, key=lambda n: due[n])
                 if due[name] > now:
                     self._stop.wait((due[name] - now) / 1e9)
                     continue
@@ -288,7 +288,7 @@ class CameraThread(CameraCounters):
                     self.skipped[name] += int(behind)
                 due[name] += (behind + 1) * period_ns[name]
                 state = self._latest()
-                if state is None:
+                if state is None or state.sim is None:
                     continue
                 cam = next(c for c in self.cameras if c.name == name)
                 t_r = time.perf_counter()

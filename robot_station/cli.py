@@ -14,7 +14,7 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from robot_station.cameras import select_gl_backend
 
@@ -127,8 +127,8 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
     with session_cm as session, RobotLink(session, keys, clock, config=link_config, verify=verify, verify_estop=verify_estop) as link, \
             Presence(session, keys, "robot", clock.now_ns) as presence:  # fmt: skip
         base_info = {"scene": station.variant.name, "policy": station_config.policy}
-        recorder = None
-        source = link
+        recorder: Any = None
+        source: Any = link
         if record_session is not None:
             import platform
 
@@ -189,9 +189,11 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
 
         link.publish_announcement(status="running", info=base_info)
         log.info("robot station %r running: scene %s, %d cameras", robot_id, station.variant.name, len(station_config.cameras))
-        timers = [threading.Timer(at_s, lambda d=delta_s: (clock.step(int(round(d * 1e9))),
-                                                           log.warning("robot clock stepped by %+.3f s", d)))
-                  for at_s, delta_s in clock_steps]  # fmt: skip
+        def step_clock(delta_s: float) -> None:
+            clock.step(int(round(delta_s * 1e9)))
+            log.warning("robot clock stepped by %+.3f s", delta_s)
+
+        timers = [threading.Timer(at_s, step_clock, args=(delta_s,)) for at_s, delta_s in clock_steps]
         for t in timers:
             t.daemon = True
             t.start()
@@ -327,8 +329,8 @@ def main(argv: list[str] | None = None) -> int:
 
         dt = 1.0 / a.rate_hz
         cams = () if a.no_cameras else (
-            CameraConfig("head", *a.head_size, rate_hz=a.fps, jpeg_quality=a.jpeg_quality),
-            CameraConfig("external", *a.external_size, rate_hz=a.fps, jpeg_quality=a.jpeg_quality),
+            CameraConfig("head", a.head_size[0], a.head_size[1], rate_hz=a.fps, jpeg_quality=a.jpeg_quality),
+            CameraConfig("external", a.external_size[0], a.external_size[1], rate_hz=a.fps, jpeg_quality=a.jpeg_quality),
         )  # fmt: skip
         cfg = StationConfig(
             scene=a.scene, rate_hz=a.rate_hz, policy=a.policy,

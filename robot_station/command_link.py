@@ -397,7 +397,7 @@ class RobotLink:
         """Run the verify hook's checks on raw fields before the full decode, when it has them (a
         :class:`shared.command_auth.CommandVerifier`: unsigned, unknown key, replayed, the verification budget);
         returns what must check the decoded message afterwards (None: nothing)."""
-        hook = self._verify_estop if estop else self._verify
+        hook: Any = self._verify_estop if estop else self._verify
         if hook is None:
             return None
         admit = getattr(hook, "admit", None)

@@ -42,6 +42,7 @@ from robot_station.blending import BlendConfig, Blender, fallback_reason
 from robot_station.command_history import CommandHistory
 from robot_station.compensation import CompensationTiming, compensation_timing
 from robot_station.motion_segmentation import MotionSegmenter, SegmentationConfig
+from robot_station.policy import PolicyResult
 from robot_station.prediction.config import OnlineConfig
 from robot_station.prediction.online import OnlinePredictor, Prediction
 from robot_station.prediction.recognition import Recognition, recognize
@@ -54,12 +55,20 @@ __all__ = ["CommandLike", "PrescientPolicyConfig", "PolicyOutput", "PrescientPol
 
 
 class CommandLike(Protocol):
-    """What the policy needs of a received command (``robot_station.command_link.ReceivedCommand`` fits)."""
+    """What the policy needs of a received command (``robot_station.command_link.ReceivedCommand`` fits);
+    read-only, so frozen dataclasses fit too."""
 
-    seq: int
-    t_operator_ns: int
-    values: np.ndarray
-    t_arrival_ns: int
+    @property
+    def seq(self) -> int: ...
+
+    @property
+    def t_operator_ns(self) -> int: ...
+
+    @property
+    def values(self) -> np.ndarray: ...
+
+    @property
+    def t_arrival_ns(self) -> int: ...
 
 
 @dataclass(frozen=True)
@@ -106,18 +115,9 @@ class PrescientPolicyConfig:
             raise ConfigError(f"prediction_log_s must be > 0, got {self.prediction_log_s!r}")
 
 
-@dataclass(frozen=True)
-class PolicyOutput:
-    """One tick's decision.
-
-    Attributes:
-        values: the reference to execute, shape (N_CHANNELS,), or None before any valid command arrived
-            (the station then holds its current posture).
-        info: what the tick did (module docstring), JSON-serialisable scalars.
-    """
-
-    values: np.ndarray | None
-    info: dict[str, Any]
+#: one tick's decision: the same type as every policy's (values (N_CHANNELS,) or None before any valid command
+#: arrived, the station then holding its posture; info: what the tick did, module docstring)
+PolicyOutput = PolicyResult
 
 
 class PrescientPolicy:

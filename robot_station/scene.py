@@ -149,7 +149,7 @@ class SceneVariant:
         obstacles = tuple(o if isinstance(o, Obstacle) else Obstacle(**o) for o in self.obstacles)
         object.__setattr__(self, "obstacles", obstacles)
 
-    def support_height(self, xy: Sequence[float], height: float | None) -> float:
+    def support_height(self, xy: Sequence[float] | None, height: float | None) -> float:
         return self.table_height_m if height is None else float(height)
 
     @classmethod

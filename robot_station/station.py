@@ -369,7 +369,7 @@ class RobotStation:
         with self._capture_lock:
             return self._latest_capture
 
-    def counters(self) -> dict[str, int | dict[str, int]]:
+    def counters(self) -> dict[str, Any]:
         return {
             "commands_accepted": self.accepted,
             "commands_rejected": dict(self.rejected),
@@ -447,7 +447,7 @@ def run_station(
     from robot_station.cameras import CameraThread
 
     cfg = station.config
-    cams = None
+    cams: CameraProcess | CameraThread | None = None
     if publish_frame is not None and cfg.cameras:
         if cfg.camera_mode == "process":
             m = station.sim.model

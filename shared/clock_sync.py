@@ -524,9 +524,9 @@ class OffsetEstimator:
         r = self._residuals_recent()
         scale = self._fit[3]
         mean = float(np.mean(r))
-        same = max(np.mean(r > 0), np.mean(r < 0))
+        same = float(max(np.mean(r > 0), np.mean(r < 0)))
         threshold = max(cfg.step_sigmas * scale / math.sqrt(len(r)), cfg.step_min_ns)
-        return abs(mean) > threshold and same >= cfg.step_same_sign_fraction
+        return bool(abs(mean) > threshold and same >= cfg.step_same_sign_fraction)
 
     # ------------------------------------------------------------------ queries
     def has_estimate(self) -> bool:

@@ -250,20 +250,20 @@ def load_dataset(path: str | Path, *, with_human: bool = True) -> Dataset:
         raise DatasetError(f"{mpath}: format_version {manifest.get('format_version')} is newer than this reader ({FORMAT_VERSION})")
     splits: dict[str, list[Trajectory]] = {s: [] for s in SPLITS}
     human: dict[str, Trajectory] = {}
-    for i, e in enumerate(manifest.get("trajectories", [])):
+    for i, entry in enumerate(manifest.get("trajectories", [])):
         try:
-            name, task, rel, split = e["name"], e["task"], e["file"], e["split"]
+            name, task, rel, split = entry["name"], entry["task"], entry["file"], entry["split"]
         except (KeyError, TypeError):
             raise DatasetError(f"{mpath}: trajectory entry {i} lacks name, task, file or split") from None
         if split not in SPLITS:
             raise DatasetError(f"{mpath}: trajectory {name!r} has split {split!r}; valid: {SPLITS}")
-        meta = {k: v for k, v in e.items() if k not in ("name", "task", "file", "human_file", "human_meta", "n_samples", "duration_s")}
+        meta = {k: v for k, v in entry.items() if k not in ("name", "task", "file", "human_file", "human_meta", "n_samples", "duration_s")}
         for k in _META_KEYS:
             meta.setdefault(k, manifest.get(k))
         splits[split].append(read_trajectory_csv(root / rel, expected_channels=CHANNEL_NAMES, task=task, name=name, meta=meta))
-        if with_human and e.get("human_file"):
-            hmeta = dict(e.get("human_meta", {}))
-            human[name] = read_trajectory_csv(root / e["human_file"], task=task, name=name, meta=hmeta)
+        if with_human and entry.get("human_file"):
+            hmeta = dict(entry.get("human_meta", {}))
+            human[name] = read_trajectory_csv(root / entry["human_file"], task=task, name=name, meta=hmeta)
     return Dataset(tuple(splits["train"]), tuple(splits["test"]), {k: v for k, v in manifest.items() if k != "trajectories"}, human)
 
 
@@ -381,14 +381,14 @@ def _published_task(task_dir: Path, task: str, layout: PublishedLayout) -> list[
                 deg = layout.joint_unit == "deg" or (layout.joint_unit == "auto" and np.max(np.abs(arr)) > 2 * np.pi)
                 if deg:
                     arr = np.deg2rad(arr)
-            for j, name in enumerate(cols):
-                if name is None or name not in CHANNEL_INDEX:
+            for j, col in enumerate(cols):
+                if col is None or col not in CHANNEL_INDEX:
                     continue
                 v = arr[:, j]
                 if kind == "c":
-                    v = _convert_position(layout, name, v)
-                values[:, CHANNEL_INDEX[name]] = v
-                measured.append(name)
+                    v = _convert_position(layout, col, v)
+                values[:, CHANNEL_INDEX[col]] = v
+                measured.append(col)
             files_used.append(g[kind].name)
         t = np.arange(n) / layout.rate_hz
         meta = {

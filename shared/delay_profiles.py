@@ -148,8 +148,8 @@ class NormalDelay(DelayDistribution):
     """Normal(mean_ms, std_ms), negative draws clipped to 0 (negligible when mean >= 3 std)."""
 
     KIND: ClassVar[str] = "normal"
-    mean_ms: float = 750.0  # type: ignore[assignment]
-    std_ms: float = 100.0  # type: ignore[assignment]
+    mean_ms: float = 750.0
+    std_ms: float = 100.0
 
     def __post_init__(self) -> None:
         _num("NormalDelay", "mean_ms", self.mean_ms)

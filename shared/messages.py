@@ -304,7 +304,7 @@ class _Message:
         if unknown:
             raise DecodeError(f"{context}: unknown field(s) {unknown!r}", reason="unknown_field")
         values = {k: check(k, body[k]) for k, check in cls.SCHEMA.items()}
-        obj = cls(**values)  # type: ignore[call-arg]
+        obj = cls(**values)
         obj._check()
         return obj
 
@@ -700,7 +700,7 @@ class Envelope:
         seq: the raw sequence number (-1 when absent or not an integer).
     """
 
-    cls: type
+    cls: type[_Message]
     run_id: str
     key_id: str
     signed: bool

@@ -17,13 +17,13 @@ from shared.errors import ConfigError
 __all__ = ["min_jerk_profile", "min_jerk_speed", "Submovement", "superpose"]
 
 
-def min_jerk_profile(tau: np.ndarray) -> np.ndarray:
+def min_jerk_profile(tau: float | np.ndarray) -> np.ndarray:
     """s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 with tau clamped to [0, 1]; same shape as ``tau`` [-]."""
     t = np.clip(np.asarray(tau, dtype=np.float64), 0.0, 1.0)
     return t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
 
 
-def min_jerk_speed(tau: np.ndarray) -> np.ndarray:
+def min_jerk_speed(tau: float | np.ndarray) -> np.ndarray:
     """ds/dtau = 30 tau^2 (1 - tau)^2 (zero outside [0, 1]); peak 1.875 at tau = 0.5 [-]."""
     t = np.asarray(tau, dtype=np.float64)
     v = 30.0 * t * t * (1.0 - t) ** 2

@@ -53,7 +53,7 @@ from shared.certs import DEPLOYMENT_VERSION, SIDE_ROLE, role_of_ca
 from shared.command_auth import CommandSigner, CommandVerifier, Keyring, SigningKey
 from shared.errors import ConfigError, TransportError
 from shared.keys import Keys
-from shared.transport import TransportConfig, open_session
+from shared.transport import Mode, TransportConfig, open_session
 
 __all__ = [
     "Side",
@@ -474,7 +474,7 @@ def secure_transport(dep: SecureDeployment, base: TransportConfig, *, side: Side
             f"{list(base.connect)}): its trust file admits one kind of peer; give only --listen or only --connect"
         )
     direction: Direction = "listen" if base.listen else "connect"
-    mode = "router" if base.listen else "client"
+    mode: Mode = "router" if base.listen else "client"
     settings: list[tuple[str, str]] = [
         ("transport/link/protocols", json.dumps([p for p in SECURE_PROTOCOLS])),
         ("transport/link/tls", json.dumps(tls_block(dep, side, direction))),

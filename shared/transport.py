@@ -196,7 +196,7 @@ def free_tcp_port(host: str = "127.0.0.1") -> int:
         return int(s.getsockname()[1])
 
 
-def add_transport_arguments(parser, *, default_mode: Mode = "peer") -> None:  # type: ignore[no-untyped-def]
+def add_transport_arguments(parser, *, default_mode: Mode = "peer") -> None:
     """Add --mode/--listen/--connect/--zenoh-config to an argparse parser."""
     g = parser.add_argument_group("Zenoh transport")
     g.add_argument("--mode", choices=("peer", "client", "router"), default=None,
@@ -213,7 +213,7 @@ def add_transport_arguments(parser, *, default_mode: Mode = "peer") -> None:  # 
                    "only; logged as a warning). Without it such a plain session is refused")  # fmt: skip
 
 
-def transport_from_args(args) -> TransportConfig:  # type: ignore[no-untyped-def]
+def transport_from_args(args) -> TransportConfig:
     """The TransportConfig of parsed :func:`add_transport_arguments` options.
 
     Without ``--secure`` (``args.secure`` None or absent), a session reachable from other hosts is refused here

@@ -436,13 +436,13 @@ def run_experiment(cfg: CompensationExperimentConfig, out_dir: Path, *, sweep: b
         seeds = cfg.sweep_seeds if cfg.sweep_seeds is not None else cfg.seeds
         jobs = [(p, s, r) for p in cfg.sweep_presets for s in seeds for r in cfg.sweep_rtts_s]
         acc: dict[tuple[str, float], list[MotionScore]] = {}
-        tasks = tuple(cfg.sweep_tasks) or None
+        sweep_tasks = tuple(cfg.sweep_tasks) or None
         for preset, seed, rtt in tqdm(jobs, desc="Fig. 7 sweep", unit="run"):
             if preset == "multiple-tasks" and rtt == cfg.table_rtt_s and seed in runs_at_table:
                 # the main run already played these motions at this round trip
-                scores = [s for s in runs_at_table[seed] if tasks is None or s.task in tasks]
+                scores = [s for s in runs_at_table[seed] if sweep_tasks is None or s.task in sweep_tasks]
             else:
-                lib, session = setup(preset, seed, tasks)
+                lib, session = setup(preset, seed, sweep_tasks)
                 comp, uncomp, _, lat, _ = run_condition(lib, session, rtt, _rng(seed, preset, rtt), cfg)
                 scores = score_motions(session, comp, uncomp, playout_latency_ns=lat)
             acc.setdefault((preset, rtt), []).extend(scores)

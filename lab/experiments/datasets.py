@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Iterator
 
+from shared.dataset import Dataset
 from shared.errors import DatasetError
 
 __all__ = ["find_dataset_dirs", "iter_datasets"]
@@ -21,7 +22,7 @@ def find_dataset_dirs(root: str | Path) -> list[Path]:
     return found
 
 
-def iter_datasets(root: str | Path | None, presets: tuple[str, ...], seeds: tuple[int, ...]) -> Iterator[tuple[str, int, object]]:
+def iter_datasets(root: str | Path | None, presets: tuple[str, ...], seeds: tuple[int, ...]) -> Iterator[tuple[str, int, Dataset]]:
     """Yield (preset, seed, Dataset): loaded from ``root`` when given, else generated for presets x seeds."""
     if root is not None:
         from shared.dataset import load_dataset

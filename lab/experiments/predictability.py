@@ -29,7 +29,7 @@ figure slightly over-counts the noise).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -124,7 +124,7 @@ def _quiet(cfg):
     return replace(cfg, tremor_rms_m=0.0, sensor_noise_m=0.0, sensor_drift_m=0.0, joint_noise_rad=0.0, sway_m=0.0)
 
 
-def _one_trial(preset: str, seed: int, meta: dict, i_split: int, stream: SplitStream, noise: bool):
+def _one_trial(preset: str, seed: int, meta: Mapping[str, Any], i_split: int, stream: SplitStream, noise: bool):
     """Regenerate one test motion exactly as :func:`operator_station.inputs.generate_dataset` does, drawing from
     ``stream``; returns (robot-space Trajectory, phase start marks in stream calls)."""
     from operator_station.humans.operator_model import OperatorConfig, generate_motion
@@ -159,7 +159,7 @@ def _seed_stream(preset_id_key: Sequence[int], seed: int) -> np.random.Generator
 
 
 def conditional_replays(
-    preset: str, seed: int, test_index: int, test_meta: dict, t_cut_s: float, n_replays: int, *,
+    preset: str, seed: int, test_index: int, test_meta: Mapping[str, Any], t_cut_s: float, n_replays: int, *,
     noise: bool = False, fresh_seed: int = 12345, started_margin_s: float | None = None,
 ) -> tuple[list[Trajectory], int]:
     """Regenerations of one test motion with every draw revealed by ``t_cut_s`` kept and the rest fresh.

@@ -207,7 +207,7 @@ def novelty_check(train: Sequence[Trajectory], tests: Sequence[Trajectory], cfg:
     """Leave-one-task-out: for each task, a library trained without it; its test motions should be flagged
     novel (detections), the other tasks' test motions not (false alarms). At 10 % and 50 % of each motion."""
     by_task = group_by_task(train)
-    out = {f"{f:g}": {"detected": [], "false_alarm": []} for f in (cfg.recognition_fraction, 0.5)}
+    out: dict[str, dict[str, list[bool]]] = {f"{f:g}": {"detected": [], "false_alarm": []} for f in (cfg.recognition_fraction, 0.5)}
     if len(by_task) < 3:
         return out
     for held in by_task:

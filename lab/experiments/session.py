@@ -118,7 +118,7 @@ def build_session(
         n += grid.shape[0]
         prev_end = vals[-1]
     tail = int(round(rest_s * rate_hz))
-    parts.append(np.tile(prev_end, (tail, 1)))
+    parts.append(np.tile(parts[-1][-1], (tail, 1)))  # the last motion's last sample
     values = np.vstack(parts)
     t = np.arange(values.shape[0]) * dt
     return Session(t_s=t, values=values, channels=tuple(ch), segments=tuple(segs))

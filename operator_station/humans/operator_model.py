@@ -286,7 +286,7 @@ class _Builder:
             if ph.gaze is not None:
                 g = np.asarray(ph.gaze, dtype=np.float64)
             elif targets_r:
-                g = targets_r.get("r", targets_r.get("l"))  # the moving hand's target
+                g = targets_r["r"] if "r" in targets_r else targets_r["l"]  # the moving hand's target
             else:
                 g = None
             if g is not None:

@@ -12,7 +12,7 @@ one in five up to 10 % faster than the fastest, so that a predictor must extrapo
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -106,7 +106,9 @@ def goal_positions(seed: int, n_train: int, n_test: int) -> tuple[list[tuple[flo
             test.append(p)
     else:  # pragma: no cover - the region is large enough
         raise ConfigError("could not place the Goals test positions; enlarge the test region")
-    as_t = lambda ps: [tuple(float(x) for x in p) for p in ps]  # noqa: E731
+    def as_t(ps: Sequence[np.ndarray]) -> list[tuple[float, float, float]]:
+        return [(float(p[0]), float(p[1]), float(p[2])) for p in ps]
+
     return as_t(train), as_t(test)
 
 

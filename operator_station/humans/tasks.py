@@ -159,7 +159,7 @@ class TaskOptions:
     object_scatter_m: float = OBJECT_SCATTER_M
 
 
-def _add(p: Sequence[float], d: Sequence[float]) -> tuple[float, float, float]:
+def _add(p: Sequence[float] | np.ndarray, d: Sequence[float] | np.ndarray) -> tuple[float, float, float]:
     return (float(p[0] + d[0]), float(p[1] + d[1]), float(p[2] + d[2]))
 
 
@@ -201,10 +201,11 @@ def _bottle(task: str, base: Sequence[float], rng: np.random.Generator, opt: Tas
     if opt.style not in styles:
         raise ConfigError(f"unknown approach style {opt.style!r}; valid: {sorted(styles)}")
     via = None
-    if styles[opt.style] is not None:
+    style = styles[opt.style]
+    if style is not None:
         rest_guess = (0.11, -0.16, 0.55)
         mid = tuple(0.5 * (np.asarray(rest_guess) + np.asarray(pre)))
-        via = _add(mid, styles[opt.style])
+        via = _add(mid, style)
     phases = (
         Phase("reach", 1.6, r_hand=pre, l_hand=REST, posture=reach_post, via_r=via, prosup=(0.0, -0.25), gaze=b),
         Phase("grasp", 0.6, r_hand=b, aimed=True, hold_s=0.5, gaze=b),

@@ -91,7 +91,7 @@ def build_session(
     """
     if not motions:
         raise ConfigError("build_session needs at least one motion")
-    gaps = [float(rest_s)] * (len(motions) - 1) if np.isscalar(rest_s) else [float(x) for x in rest_s]  # type: ignore[arg-type]
+    gaps = [float(rest_s)] * (len(motions) - 1) if isinstance(rest_s, (int, float, np.number)) else [float(x) for x in rest_s]
     if len(gaps) != len(motions) - 1 or any(g < 0 for g in gaps) or lead_in_s < 0:
         raise ConfigError(f"rest_s must be >= 0 s, one value or {len(motions) - 1} values; lead_in_s >= 0 s")
     dt = 1.0 / rate_hz

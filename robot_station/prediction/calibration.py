@@ -111,8 +111,8 @@ def calibrate(
     jobs = [(k, i) for k, name in enumerate(names) for i in range(len(demos_by_task[name])) if len(demos_by_task[name]) >= 2]
     if not jobs:
         return None
-    scores = {f: [] for f in phases}
-    nlls = {f: [] for f in phases}
+    scores: dict[float, list[np.ndarray]] = {f: [] for f in phases}
+    nlls: dict[float, list[float]] = {f: [] for f in phases}
     labels: list[int] = []
     for k, i in tqdm(jobs, desc="calibrating (leave-one-out)", disable=not progress, unit="demo"):
         demos = list(demos_by_task[names[k]])

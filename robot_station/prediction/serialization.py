@@ -44,7 +44,7 @@ def save_library(lib: TaskLibrary, path: str) -> None:
         arrays[f"sigma_w_{i}"] = t.sigma_w
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
-    np.savez_compressed(path, **arrays)
+    np.savez_compressed(path, allow_pickle=False, **arrays)
 
 
 def load_library(path: str) -> TaskLibrary:

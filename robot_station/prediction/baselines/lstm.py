@@ -13,7 +13,7 @@ not need it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from tqdm import tqdm
@@ -89,7 +89,7 @@ class LstmForecaster:
     name: str = "lstm"
 
     def __post_init__(self) -> None:
-        self._params = None
+        self._params: dict[str, Any] | None = None
         self._mean = self._std = None
 
     # -- the batched model ----------------------------------------------------------------------------------
@@ -98,7 +98,7 @@ class LstmForecaster:
         h, w = self.config.hidden, self.config.window
         k = 1.0 / np.sqrt(h)
         shapes = {"w_ih": (4 * h, 1), "w_hh": (4 * h, h), "b": (4 * h,), "w_out": (w, h), "b_out": (w,)}
-        params = {name: [] for name in shapes}
+        params: dict[str, list[Any]] = {name: [] for name in shapes}
         for seed in self.config.seeds:
             for c in range(n_channels):
                 g = torch.Generator().manual_seed(int(seed) * 1000 + c)
