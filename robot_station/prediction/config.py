@@ -30,7 +30,11 @@ class PrompConfig:
         cov_reg: variance added to the diagonal of every task's weight covariance so it stays positive
             definite and lets conditioning move outside the span of the few demos [unit^2 of the channel].
         single_demo_var: isotropic weight variance used when a task has a single demo [unit^2].
-        obs_var: observation variance sigma^2 of eq. 9 [m^2 for positions, rad^2 for angles] (1e-4).
+        obs_var: observation variance sigma^2 of eq. 9 [m^2 for positions, rad^2 for angles] (1e-4), per sample
+            at ``observation_rate_hz``.
+        observation_rate_hz: the rate observations are conditioned at [Hz]: a prefix sampled at any other rate is
+            brought to it first, so the same motion predicts the same whatever its sampling density
+            (:mod:`.observation_rate`); 100 Hz, the rate of the operator's commands.
         alpha_min: smallest time modulation searched (alpha < 1: slower than the task's mean demo).
         alpha_max: largest time modulation searched (alpha > 1: faster).
         n_alpha: number of log-spaced alpha values of the coarse grid.
@@ -57,6 +61,7 @@ class PrompConfig:
     cov_reg: float = 1e-4
     single_demo_var: float = 1e-4
     obs_var: float = 1e-4
+    observation_rate_hz: float = 100.0
     alpha_min: float = 0.5
     alpha_max: float = 2.0
     n_alpha: int = 21
@@ -74,7 +79,7 @@ class PrompConfig:
     def __post_init__(self) -> None:
         if self.n_basis < 2:
             raise ConfigError(f"n_basis must be >= 2, got {self.n_basis!r}")
-        for name in ("ridge_lambda", "cov_reg", "single_demo_var", "obs_var", "alpha_min"):
+        for name in ("ridge_lambda", "cov_reg", "single_demo_var", "obs_var", "observation_rate_hz", "alpha_min"):
             _positive(name, getattr(self, name))
         if not self.alpha_max > self.alpha_min:
             raise ConfigError(f"alpha_max ({self.alpha_max!r}) must be > alpha_min ({self.alpha_min!r})")

@@ -31,6 +31,7 @@ from robot_station.prediction.conditioning import (
 )
 from robot_station.prediction.config import OnlineConfig
 from robot_station.prediction.future_timing import rate_factors
+from robot_station.prediction.observation_rate import conditioned_mask, observation_bin
 from robot_station.prediction.recognition import Recognition, recognize
 from robot_station.prediction.speed_mixture import mixture_mean_std, speed_factors
 from robot_station.prediction.task_library import TaskLibrary
@@ -101,6 +102,8 @@ class OnlinePredictor:
         self._rec: Recognition | None = None
         # one filter per speed of the speed mixture (alpha x factor), all conditioned on every sample
         self._filters: list[PerChannelKalman | CorrelatedKalman] = []
+        #: observation periods the filters hold a sample of (module observation_rate: one sample per period)
+        self._bins_conditioned: set[int] = set()
         self._alphas: np.ndarray = np.zeros(0)
         self._t_last_recognition = -np.inf
 
@@ -116,6 +119,13 @@ class OnlinePredictor:
     @property
     def t_onset_s(self) -> float | None:
         return self._onset if self._onset is not None else (self._t[0] if self._t else None)
+
+    def _t0_s(self) -> float:
+        """The onset [s] once there is a sample (the callers below run only then)."""
+        t0 = self.t_onset_s
+        if t0 is None:
+            raise PredictionError("no samples yet: the motion has no onset")
+        return t0
 
     # ---- per tick ---------------------------------------------------------------------------------------
     def add_sample(self, t_s: float, values: np.ndarray) -> None:
@@ -141,17 +151,26 @@ class OnlinePredictor:
             raise PredictionError(f"a sample at t = {t!r} s was already added (duplicate); drop duplicates before adding")
         self._t.insert(i, t)
         self._v.insert(i, v)
-        if self._filters and self._rec is not None:
+        if self._filters and self._rec is not None and self._take_for_conditioning(t - self._t0_s()):
             tp = self.library.task(self._rec.task)
-            z = phase(t - self.t_onset_s, tp.duration_s, self._alphas)
+            z = phase(t - self._t0_s(), tp.duration_s, self._alphas)
             psi = rbf_basis(z, tp.n_basis)
             for f, p in zip(self._filters, psi):
                 f.update(p, v)
         if self.auto_recognize:
             self._maybe_recognize()
 
+    def _take_for_conditioning(self, t_rel_s: float) -> bool:
+        """Whether the sample ``t_rel_s`` [s] after the onset is conditioned on: the first of its observation
+        period (module :mod:`.observation_rate`); records the period when taken."""
+        b = observation_bin(t_rel_s, self.library.config.observation_rate_hz)
+        if b in self._bins_conditioned:
+            return False
+        self._bins_conditioned.add(b)
+        return True
+
     def _maybe_recognize(self) -> None:
-        t_rel = self._t[-1] - self.t_onset_s
+        t_rel = self._t[-1] - self._t0_s()
         if self._rec is None:
             if t_rel >= self.config.recognize_after_s:
                 self.recognize()
@@ -163,7 +182,7 @@ class OnlinePredictor:
         themselves, outside the tick)."""
         if not self._t:
             return False
-        t_rel = self._t[-1] - self.t_onset_s
+        t_rel = self._t[-1] - self._t0_s()
         if self._rec is None:
             return t_rel >= self.config.recognize_after_s
         return self.config.rerecognize_every_s > 0 and t_rel - self._t_last_recognition >= self.config.rerecognize_every_s
@@ -173,10 +192,13 @@ class OnlinePredictor:
         posterior from the prior when the task or speed changed."""
         if not self._t:
             raise PredictionError("no samples yet: add the motion's first samples before recognising")
-        t = np.asarray(self._t) - self.t_onset_s
+        t = np.asarray(self._t) - self._t0_s()
         v = np.stack(self._v)
         lib = self.library
-        rec = recognize(lib.tasks, lib.channel_scale, lib.config, lib.calibration, t, v)
+        # one sample per observation period, as conditioned on (module observation_rate)
+        keep = conditioned_mask(t, lib.config.observation_rate_hz)
+        t, v = t[keep], v[keep]
+        rec = recognize(lib.tasks, lib.channel_scale, lib.config, lib.calibration, t, v, lib.channels)
         self._t_last_recognition = float(t[-1])
         changed = self._rec is None or rec.task != self._rec.task or rec.alpha != self._rec.alpha
         self._rec = rec
@@ -191,9 +213,16 @@ class OnlinePredictor:
         self._rebuild(t, np.stack(self._v) if self._v else np.zeros((0, self.library.n_channels)))
 
     def _rebuild(self, t_rel: np.ndarray, v: np.ndarray) -> None:
-        tp = self.library.task(self._rec.task)
-        self._alphas = self._rec.alpha * speed_factors(self.config.speed_spread, self.config.n_speeds)
+        rec = self._rec
+        if rec is None:
+            raise PredictionError("rebuild before recognition: recognise the task first")
+        tp = self.library.task(rec.task)
+        self._alphas = rec.alpha * speed_factors(self.config.speed_spread, self.config.n_speeds)
         self._filters = []
+        rate_hz = self.library.config.observation_rate_hz
+        keep = conditioned_mask(t_rel, rate_hz)
+        t_rel, v = t_rel[keep], v[keep]
+        self._bins_conditioned = {observation_bin(float(t), rate_hz) for t in t_rel}
         for alpha in self._alphas:
             if self.config.correlated:
                 mu, sigma = tp.mu_w, tp.sigma_w
@@ -217,9 +246,9 @@ class OnlinePredictor:
             return Prediction(float(t_query_s), self._v[-1].copy(), np.full(n, np.nan), False, None, np.nan, np.nan, np.nan, 0.0, np.nan, False)
         rec = self._rec
         tp = self.library.task(rec.task)
-        t_rel_q = float(t_query_s) - self.t_onset_s
+        t_rel_q = float(t_query_s) - self._t0_s()
         z = float(phase(t_rel_q, tp.duration_s, rec.alpha))
-        t_now = self._t[-1] - self.t_onset_s
+        t_now = self._t[-1] - self._t0_s()
         if self._future_factors.shape[0] > 1 and t_rel_q > t_now:
             # each speed's posterior read at the future rates from the newest sample's phase on
             # (future_timing.future_phases for every speed at once: one basis evaluation per tick)

@@ -14,6 +14,7 @@ import numpy as np
 from robot_station.prediction.basis import rbf_basis
 from robot_station.prediction.conditioning import condition_blocks_batch, condition_full_batch
 from robot_station.prediction.future_timing import future_phases, rate_factors
+from robot_station.prediction.observation_rate import at_observation_rate
 from robot_station.prediction.recognition import Recognition
 from robot_station.prediction.speed_mixture import mixture_mean_std, speed_factors
 from robot_station.prediction.task_library import TaskLibrary
@@ -110,11 +111,13 @@ class PrompPredictor:
         Returns:
             a :class:`MotionPrediction`.
         """
-        t, v = check_observations(t_s, values, self.library.n_channels)
+        t_in, v_in = check_observations(t_s, values, self.library.n_channels)
         q = check_query_times(t_query_s)
-        if t.shape[0] == 0 and recognition is None:
+        if t_in.shape[0] == 0 and recognition is None:
             raise PredictionError("no observations: at least one sample is needed to recognise the task")
-        onset = float(t[0]) if t_onset_s is None else float(t_onset_s)
+        onset = float(t_in[0]) if t_onset_s is None else float(t_onset_s)
+        # the observation model is per sample at the library's observation rate (module observation_rate)
+        t, v = at_observation_rate(t_in, v_in, self.library.config.observation_rate_hz)
         t_rel = t - onset
         rec = recognition if recognition is not None else self.library.recognize(t_rel, v)
         tp = self.library.task(rec.task)

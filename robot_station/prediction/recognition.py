@@ -23,6 +23,13 @@ margin): novelty = exp(l - l_th), >= 1 means the motion fits its best task worse
 demo fitted its own. The likelihood, unlike the L1 distance of eq. 8, knows how much each channel varies within
 the task at each phase; on held-out tasks it separates unseen from known motions far better (see
 docs/predictor.md).
+
+Scale and units guard: a prefix lying far outside the range the library was trained on (every task's prior mean
++/- 4 prior standard deviations, per channel) is novel whatever the scores say, and
+:attr:`Recognition.novelty_reason` names the channel and how far outside it lies: a prefix in millimetres
+against a library in metres, or degrees against radians, is caught there instead of being recognised with a
+confidence the temperature (calibrated in training units) cannot judge. A novel prefix's confidence is capped at
+1 / novelty: a motion unlike every demonstration cannot be confidently given to one task.
 """
 
 from __future__ import annotations
@@ -58,6 +65,7 @@ class Recognition:
         scores: per task, the residual s_k at its best speed [dimensionless if scaled, else channel units].
         alphas: per task, its best speed.
         probabilities: per task, the calibrated probability.
+        novelty_reason: why the prefix is novel, in words ("" when it is not).
     """
 
     task: str
@@ -70,6 +78,38 @@ class Recognition:
     scores: Mapping[str, float]
     alphas: Mapping[str, float]
     probabilities: Mapping[str, float]
+    novelty_reason: str = ""
+
+
+#: a prefix more than this many training ranges outside the training range on some channel is novel
+RANGE_EXCESS_MAX = 1.0
+#: the smallest training range a channel is given [channel units: m, rad]: a channel constant in training
+#: (the prior's spread is then ~0) is not flagged for millimetres of difference
+MIN_RANGE_WIDTH = 0.1
+#: novelty given to a prefix outside the training range (the largest the calibrated statistic reports)
+OUT_OF_RANGE_NOVELTY = float(np.exp(50.0))
+
+
+def range_excess(tasks: Sequence[TaskPromp], values: np.ndarray) -> tuple[float, int]:
+    """How far the prefix ``values`` (n, C) lies outside the training range, in units of the range's width,
+    and on which channel: (excess, channel index); 0 when inside. The range of a channel is the span of every
+    task's prior mean +/- 4 prior standard deviations over the whole phase, at least :data:`MIN_RANGE_WIDTH` wide."""
+    sd = [np.sqrt(np.maximum(tp.var_table, 0.0)) for tp in tasks]
+    lo = np.min([(tp.mean_table - 4.0 * s).min(axis=0) for tp, s in zip(tasks, sd)], axis=0)
+    hi = np.max([(tp.mean_table + 4.0 * s).max(axis=0) for tp, s in zip(tasks, sd)], axis=0)
+    width = np.maximum(hi - lo, MIN_RANGE_WIDTH)
+    outside = np.maximum(lo - values.min(axis=0), 0.0) + np.maximum(values.max(axis=0) - hi, 0.0)
+    excess = outside / width
+    c = int(np.argmax(excess))
+    return float(excess[c]), c
+
+
+def _out_of_range_reason(excess: float, channel: str, values: np.ndarray, tasks: Sequence[TaskPromp], c: int) -> str:
+    lo = min(float(tp.mean_table[:, c].min()) for tp in tasks)
+    hi = max(float(tp.mean_table[:, c].max()) for tp in tasks)
+    return (f"the prefix lies {excess:.3g} training ranges outside the training data on channel {channel} "
+            f"(observed {float(values[:, c].min()):.4g} to {float(values[:, c].max()):.4g}, trained "
+            f"{lo:.4g} to {hi:.4g}): give the values in the library's units (m, rad) and frame")  # fmt: skip
 
 
 def _subsample(t_rel_s: np.ndarray, values: np.ndarray, n_max: int) -> tuple[np.ndarray, np.ndarray]:
@@ -172,14 +212,16 @@ def recognize(
     calibration: "Calibration | None",
     t_rel_s: np.ndarray,
     values: np.ndarray,
+    channels: Sequence[str] | None = None,
 ) -> Recognition:
     """Recognise the ongoing motion's task and speed from its observed prefix (eq. 8).
 
     Args:
         tasks, channel_scale, config: as in :func:`score_tasks`.
         calibration: temperature and novelty thresholds; ``None`` gives an uncalibrated softmax (T = 0.1) and
-            no novelty detection (novelty 0).
+            no novelty detection from the scores (novelty 0; the range guard still applies).
         t_rel_s: (n,) times since onset [s], strictly increasing; values: (n, C).
+        channels: the C channel names, for the novelty reason (default: their indices).
     """
     scores, alphas = score_tasks(tasks, channel_scale, config, t_rel_s, values)
     k = int(np.argmin(scores))
@@ -191,9 +233,17 @@ def recognize(
         novelty = float(np.exp(min(nll - calibration.threshold_at(observed_phase), 50.0)))
     else:
         temperature, novelty = 0.1, 0.0
+    reason = f"it fits its best task {tp.task!r} worse than the held-out demonstrations did (novelty {novelty:.3g})" \
+        if novelty >= 1.0 else ""  # fmt: skip
+    excess, c = range_excess(tasks, values)
+    if excess > RANGE_EXCESS_MAX:
+        novelty = max(novelty, OUT_OF_RANGE_NOVELTY)
+        reason = _out_of_range_reason(excess, channels[c] if channels is not None else f"#{c}", values, tasks, c)
     logits = -(scores - scores[k]) / temperature
     p = np.exp(logits)
     p /= p.sum()
+    if novelty >= 1.0:
+        p = p * min(1.0, 1.0 / novelty)  # a novel prefix cannot be confidently given to any task
     names = [t.task for t in tasks]
     return Recognition(
         task=tp.task,
@@ -206,4 +256,5 @@ def recognize(
         scores=dict(zip(names, scores.tolist())),
         alphas=dict(zip(names, alphas.tolist())),
         probabilities=dict(zip(names, p.tolist())),
+        novelty_reason=reason,
     )

@@ -134,7 +134,7 @@ class TaskLibrary:
     def recognize(self, t_rel_s: np.ndarray, values: np.ndarray) -> Recognition:
         """Eq. 8 on an observed prefix: t_rel_s (n,) seconds since the motion's onset, values (n, C)."""
         t, v = check_observations(t_rel_s, values, self.n_channels)
-        return recognize(self.tasks, self.channel_scale, self.config, self.calibration, t, v)
+        return recognize(self.tasks, self.channel_scale, self.config, self.calibration, t, v, self.channels)
 
     def save(self, path: str) -> None:
         """Write a versioned ``.npz`` (see :mod:`.serialization`)."""

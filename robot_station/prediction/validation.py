@@ -39,7 +39,8 @@ def check_observations(t_s: np.ndarray, values: np.ndarray, n_channels: int, *, 
     if t.shape[0] > 1 and not np.all(np.diff(t) > 0):
         i = int(np.flatnonzero(np.diff(t) <= 0)[0])
         raise PredictionError(
-            f"{what}: sample times must strictly increase (t_s[{i}] = {t[i]!r} s, t_s[{i + 1}] = {t[i + 1]!r} s); "
+            f"{what}: sample times must strictly increase (t_s[{i}] = {float(t[i]):.9g} s, t_s[{i + 1}] = "
+            f"{float(t[i + 1]):.9g} s); "
             "sort the samples by time and drop duplicates"
         )
     return t, v
