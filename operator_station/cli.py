@@ -23,6 +23,7 @@ from operator_station.station import ClockStep, OperatorStationConfig
 from operator_station.video_options import add_video_arguments, video_config_from_args
 from operator_station.video_session import run_with_video
 from shared.errors import ConfigError, PrescientError
+from shared.foxglove_live import DEFAULT_OPERATOR_PORT, add_foxglove_arguments, foxglove_config_from_args
 from shared.realtime import try_realtime
 from shared.transport import add_transport_arguments, transport_from_args
 
@@ -63,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="record the session (commands, telemetry, display events, clock, JPEGs; operator-clock "
                    "ns) to this MCAP file (default: none)")
     p.add_argument("--meta", default="{}", help="JSON object stored in the recording's /session message")
+    add_foxglove_arguments(p, default_port=DEFAULT_OPERATOR_PORT)
     p.add_argument("--robot-id", default="icub", help="robot to drive (default icub)")
     p.add_argument("--input", choices=("synthetic", "dataset"), default="synthetic", help="command source")
     p.add_argument("--task", default="BottleTable", help="task of the synthetic operator (default BottleTable)")
@@ -140,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
             estop_reset_at_s=args.estop_reset_at,
         )
         video = video_config_from_args(args)
+        foxglove_live = foxglove_config_from_args(args, name=f"prescient operator {args.robot_id}")
         meta = json.loads(args.meta)
         if not isinstance(meta, dict):
             raise ConfigError(f"--meta must be a JSON object, got {args.meta!r}")
@@ -168,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         with source:
             stats = run_with_video(cfg, source, video, record_session=args.record_session, meta=meta,
                                    duration_s=args.duration_s, stop=stop, secure_dir=args.secure,
-                                   estop_requests=estop_requests)  # fmt: skip
+                                   estop_requests=estop_requests, foxglove_live=foxglove_live)  # fmt: skip
     except PrescientError as e:
         print(f"teleop operator: {e}", file=sys.stderr)
         return 1

@@ -10,7 +10,10 @@
 * when ``record_session`` is given, a :class:`~shared.session_recorder.SessionRecorder` logging on the operator
   clock: the session's metadata, the source's start, every command sent, every telemetry message with its
   arrival time, every display event with the robot state of the frame on screen, the robot's clock estimate
-  when it changes, the announcements, the JPEGs as received, and the final statistics.
+  when it changes, the announcements, the JPEGs as received (``foxglove.CompressedImage``), the robot's hands
+  and hand references of every telemetry message (``/hands``, ``/tf``), and the final statistics;
+* when ``foxglove_live`` is given, the same messages served live to the Foxglove app
+  (:class:`shared.foxglove_live.FoxgloveLive`), with or without a file.
 
 Both ``teleop operator`` and the demo's operator process run the station through here.
 All times are operator-clock nanoseconds; positions in metres in the robot frame (x forward, y left, z up).
@@ -32,11 +35,15 @@ from operator_station.inputs.base import InputSource
 from operator_station.jitter_buffer import DisplayEvent
 from operator_station.station import OperatorStationConfig, run
 from operator_station.video_pipeline import OperatorVideoPipeline, VideoPipelineConfig
+from shared.channels import LEFT_HAND, RIGHT_HAND, channel_indices
 from shared.clock import MonotonicClock
+from shared.foxglove_live import FoxgloveLive, FoxgloveLiveConfig
 from shared.messages import Command, Telemetry, VideoFrame
 from shared.session_recorder import SessionRecorder
 
 __all__ = ["run_with_video"]
+
+_L_REF, _R_REF = channel_indices(LEFT_HAND), channel_indices(RIGHT_HAND)
 
 
 class _StartRecorded(InputSource):
@@ -77,7 +84,8 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
                    record_session: str | Path | None = None, meta: dict[str, Any] | None = None,
                    duration_s: float | None = None, stop: threading.Event | None = None,
                    secure_dir: str | None = None,
-                   estop_requests: "queue.SimpleQueue[bool] | None" = None) -> dict[str, Any]:  # fmt: skip
+                   estop_requests: "queue.SimpleQueue[bool] | None" = None,
+                   foxglove_live: FoxgloveLiveConfig | None = None) -> dict[str, Any]:  # fmt: skip
     """Run the operator station with the video pipeline and, if asked, the session recording (module docstring).
 
     Args:
@@ -91,13 +99,20 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
             commands; see :func:`operator_station.station.run`).
         estop_requests: emergency stop (True) and reset (False) requests to send (see
             :func:`operator_station.station.run`).
+        foxglove_live: serve the session live to the Foxglove app (the recorded messages; with or without
+            ``record_session``); None: no live server.
 
     Returns:
         The station's statistics with ``"video"`` (the pipeline's flat statistics) and, when recording,
         ``"recorded"`` (messages per topic).
     """
     clock = MonotonicClock(offset_ns=int(round(cfg.clock_offset_s * 1e9)), drift_ppm=cfg.clock_drift_ppm)
-    rec = None if record_session is None else SessionRecorder(record_session)
+    rec = None
+    if record_session is not None or foxglove_live is not None:
+        live = None if foxglove_live is None else FoxgloveLive(foxglove_live)
+        if live is not None:
+            print(f"operator: Foxglove live session at {live.url}", flush=True)
+        rec = SessionRecorder(record_session, live=live)
     try:
         if rec is not None:
             rec.write("/session", clock.now_ns(), {**(meta or {}), "operator_clock_offset_s": cfg.clock_offset_s})
@@ -140,6 +155,9 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
                     "reference": tel.reference, "l_hand": tel.l_hand, "r_hand": tel.r_hand, "com": tel.com,
                     "reference_source": tel.reference_source, "info": dict(tel.info),
                 })  # fmt: skip
+                ref = np.asarray(tel.reference, dtype=float)
+                rec.write_hands(t_arrival_ns, tel.t_robot_ns, l_hand=tel.l_hand, r_hand=tel.r_hand,
+                                l_hand_ref=ref[_L_REF], r_hand_ref=ref[_R_REF])  # fmt: skip
 
         imposed_ns = video.latency.fixed_latency_ns
 

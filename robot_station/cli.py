@@ -66,11 +66,45 @@ def write_snapshots(directory: str | Path, scenes: Sequence[str] | None = None,
     return written
 
 
+class _RecordedLink:
+    """The link as the loop's command source, recording what it hands over."""
+
+    def __init__(self, link, recorder) -> None:
+        self._link, self._recorder = link, recorder
+
+    def poll(self) -> list:
+        cmds = self._link.poll()
+        self._recorder.on_commands(cmds)
+        return cmds
+
+    def poll_estops(self) -> list:
+        return self._link.poll_estops()
+
+
+def _open_recorder(record_session: str | Path | None, foxglove_live, meta: dict):
+    """The session's :class:`robot_station.recorder.RobotRecorder` to a file and/or a Foxglove live server
+    (``foxglove_live``: :class:`shared.foxglove_live.FoxgloveLiveConfig`), or None for neither."""
+    if record_session is None and foxglove_live is None:
+        return None
+    import platform
+
+    from robot_station.recorder import RobotRecorder
+
+    live = None
+    if foxglove_live is not None:
+        from shared.foxglove_live import FoxgloveLive
+
+        live = FoxgloveLive(foxglove_live)
+    meta = {**meta, "python": platform.python_version(), "argv": sys.argv[1:]}
+    return RobotRecorder(None if record_session is None else str(record_session), meta, live=live)
+
+
 def run(station_config, transport, *, robot_id: str = "icub", duration_s: float | None = None,
         clock_offset_ns: int = 0, clock_drift_ppm: float = 0.0, stats_json: str | None = None,
         stop_event: threading.Event | None = None, realtime_priority: int | None = None,
         secure_dir: str | Path | None = None, record_session: str | Path | None = None,
-        meta: dict | None = None, clock_steps: Sequence[tuple[float, float]] = (), link_config=None) -> dict:  # fmt: skip
+        meta: dict | None = None, clock_steps: Sequence[tuple[float, float]] = (), link_config=None,
+        foxglove_live=None) -> dict:  # fmt: skip
     """Run the robot station on Zenoh until ``duration_s`` passes, ``stop_event`` is set, or Ctrl-C/SIGTERM.
 
     Args:
@@ -89,6 +123,8 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         clock_steps: (at_s, delta_s) pairs: step the robot's clock by delta_s seconds at_s seconds after the loop
             starts (what an NTP step on a real host looks like; fault tests).
         link_config: :class:`robot_station.command_link.RobotLinkConfig` (None: the defaults).
+        foxglove_live: :class:`shared.foxglove_live.FoxgloveLiveConfig`: serve the session live to the Foxglove
+            app (what the recording holds; with or without ``record_session``); None: no live server.
 
     Returns:
         The loop report (:meth:`robot_station.station.LoopReport.as_dict`) with the link's statistics.
@@ -127,31 +163,13 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
     with session_cm as session, RobotLink(session, keys, clock, config=link_config, verify=verify, verify_estop=verify_estop) as link, \
             Presence(session, keys, "robot", clock.now_ns) as presence:  # fmt: skip
         base_info = {"scene": station.variant.name, "policy": station_config.policy}
-        recorder = None
-        source = link
-        if record_session is not None:
-            import platform
-
-            from robot_station.recorder import RobotRecorder
-
-            lib = dict(station_config.policy_options).get("library_path")
-            recorder = RobotRecorder(str(record_session), {**base_info, "robot_id": robot_id, "library": str(lib or ""),
-                                     "python": platform.python_version(), "argv": sys.argv[1:], **(meta or {})})  # fmt: skip
+        lib = dict(station_config.policy_options).get("library_path")
+        recorder = _open_recorder(record_session, foxglove_live, {**base_info, "robot_id": robot_id,
+                                                                  "library": str(lib or ""), **(meta or {})})  # fmt: skip
+        source = link if recorder is None else _RecordedLink(link, recorder)
+        if recorder is not None:
             # the link's running counters every second: a killed station still leaves its rejections on record
             recorder.watch_link(link.stats, clock.now_ns)
-
-            class _Recorded:
-                """The link as the loop's command source, recording what it hands over."""
-
-                def poll(self) -> list:
-                    cmds = link.poll()
-                    recorder.on_commands(cmds)
-                    return cmds
-
-                def poll_estops(self) -> list:
-                    return link.poll_estops()
-
-            source = _Recorded()
         shown = {"estop": "clear", "ack": ("", -1), "operator_t": -1}
 
         def context(now_ns: int) -> dict:
@@ -195,11 +213,16 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         for t in timers:
             t.daemon = True
             t.start()
-        report = run_station(station, duration_s=duration_s, source=source, clock=clock.now_ns,
-                             publish_telemetry=publish_telemetry,
-                             publish_frame=publish_frame if station_config.cameras else None,
-                             context=context, stop_event=stop_event, realtime_priority=realtime_priority,
-                             on_tick=recorder.on_tick if recorder is not None else None)  # fmt: skip
+        try:
+            report = run_station(station, duration_s=duration_s, source=source, clock=clock.now_ns,
+                                 publish_telemetry=publish_telemetry,
+                                 publish_frame=publish_frame if station_config.cameras else None,
+                                 context=context, stop_event=stop_event, realtime_priority=realtime_priority,
+                                 on_tick=recorder.on_tick if recorder is not None else None)  # fmt: skip
+        except BaseException:
+            if recorder is not None:  # what was recorded up to the failure gets its summary
+                recorder.close()
+            raise
         link.publish_announcement(status="stopped")
         out = report.as_dict()
         out["operator_presence"] = [{"t_robot_ns": t, "state": st} for t, st in presence.view.events]
@@ -240,6 +263,7 @@ def _clock_step(text: str) -> tuple[float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from shared.foxglove_live import DEFAULT_ROBOT_PORT, add_foxglove_arguments, foxglove_config_from_args
     from shared.transport import add_transport_arguments, transport_from_args
 
     p = argparse.ArgumentParser(
@@ -296,6 +320,7 @@ def main(argv: list[str] | None = None) -> int:
                    "last second is lost if the process is killed")
     p.add_argument("--meta", default=None, metavar="JSON",
                    help="JSON object added to the recording's metadata (profile, seed, run name, ...)")
+    add_foxglove_arguments(p, default_port=DEFAULT_ROBOT_PORT)
     p.add_argument("--snapshot", metavar="DIR", help="write <scene>_<camera>.png for each scene variant to DIR and exit")
     p.add_argument("--snapshot-scenes", default=None, help="comma-separated scenes for --snapshot, as for --scene (default: every variant)")
     p.add_argument("-v", "--verbose", action="store_true", help="log more")
@@ -348,7 +373,8 @@ def main(argv: list[str] | None = None) -> int:
                   secure_dir=a.secure, record_session=a.record_session, meta=_meta(a.meta),
                   clock_steps=[_clock_step(x) for x in a.clock_step],
                   link_config=RobotLinkConfig(max_playout_latency_s=a.max_playout_latency_s,
-                                              future_margin_s=a.future_margin_s))  # fmt: skip
+                                              future_margin_s=a.future_margin_s),
+                  foxglove_live=foxglove_config_from_args(a, name=f"prescient robot {a.robot_id}"))  # fmt: skip
         link = out.get("link", {})
         log.info("stopped: %d ticks, %d late; commands received %s, refused by the link %s, by the station %s; "
                  "other messages refused %s", out["ticks"], out["late_ticks"], link.get("commands_received"),

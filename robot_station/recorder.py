@@ -9,7 +9,9 @@ What is recorded (the robot clock as ``log_time`` [ns]), on the shared recorder'
   joints, :data:`robot_station.model.JOINT_NAMES` order) and ``info`` (mode, blend weight, predictions' facts
   such as ``tau_f_s``/``horizon_s``, deadman and e-stop states); ``t_arrival_ns`` = ``t_robot_ns``;
 - ``/clock``: the clock offset estimate whenever it changes;
-- ``/video/<camera>``: every rendered frame's JPEG bytes as they were sent;
+- ``/hands`` and ``/tf``: every tick's measured hands and the hand references executed, by name for Foxglove's
+  Plot panel and as frames for its 3D panel (:mod:`shared.foxglove_messages`);
+- ``/video/<camera>``: every rendered frame's JPEG bytes as they were sent, as ``foxglove.CompressedImage``;
 - ``/stats``: the final loop and link statistics (absent if the process was killed);
 - ``/link_stats``: the link's counters (commands received, duplicates, rejected by reason, ...) every
   ``period_s`` once :meth:`RobotRecorder.watch_link` is called, so a killed station's recording still has them
@@ -18,7 +20,9 @@ What is recorded (the robot clock as ``log_time`` [ns]), on the shared recorder'
 Writing happens in a thread of its own behind a bounded queue (``max_pending`` items, 20 000 by default:
 about 1.5 s of ticks, commands and frames at full rate); when the disk cannot keep up the newest items are
 dropped and counted (``dropped``) rather than delaying the control loop. The recorder flushes at least every
-second, so a killed station loses at most about the last second.
+second, so a killed station loses at most about the last second; a stopped one (SIGINT, SIGTERM: the station
+returns and closes it) loses nothing. With a :class:`shared.foxglove_live.FoxgloveLive` every message is also
+served live to the Foxglove app (then the file is optional).
 """
 
 from __future__ import annotations
@@ -26,30 +30,38 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-from typing import Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
+from shared.channels import LEFT_HAND, RIGHT_HAND, channel_indices
 from shared.errors import ConfigError
+
+if TYPE_CHECKING:
+    from shared.foxglove_live import FoxgloveLive
 
 __all__ = ["RobotRecorder"]
 
 log = logging.getLogger(__name__)
+
+_L_REF, _R_REF = channel_indices(LEFT_HAND), channel_indices(RIGHT_HAND)
 
 
 class RobotRecorder:
     """Records the robot station's session (module docstring). Thread-safe producers; use as a context manager.
 
     Args:
-        path: the .mcap file.
+        path: the .mcap file, or None for none (``live`` only).
         meta: the ``/session`` message (policy, scene, profile, versions, ...).
         max_pending: bound of the queue in front of the writer thread [items].
+        live: a Foxglove live server that gets every message too (stopped by :meth:`close`).
     """
 
-    def __init__(self, path: str, meta: Mapping[str, Any], *, max_pending: int = 20_000) -> None:
+    def __init__(self, path: str | None, meta: Mapping[str, Any], *, max_pending: int = 20_000,
+                 live: "FoxgloveLive | None" = None) -> None:  # fmt: skip
         from shared.session_recorder import SessionRecorder
 
         if max_pending < 100:
             raise ConfigError(f"max_pending must be >= 100, got {max_pending!r}")
-        self._rec = SessionRecorder(path)
+        self._rec = SessionRecorder(path, live=live)
         self._q: queue.Queue = queue.Queue(maxsize=max_pending)
         self.dropped = 0
         self._last_clock: tuple | None = None
@@ -73,6 +85,9 @@ class RobotRecorder:
             try:
                 if item[0] == "json":
                     self._rec.write(item[1], item[2], item[3])
+                elif item[0] == "hands":
+                    _, t, ref, l_hand, r_hand = item
+                    self._rec.write_hands(t, t, l_hand=l_hand, r_hand=r_hand, l_hand_ref=ref[_L_REF], r_hand_ref=ref[_R_REF])
                 else:
                     _, camera, t, jpeg, t_capture, seq = item
                     self._rec.write_jpeg(camera, t, jpeg, t_capture_ns=t_capture, seq=seq)
@@ -94,6 +109,7 @@ class RobotRecorder:
             "seq": int(res.reference_seq), "t_robot_ns": int(res.t_robot_ns), "t_arrival_ns": int(res.t_robot_ns),
             "reference": res.reference.tolist(), "l_hand": res.l_hand.tolist(), "r_hand": res.r_hand.tolist(),
             "com": res.com.tolist(), "q": res.q.tolist(), "reference_source": res.source, "info": dict(res.info)}))
+        self._put(("hands", int(res.t_robot_ns), res.reference.copy(), res.l_hand.copy(), res.r_hand.copy()))
 
     def on_clock(self, t_robot_ns: int, theta_ns: int | None, theta_std_ns: int | None, converged: bool) -> None:
         key = (theta_ns, theta_std_ns, bool(converged))

@@ -42,8 +42,11 @@ def test_round_trip_of_json_topics_and_jpeg_bytes(tmp_path: Path) -> None:
         summary = reader.get_summary()
         assert summary is not None
         assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
-        schemas = {sc.name: json.loads(sc.data) for sc in summary.schemas.values()}
+        schemas = {sc.name: json.loads(sc.data) for sc in summary.schemas.values() if sc.encoding == "jsonschema"}
         assert schemas["command"] == SCHEMAS["/command"]
+        video = [c for c in summary.channels.values() if c.topic == "/video/head"]
+        assert len(video) == 1 and video[0].message_encoding == "protobuf"
+        assert summary.schemas[video[0].schema_id].name == "foxglove.CompressedImage"
 
 
 def test_unknown_topic_and_non_mcap_file_are_refused(tmp_path: Path) -> None:
