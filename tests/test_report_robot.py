@@ -266,3 +266,48 @@ def test_watch_link_rejects_a_period_out_of_range(tmp_path: Path) -> None:
     with RobotRecorder(str(tmp_path / "r.mcap"), {"policy": "delayed"}) as rec:
         with pytest.raises(ConfigError, match="period_s"):
             rec.watch_link(dict, lambda: 0, period_s=0.0)
+
+
+def _as_old_format(src: Path, dst: Path) -> None:
+    """``src`` rewritten as recordings were before the Foxglove schemas: each frame's bare JPEG bytes on a
+    ``jpeg`` channel without a schema (the old writer's ``register_channel(topic, "jpeg", 0)``), no /tf, no /hands."""
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    from shared.foxglove_messages import decode_compressed_image
+
+    with open(src, "rb") as f, open(dst, "wb") as g:
+        w = Writer(g, compression=CompressionType.ZSTD)
+        w.start(profile="", library="prescient")
+        ids: dict[str, int] = {}
+        for schema, channel, m in make_reader(f).iter_messages(log_time_order=False):
+            topic = channel.topic
+            if topic in ("/tf", "/hands"):
+                continue
+            if topic not in ids:
+                if topic.startswith("/video/"):
+                    ids[topic] = w.register_channel(topic, "jpeg", 0)
+                else:
+                    ids[topic] = w.register_channel(topic, "json", w.register_schema(schema.name, schema.encoding, schema.data))
+            data = decode_compressed_image(m.data).data if topic.startswith("/video/") else m.data
+            w.add_message(ids[topic], m.log_time, data, m.publish_time, sequence=m.sequence)
+        w.finish()
+
+
+def test_teleop_report_reads_old_and_new_recordings_alike(tmp_path: Path) -> None:
+    from lab.report import main
+    from shared.session_recorder import read_session
+
+    (tmp_path / "new").mkdir()
+    (tmp_path / "old").mkdir()
+    _write_robot_recording(tmp_path / "new" / "robot.mcap", stats=True)
+    _as_old_format(tmp_path / "new" / "robot.mcap", tmp_path / "old" / "robot.mcap")
+    old, new = (read_session(tmp_path / d / "robot.mcap") for d in ("old", "new"))
+    assert "/hands" in new.messages and "/hands" not in old.messages
+    assert old.frames == new.frames and len(new.frames["head"]) == N_TICKS // 10
+    reports = {}
+    for d in ("old", "new"):
+        assert main([str(tmp_path / d / "robot.mcap")]) == 0
+        reports[d] = json.loads((tmp_path / d / "robot_report" / "report.json").read_text())
+    assert reports["old"]["runs"] == reports["new"]["runs"]
+    assert reports["new"]["runs"]["hand_made"]["robot"]["frames"]["head"]["captured"] == N_TICKS // 10
