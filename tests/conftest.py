@@ -4,10 +4,15 @@
 :class:`lab.process_group.ManagedProcess`; every process a test started is stopped at teardown (SIGINT, then
 SIGTERM, then SIGKILL), whatever the test's outcome. ``wait_for_line(proc, text)`` waits until the process
 has printed ``text`` and fails with the log's tail if it exits or times out first.
+``foxglove_first_message(url, topic)`` connects to a Foxglove live server as the app does and returns the first
+message on ``topic``.
 """
 
 from __future__ import annotations
 
+import json
+import struct
+import time
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
@@ -66,3 +71,30 @@ def wait_for_line(proc: ManagedProcess, text: str, timeout_s: float = 30.0) -> N
 def wait_line() -> Callable[..., None]:
     """The :func:`wait_for_line` helper as a fixture."""
     return wait_for_line
+
+
+def foxglove_first_message_of(url: str, topic: str, timeout_s: float = 10.0) -> tuple[dict, int, bytes]:
+    """Connect as the Foxglove app does (subprotocol ``foxglove.sdk.v1``), wait for ``topic`` to be advertised,
+    subscribe and return (its channel, log time [ns], payload) of the first message."""
+    from websockets.sync.client import connect
+
+    deadline = time.monotonic() + timeout_s
+    with connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=timeout_s) as ws:
+        channel = None
+        while channel is None:
+            m = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
+            if isinstance(m, str) and json.loads(m).get("op") == "advertise":
+                channel = next((c for c in json.loads(m)["channels"] if c["topic"] == topic), None)
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channel["id"]}]}))
+        while True:
+            m = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
+            if isinstance(m, bytes) and m[0] == 0x01:  # message data: opcode, subscription id, log time, payload
+                sub, log_time_ns = struct.unpack_from("<IQ", m, 1)
+                assert sub == 7
+                return channel, log_time_ns, m[13:]
+
+
+@pytest.fixture
+def foxglove_first_message() -> Callable[..., tuple[dict, int, bytes]]:
+    """The :func:`foxglove_first_message_of` helper as a fixture."""
+    return foxglove_first_message_of

@@ -6,7 +6,6 @@ same, and the live server hands a camera frame to a WebSocket client on loopback
 from __future__ import annotations
 
 import json
-import struct
 import threading
 from pathlib import Path
 
@@ -151,30 +150,7 @@ def test_live_config_refuses_what_is_not_loopback_and_a_busy_port() -> None:
             FoxgloveLive(FoxgloveLiveConfig(port=first.port))
 
 
-def subscribe_and_receive(url: str, topic: str, timeout_s: float = 10.0) -> tuple[dict, int, bytes]:
-    """Connect as the Foxglove app does (subprotocol ``foxglove.sdk.v1``), wait for ``topic`` to be advertised,
-    subscribe and return (its channel, log time [ns], payload) of the first message."""
-    import time
-
-    from websockets.sync.client import connect
-
-    deadline = time.monotonic() + timeout_s
-    with connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=timeout_s) as ws:
-        channel = None
-        while channel is None:
-            m = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
-            if isinstance(m, str) and json.loads(m).get("op") == "advertise":
-                channel = next((c for c in json.loads(m)["channels"] if c["topic"] == topic), None)
-        ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": channel["id"]}]}))
-        while True:
-            m = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
-            if isinstance(m, bytes) and m[0] == 0x01:  # message data: opcode, subscription id, log time, payload
-                sub, log_time_ns = struct.unpack_from("<IQ", m, 1)
-                assert sub == 7
-                return channel, log_time_ns, m[13:]
-
-
-def test_live_server_sends_a_camera_frame_to_a_websocket_client() -> None:
+def test_live_server_sends_a_camera_frame_to_a_websocket_client(foxglove_first_message) -> None:
     img, jpeg = _jpeg()
     live = FoxgloveLive(FoxgloveLiveConfig(port=0))
     with SessionRecorder(None, live=live) as rec:
@@ -190,7 +166,7 @@ def test_live_server_sends_a_camera_frame_to_a_websocket_client() -> None:
         t = threading.Thread(target=stream, daemon=True)
         t.start()
         try:
-            channel, log_time_ns, payload = subscribe_and_receive(live.url, "/video/head")
+            channel, log_time_ns, payload = foxglove_first_message(live.url, "/video/head")
         finally:
             stop.set()
             t.join()
