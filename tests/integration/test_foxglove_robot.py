@@ -1,6 +1,7 @@
 """The robot station as a person opens it in Foxglove: ``teleop robot --record-session FILE --foxglove-live`` serves
 its rendered camera frames to a WebSocket client on loopback while recording; stopped with SIGTERM, its
-recording is whole (summary written, nothing lost), its camera channels carry ``foxglove.CompressedImage``
+recording is whole (summary written, nothing lost), and so is an operator's (``--record-session --foxglove-live``,
+its hands' plot series received live, stopped with SIGINT); the robot's camera channels carry ``foxglove.CompressedImage``
 (read back with the ``mcap`` reader, decoded with protobuf from the file's own schema and to pixels with cv2),
 and ``teleop report`` reads it."""
 
@@ -36,8 +37,8 @@ def test_live_and_recorded_session_in_foxglove_schemas(tmp_path: Path, foxglove_
     from shared.foxglove_messages import decode_compressed_image
     from shared.session_recorder import read_session
 
-    ep, port = f"tcp/127.0.0.1:{free_tcp_port()}", free_tcp_port()
-    rec = tmp_path / "robot.mcap"
+    ep, port, op_port = f"tcp/127.0.0.1:{free_tcp_port()}", free_tcp_port(), free_tcp_port()
+    rec, op_rec = tmp_path / "robot.mcap", tmp_path / "operator.mcap"
     with ProcessGroup(tmp_path / "logs") as group:
         robot = group.start("robot", "robot_station", [
             "--listen", ep, "--record-session", str(rec), "--foxglove-live", "--foxglove-port", str(port),
@@ -46,10 +47,22 @@ def test_live_and_recorded_session_in_foxglove_schemas(tmp_path: Path, foxglove_
         assert f"ws://127.0.0.1:{port}" in robot.tail(400)
         channel, log_time_ns, payload = foxglove_first_message(f"ws://127.0.0.1:{port}", "/video/head", timeout_s=30.0)
         live = decode_compressed_image(payload)
-        time.sleep(1.0)
+        op = group.start("operator", "operator_station", ["--connect", ep, "--record-session", str(op_rec),
+                                                          "--foxglove-live", "--foxglove-port", str(op_port)])  # fmt: skip
+        op.wait_for_line("operator: running", timeout_s=60.0)
+        assert f"operator: Foxglove live session at ws://127.0.0.1:{op_port}" in op.tail(400)
+        _, _, hands_payload = foxglove_first_message(f"ws://127.0.0.1:{op_port}", "/hands", timeout_s=30.0)
+        op.popen.send_signal(signal.SIGINT)
+        assert op.popen.wait(timeout=30) == 0, op.tail()
         t_stop_ns = time.monotonic_ns()  # the robot's clock is this machine's monotonic clock (no offset)
         robot.popen.send_signal(signal.SIGTERM)
         assert robot.popen.wait(timeout=30) == 0, robot.tail()
+    # the operator's live plot series and its recording, whole after SIGINT
+    hands = json.loads(hands_payload)
+    assert set(hands) >= {"l_hand", "r_hand", "l_hand_ref", "r_hand_ref", "l_error_m", "r_error_m"}
+    o = read_session(op_rec)
+    assert o.complete and o.topic("/stats") and o.topic("/hands") and o.frame_index.get("head")
+    assert len(o.topic("/hands")) == len(o.topic("/telemetry"))  # one per telemetry message received
     # live: a real rendered frame, stamped with its capture time
     assert channel["schemaName"] == "foxglove.CompressedImage"
     assert live.format == "jpeg" and live.frame_id == "head" and 0 < live.t_ns <= log_time_ns
@@ -58,6 +71,7 @@ def test_live_and_recorded_session_in_foxglove_schemas(tmp_path: Path, foxglove_
     # recorded: whole after SIGTERM, up to the stop
     s = read_session(rec)
     assert s.complete and s.topic("/stats"), "SIGTERM must leave the summary and the final statistics"
+    assert s.topic("/stats")[-1]["recording_dropped"] == 0
     ticks = s.messages["/telemetry"]
     assert t_stop_ns - ticks[-1][0] < 0.5e9
     assert s.frame_index["head"] and s.frame_index["external"]
