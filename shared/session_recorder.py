@@ -161,6 +161,8 @@ class SessionRecorder:
         self._last_flush = monotonic_ns()
         self._closed = False
         self.counts: dict[str, int] = {}
+        #: messages the live server could not take (the file still has them)
+        self.live_errors = 0
 
     def _open(self, path: Path, chunk_size: int) -> None:
         from mcap.writer import CompressionType, Writer
@@ -211,8 +213,10 @@ class SessionRecorder:
         if self._live is not None:
             try:
                 self._live.log(spec, data, t)
-            except Exception as e:  # a viewer's trouble must never cost the recording
-                log.warning("Foxglove live %s: %r", topic, e)
+            except Exception as e:  # a viewer's trouble must never cost the recording: counted, logged sparingly
+                self.live_errors += 1
+                if self.live_errors == 1 or self.live_errors % 1000 == 0:
+                    log.warning("Foxglove live %s: %r (%d messages not served so far)", topic, e, self.live_errors)
 
     def write(self, topic: str, log_time_ns: int, message: Mapping[str, Any]) -> None:
         """Log a JSON message on ``topic`` (one of :data:`SCHEMAS`) at ``log_time_ns`` [ns, this station's clock]."""
