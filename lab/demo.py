@@ -66,6 +66,8 @@ class DemoConfig:
         secure: run every hop on TLS with mutual authentication and access control, and sign every command
             (certificates and keys made once in ``<out>/secure`` with ``teleop certs``' functions;
             docs/security.md).
+        foxglove_port: serve each run's robot session live to the Foxglove app on ws://127.0.0.1:PORT
+            (``teleop robot --foxglove-live``; the runs are one after another, on the same port); None: off.
     """
 
     seed: int = 0
@@ -80,6 +82,7 @@ class DemoConfig:
     startup_timeout_s: float = 90.0
     watchdog_ms: float = 200.0
     secure: bool = False
+    foxglove_port: int | None = None
 
     def __post_init__(self) -> None:
         if not self.tasks or self.motions_per_task < 1:
@@ -215,6 +218,8 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
     meta = {"run": name, "policy": policy, "theta_true_ns": int(round(cfg.theta_true_s * 1e9)), "profile": cfg.profile,
             "seed": cfg.seed}  # fmt: skip
     robot_args += ["--meta", json.dumps(meta)]
+    if cfg.foxglove_port is not None:
+        robot_args += ["--foxglove-live", "--foxglove-port", str(cfg.foxglove_port)]
     op_args = ["--connect", ep_op, "--dataset", str(dataset_dir), "--motions", ",".join(motions),
                "--rest-s", str(cfg.rest_s), "--lead-in-s", str(cfg.lead_in_s), "--clock-offset-s", str(cfg.theta_true_s),
                "--record-session", str(rec), "--record", str(video), "--live-view", cfg.live_view, "--web-port", "0",
@@ -229,6 +234,8 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
         log(f"{name} run: starting the robot station (--policy {policy}, --scene {scene})")
         robot = group.start("robot", "robot_station", robot_args)
         _wait_line(robot, "running: scene", cfg.startup_timeout_s)
+        if cfg.foxglove_port is not None:
+            log(f"{name} run: the robot's session is live in Foxglove at ws://127.0.0.1:{cfg.foxglove_port}")
         netem = group.start("netem", "netem", netem_args)
         _wait_line(netem, "netem: ready", cfg.startup_timeout_s)
         log(f"{name} run: emulator up ({Path(cfg.profile).stem} profile); starting the operator station "
@@ -432,10 +439,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--secure", action="store_true",
                    help="every hop on TLS with mutual authentication and access control, every command signed "
                    "(certificates made in DIR/secure; default: plain)")
+    p.add_argument("--foxglove-live", action="store_true",
+                   help="serve each run's robot session live to the Foxglove app (Open connection, Foxglove WebSocket, "
+                   "ws://127.0.0.1:PORT; docs/operations.md); the recordings open in Foxglove either way")
+    p.add_argument("--foxglove-port", type=int, default=8765, metavar="PORT", help="port of --foxglove-live (default 8765)")
     a = p.parse_args(argv)
     try:
         cfg = DemoConfig(seed=a.seed, tasks=tuple(t for t in a.tasks.split(",") if t), motions_per_task=a.motions_per_task,
-                         theta_true_s=a.theta_true_s, profile=a.profile, live_view=a.live_view, secure=a.secure)  # fmt: skip
+                         theta_true_s=a.theta_true_s, profile=a.profile, live_view=a.live_view, secure=a.secure,
+                         foxglove_port=a.foxglove_port if a.foxglove_live else None)  # fmt: skip
         report = run_demo(a.out, cfg, model=a.model, cross_check=a.cross_check)
     except PrescientError as e:
         print(f"teleop demo: {e}", file=sys.stderr)
