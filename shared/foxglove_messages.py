@@ -17,6 +17,7 @@ The SDK is imported on first use, so a station that records nothing never loads 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
@@ -202,11 +203,14 @@ def decode_compressed_image(data: bytes) -> CompressedImageFields:
     return CompressedImageFields(t_ns=t_ns, frame_id=frame_id, format=fmt, data=payload)
 
 
-def _xyz(v: Sequence[float] | np.ndarray) -> np.ndarray:
-    a = np.asarray(v, dtype=float).reshape(-1)
-    if a.shape != (3,):
-        raise ValidationError(f"a hand position must have 3 coordinates [m], got shape {a.shape}", reason="shape")
-    return a
+def _xyz(v: Sequence[float] | np.ndarray) -> tuple[float, float, float]:
+    """A position (3,) [m] as three Python floats (cheap: this runs for four positions every tick)."""
+    seq = v.tolist() if isinstance(v, np.ndarray) else v
+    if len(seq) != 3 or isinstance(seq[0], list):
+        shape = np.shape(v)
+        raise ValidationError(f"a hand position must have 3 coordinates [m], got shape {shape}", reason="shape")
+    x, y, z = seq
+    return float(x), float(y), float(z)
 
 
 def encode_hand_transforms(t_ns: int, hands: Mapping[str, Sequence[float] | np.ndarray]) -> bytes:
@@ -218,14 +222,13 @@ def encode_hand_transforms(t_ns: int, hands: Mapping[str, Sequence[float] | np.n
         hands: frame name (one of :data:`HAND_FRAMES`) -> position (3,) [m] in :data:`WORLD_FRAME`.
     """
     m = _sdk_messages()
-    ts = _timestamp(m, t_ns)
+    ts, identity = _timestamp(m, t_ns), m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
     transforms = []
     for name in HAND_FRAMES:
         if name in hands:
-            x, y, z = (float(c) for c in _xyz(hands[name]))
+            x, y, z = _xyz(hands[name])
             transforms.append(m.FrameTransform(timestamp=ts, parent_frame_id=WORLD_FRAME, child_frame_id=name,
-                                               translation=m.Vector3(x=x, y=y, z=z),
-                                               rotation=m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))  # fmt: skip
+                                               translation=m.Vector3(x=x, y=y, z=z), rotation=identity))  # fmt: skip
     return bytes(m.FrameTransforms(transforms=transforms).encode())
 
 
@@ -240,7 +243,7 @@ def hands_message(t_robot_ns: int, *, l_hand: Sequence[float] | np.ndarray, r_ha
     """
     pos = {"l_hand": _xyz(l_hand), "r_hand": _xyz(r_hand), "l_hand_ref": _xyz(l_hand_ref), "r_hand_ref": _xyz(r_hand_ref)}
     out: dict[str, Any] = {"t_robot_ns": int(t_robot_ns)}
-    out.update({k: {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])} for k, v in pos.items()})
-    out["l_error_m"] = float(np.linalg.norm(pos["l_hand"] - pos["l_hand_ref"]))
-    out["r_error_m"] = float(np.linalg.norm(pos["r_hand"] - pos["r_hand_ref"]))
+    out.update({k: {"x": v[0], "y": v[1], "z": v[2]} for k, v in pos.items()})
+    out["l_error_m"] = math.dist(pos["l_hand"], pos["l_hand_ref"])
+    out["r_error_m"] = math.dist(pos["r_hand"], pos["r_hand_ref"])
     return out

@@ -42,6 +42,7 @@ import numpy as np
 
 from shared.errors import ConfigError, DecodeError
 from shared.foxglove_messages import (
+    HAND_FRAMES,
     HANDS_JSON_SCHEMA,
     IMAGE_SCHEMA_NAME,
     ChannelSpec,
@@ -245,9 +246,10 @@ class SessionRecorder:
                 panel finds them at the recording's own times.
             t_robot_ns: the tick's time [ns, robot clock] (in ``/hands``).
         """
-        hands = {"l_hand": l_hand, "r_hand": r_hand, "l_hand_ref": l_hand_ref, "r_hand_ref": r_hand_ref}
+        msg = hands_message(t_robot_ns, l_hand=l_hand, r_hand=r_hand, l_hand_ref=l_hand_ref, r_hand_ref=r_hand_ref)
+        hands = {name: (msg[name]["x"], msg[name]["y"], msg[name]["z"]) for name in HAND_FRAMES}
         self._add(TF_TOPIC, log_time_ns, encode_hand_transforms(log_time_ns, hands))
-        self.write("/hands", log_time_ns, hands_message(t_robot_ns, **hands))
+        self._add("/hands", log_time_ns, json.dumps(msg, separators=(",", ":")).encode())
 
     def flush(self) -> None:
         with self._lock:
