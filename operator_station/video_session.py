@@ -80,6 +80,28 @@ def _display_record(ev: DisplayEvent, t_display_ns: int) -> dict[str, Any] | Non
     }  # fmt: skip
 
 
+def _open_recorder(record_session: str | Path | None, foxglove_live: FoxgloveLiveConfig | None) -> SessionRecorder | None:
+    """The session's recorder to a file and/or a Foxglove live server (its URL printed), or None for neither."""
+    if record_session is None and foxglove_live is None:
+        return None
+    live = None if foxglove_live is None else FoxgloveLive(foxglove_live)
+    if live is not None:
+        print(f"operator: Foxglove live session at {live.url}", flush=True)
+    return SessionRecorder(record_session, live=live)
+
+
+def _record_telemetry(rec: SessionRecorder, tel: Telemetry, t_arrival_ns: int) -> None:
+    """One telemetry message on ``/telemetry`` with its arrival time, and its hands on ``/hands`` and ``/tf``."""
+    rec.write("/telemetry", t_arrival_ns, {
+        "seq": tel.seq, "t_robot_ns": tel.t_robot_ns, "t_arrival_ns": int(t_arrival_ns),
+        "reference": tel.reference, "l_hand": tel.l_hand, "r_hand": tel.r_hand, "com": tel.com,
+        "reference_source": tel.reference_source, "info": dict(tel.info),
+    })  # fmt: skip
+    ref = np.asarray(tel.reference, dtype=float)
+    rec.write_hands(t_arrival_ns, tel.t_robot_ns, l_hand=tel.l_hand, r_hand=tel.r_hand,
+                    l_hand_ref=ref[_L_REF], r_hand_ref=ref[_R_REF])  # fmt: skip
+
+
 def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: VideoPipelineConfig, *,
                    record_session: str | Path | None = None, meta: dict[str, Any] | None = None,
                    duration_s: float | None = None, stop: threading.Event | None = None,
@@ -107,12 +129,7 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
         ``"recorded"`` (messages per topic).
     """
     clock = MonotonicClock(offset_ns=int(round(cfg.clock_offset_s * 1e9)), drift_ppm=cfg.clock_drift_ppm)
-    rec = None
-    if record_session is not None or foxglove_live is not None:
-        live = None if foxglove_live is None else FoxgloveLive(foxglove_live)
-        if live is not None:
-            print(f"operator: Foxglove live session at {live.url}", flush=True)
-        rec = SessionRecorder(record_session, live=live)
+    rec = _open_recorder(record_session, foxglove_live)
     try:
         if rec is not None:
             rec.write("/session", clock.now_ns(), {**(meta or {}), "operator_clock_offset_s": cfg.clock_offset_s})
@@ -150,14 +167,7 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
         def on_telemetry(tel: Telemetry, t_arrival_ns: int) -> None:
             pipeline.on_telemetry(tel)
             if rec is not None:
-                rec.write("/telemetry", t_arrival_ns, {
-                    "seq": tel.seq, "t_robot_ns": tel.t_robot_ns, "t_arrival_ns": int(t_arrival_ns),
-                    "reference": tel.reference, "l_hand": tel.l_hand, "r_hand": tel.r_hand, "com": tel.com,
-                    "reference_source": tel.reference_source, "info": dict(tel.info),
-                })  # fmt: skip
-                ref = np.asarray(tel.reference, dtype=float)
-                rec.write_hands(t_arrival_ns, tel.t_robot_ns, l_hand=tel.l_hand, r_hand=tel.r_hand,
-                                l_hand_ref=ref[_L_REF], r_hand_ref=ref[_R_REF])  # fmt: skip
+                _record_telemetry(rec, tel, t_arrival_ns)
 
         imposed_ns = video.latency.fixed_latency_ns
 
