@@ -218,8 +218,6 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
     meta = {"run": name, "policy": policy, "theta_true_ns": int(round(cfg.theta_true_s * 1e9)), "profile": cfg.profile,
             "seed": cfg.seed}  # fmt: skip
     robot_args += ["--meta", json.dumps(meta)]
-    if cfg.foxglove_port is not None:
-        robot_args += ["--foxglove-live", "--foxglove-port", str(cfg.foxglove_port)]
     op_args = ["--connect", ep_op, "--dataset", str(dataset_dir), "--motions", ",".join(motions),
                "--rest-s", str(cfg.rest_s), "--lead-in-s", str(cfg.lead_in_s), "--clock-offset-s", str(cfg.theta_true_s),
                "--record-session", str(rec), "--record", str(video), "--live-view", cfg.live_view, "--web-port", "0",
@@ -229,13 +227,14 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
         robot_args += ["--secure", str(sec / "robot")]
         netem_args += ["--secure", str(sec / "emulator")]
         op_args += ["--secure", str(sec / "operator")]
+    if cfg.foxglove_port is not None:
+        robot_args += ["--foxglove-live", "--foxglove-port", str(cfg.foxglove_port)]
+        log(f"{name} run: the robot's session will be live in Foxglove at ws://127.0.0.1:{cfg.foxglove_port}")
     codes: dict[str, int | None] = {}
     with ProcessGroup(run_dir / "logs") as group:
         log(f"{name} run: starting the robot station (--policy {policy}, --scene {scene})")
         robot = group.start("robot", "robot_station", robot_args)
         _wait_line(robot, "running: scene", cfg.startup_timeout_s)
-        if cfg.foxglove_port is not None:
-            log(f"{name} run: the robot's session is live in Foxglove at ws://127.0.0.1:{cfg.foxglove_port}")
         netem = group.start("netem", "netem", netem_args)
         _wait_line(netem, "netem: ready", cfg.startup_timeout_s)
         log(f"{name} run: emulator up ({Path(cfg.profile).stem} profile); starting the operator station "

@@ -14,9 +14,14 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 from robot_station.cameras import select_gl_backend
+
+if TYPE_CHECKING:
+    from robot_station.command_link import ReceivedCommand, RobotLink
+    from robot_station.recorder import RobotRecorder
+    from shared.foxglove_live import FoxgloveLiveConfig
 
 __all__ = ["run", "write_snapshots", "main"]
 
@@ -69,10 +74,10 @@ def write_snapshots(directory: str | Path, scenes: Sequence[str] | None = None,
 class _RecordedLink:
     """The link as the loop's command source, recording what it hands over."""
 
-    def __init__(self, link, recorder) -> None:
+    def __init__(self, link: "RobotLink", recorder: "RobotRecorder") -> None:
         self._link, self._recorder = link, recorder
 
-    def poll(self) -> list:
+    def poll(self) -> "list[ReceivedCommand]":
         cmds = self._link.poll()
         self._recorder.on_commands(cmds)
         return cmds
@@ -81,7 +86,8 @@ class _RecordedLink:
         return self._link.poll_estops()
 
 
-def _open_recorder(record_session: str | Path | None, foxglove_live, meta: dict):
+def _open_recorder(record_session: str | Path | None, foxglove_live: "FoxgloveLiveConfig | None",
+                   meta: dict) -> "RobotRecorder | None":
     """The session's :class:`robot_station.recorder.RobotRecorder` to a file and/or a Foxglove live server
     (``foxglove_live``: :class:`shared.foxglove_live.FoxgloveLiveConfig`), or None for neither."""
     if record_session is None and foxglove_live is None:
@@ -104,7 +110,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         stop_event: threading.Event | None = None, realtime_priority: int | None = None,
         secure_dir: str | Path | None = None, record_session: str | Path | None = None,
         meta: dict | None = None, clock_steps: Sequence[tuple[float, float]] = (), link_config=None,
-        foxglove_live=None) -> dict:  # fmt: skip
+        foxglove_live: "FoxgloveLiveConfig | None" = None) -> dict:  # fmt: skip
     """Run the robot station on Zenoh until ``duration_s`` passes, ``stop_event`` is set, or Ctrl-C/SIGTERM.
 
     Args:
