@@ -33,18 +33,33 @@ log = logging.getLogger("operator")
 
 def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motions: int = 4,
                  dataset: str | None = None, split: str = "test", rest_s: float = 5.0) -> InputSource:
-    """The input source named on the command line, from the registry (:func:`operator_station.inputs.make_source`),
-    always looping (the station stops by duration or Ctrl-C).
+    """The input source named on the command line, ``KIND[:ARGS]``, from the registry
+    (:func:`operator_station.inputs.make_source`).
 
     ``synthetic``: ``n_motions`` trials of ``task`` from the human operator model, retargeted to the robot and
-    played with rests in between; ``dataset``: the trajectories of a dataset split played one after another.
+    played with rests in between; ``dataset``: the trajectories of a dataset split played one after another
+    (both looping: the station stops by duration or Ctrl-C); ``mvn[:PORT]``: the Xsens MVN network stream on
+    udp 127.0.0.1:PORT (default 9763); ``bvh:FILE[:MAPPING.json]``: a BVH file played as a live operator.
     """
     import operator_station.humans.source  # noqa: F401  (registers "synthetic")
+    import operator_station.inputs.bvh_source  # noqa: F401  (registers "bvh")
+    import operator_station.inputs.mvn  # noqa: F401  (registers "mvn")
     from operator_station.inputs import make_source
 
+    name, _, arg = kind.partition(":")
+    if name == "mvn":
+        try:
+            return make_source("mvn", port=int(arg) if arg else 9763)
+        except ValueError:
+            raise ConfigError(f"--input {kind!r}: the port must be an integer, e.g. mvn:9763") from None
+    if name == "bvh":
+        if not arg:
+            raise ConfigError("--input bvh needs a file: --input bvh:FILE.bvh (or bvh:FILE.bvh:MAPPING.json)")
+        path, _, mapping = arg.rpartition(":") if arg.endswith(".json") else (arg, "", "")
+        return make_source("bvh", path=path, mapping=mapping or None)
     options = {"synthetic": {"task": task, "seed": seed, "n_motions": n_motions},
-               "dataset": {"dataset": dataset, "split": split}}.get(kind, {})  # fmt: skip
-    return make_source(kind, rest_s=rest_s, **options)
+               "dataset": {"dataset": dataset, "split": split}}.get(name, {})  # fmt: skip
+    return make_source(name, rest_s=rest_s, **options)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -64,7 +79,9 @@ def _parser() -> argparse.ArgumentParser:
                    "ns) to this MCAP file (default: none)")
     p.add_argument("--meta", default="{}", help="JSON object stored in the recording's /session message")
     p.add_argument("--robot-id", default="icub", help="robot to drive (default icub)")
-    p.add_argument("--input", choices=("synthetic", "dataset"), default="synthetic", help="command source")
+    p.add_argument("--input", default="synthetic", metavar="KIND[:ARGS]",
+                   help="command source: synthetic, dataset, mvn[:PORT] (Xsens MVN stream, udp 127.0.0.1, default "
+                   "port 9763), bvh:FILE[:MAPPING.json] (a BVH file played live); default synthetic")
     p.add_argument("--task", default="BottleTable", help="task of the synthetic operator (default BottleTable)")
     p.add_argument("--motions", type=int, default=4, help="synthetic trials played in a loop (default 4)")
     p.add_argument("--dataset", default=None, help="dataset directory (with --input dataset)")
