@@ -34,6 +34,11 @@ COMMANDS: Mapping[str, Entry] = {
         "attacks": "lab.bench_attacks:main",
         "soak": "lab.bench_soak:main",
         "video": "lab.bench_video:main",
+        "input": "lab.bench_input:main",
+    },
+    "record": "operator_station.record_cli:main",
+    "tools": {
+        "mvn-send": "lab.mvn_send:main",
     },
     "experiment": {
         "prediction": "lab.experiments.prediction:main",
@@ -50,6 +55,8 @@ _HELP = {
     "train": "train a ProMP model from a dataset",
     "report": "regenerate a report from session recordings",
     "certs": "create a CA, certificates and keys for a secure deployment",
+    "record": "teleoperate without delay and record each demonstration of a task into a dataset",
+    "tools": "helpers for trying the stations without devices (mvn-send: a simulated Xsens MVN suit)",
     # the list is read from the table so that a new benchmark cannot be left out of the help
     "bench": f"benchmarks that print their figures ({', '.join(COMMANDS['bench'])})",
     "experiment": "the paper's experiments (prediction: Fig. 4/5, compensation: Table S2, Fig. 6/7)",
