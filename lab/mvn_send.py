@@ -2,7 +2,7 @@
 
 FILE is a dataset directory (``teleop dataset generate``; its human-space files are streamed) or one human-space
 trajectory CSV (``t_s,<HUMAN_CHANNELS>``). The motions are played one after another with rests in between (the
-person holds the last pose, then moves to the next motion's first pose over the second half of the rest), each
+person moves back to the next motion's first pose over the first half of the rest, then waits), each
 pose turned into the 23 segments of a suit (:func:`operator_station.inputs.skeleton.pose_from_human_channels`) and
 encoded (:func:`operator_station.inputs.mvn_datagram.encode_mvn_datagram`), sent over UDP to 127.0.0.1 at about
 60 Hz on absolute deadlines, as MVN's network streamer does.
@@ -68,8 +68,9 @@ def human_session(motions: Sequence[Trajectory], *, rest_s: float = 5.0, lead_in
                   tail_s: float = 3.0) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """The motions as one stream: (t_s (n,) from 0 [s], values (n, len(HUMAN_CHANNELS)) [m, rad]).
 
-    ``lead_in_s`` of the first pose before the first motion, ``rest_s`` between motions (held, then a minimum-jerk
-    move to the next first pose over its second half), ``tail_s`` of the last pose at the end [s]. Each motion
+    ``lead_in_s`` of the first pose before the first motion, ``rest_s`` between motions (a minimum-jerk move to the
+    next first pose over its first half, then held: a person back at rest waits before the next demonstration,
+    as the onset rule needs stillness before a motion), ``tail_s`` of the last pose at the end [s]. Each motion
     must be sampled uniformly; the stream keeps the first motion's rate.
     """
     if not motions:
@@ -82,7 +83,7 @@ def human_session(motions: Sequence[Trajectory], *, rest_s: float = 5.0, lead_in
         nxt = motions[i + 1].select(HUMAN_CHANNELS)[0] if i + 1 < len(motions) else v[-1]
         n_gap = int(round((rest_s if i + 1 < len(motions) else tail_s) / dt))
         half = n_gap // 2
-        s = min_jerk_profile((np.arange(n_gap) - half + 1) / max(n_gap - half, 1))[:, None]
+        s = min_jerk_profile(np.arange(1, n_gap + 1) / max(half, 1))[:, None]
         parts.append(v[-1][None, :] + s * (nxt - v[-1])[None, :])
     values = np.concatenate(parts)
     return np.arange(values.shape[0]) * dt, values

@@ -39,6 +39,7 @@ __all__ = [
     "RATE_HZ",
     "Dataset",
     "save_dataset",
+    "append_trajectories",
     "load_dataset",
     "read_trajectory_csv",
     "write_trajectory_csv",
@@ -221,6 +222,49 @@ def save_dataset(dataset: Dataset, path: str | Path) -> Path:
     )
     mpath = root / "manifest.json"
     mpath.write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+    return mpath
+
+
+def append_trajectories(path: str | Path, trajectories: Sequence[Trajectory], *, split: str = "train",
+                        manifest_defaults: Mapping[str, Any] | None = None) -> Path:
+    """Add robot-space ``trajectories`` (names not yet in the dataset) to ``split`` of the dataset at ``path``,
+    created if it has no manifest yet (then with ``manifest_defaults``, e.g. its preset). Only the new CSVs
+    and the manifest are written; the manifest is replaced atomically (a crash leaves the old one).
+
+    Returns:
+        The manifest path.
+    """
+    root = Path(path)
+    root.mkdir(parents=True, exist_ok=True)
+    mpath = root / "manifest.json"
+    if split not in SPLITS:
+        raise DatasetError(f"unknown split {split!r}; valid: {SPLITS}")
+    if mpath.exists():
+        load_dataset(root, with_human=False)  # refuse to append to something that is not a dataset
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    else:
+        manifest = {"preset": None, "seed": None, "generator_version": None, **dict(manifest_defaults or {}),
+                    "trajectories": []}  # fmt: skip
+    entries = list(manifest.get("trajectories", []))
+    names = {e.get("name") for e in entries}
+    for tr in trajectories:
+        if tr.channels != CHANNEL_NAMES:
+            raise DatasetError(f"trajectory {tr.name!r}: a dataset holds robot-space trajectories on CHANNEL_NAMES")
+        if tr.name in names or not re.fullmatch(r"[A-Za-z0-9_.-]+", tr.name or ""):
+            raise DatasetError(f"trajectory name {tr.name!r} is already in {root} or cannot be a file name")
+        rel = f"{split}/{tr.name}.csv"
+        write_trajectory_csv(tr, root / rel)
+        entry: dict[str, Any] = {"name": tr.name, "task": tr.task, "file": rel}
+        entry.update({k: _jsonable(v) for k, v in tr.meta.items()})
+        entry.update(split=split, n_samples=tr.n_samples, duration_s=round(tr.duration_s, 6))
+        entries.append(entry)
+        names.add(tr.name)
+    manifest.update(format=FORMAT_NAME, format_version=FORMAT_VERSION, rate_hz=RATE_HZ,
+                    channels=[{"name": c.name, "unit": c.unit, "description": c.description} for c in COMMAND_CHANNELS],
+                    tasks=list(dict.fromkeys(str(e["task"]) for e in entries)), trajectories=entries)  # fmt: skip
+    tmp = mpath.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+    tmp.replace(mpath)
     return mpath
 
 
