@@ -132,7 +132,7 @@ class HumanBody:
         return left, right
 
     def eyes(
-        self, pelvis: np.ndarray, torso_pitch_rad: np.ndarray, torso_yaw_rad: np.ndarray, torso_roll_rad: np.ndarray
+        self, pelvis: np.ndarray, torso_pitch_rad: Angle, torso_yaw_rad: Angle, torso_roll_rad: Angle
     ) -> np.ndarray:
         """Mid-eye position (head on an upright neck above the trunk), shape (..., 3) [m]."""
         R = trunk_rotation(torso_pitch_rad, torso_yaw_rad, torso_roll_rad)
@@ -141,9 +141,9 @@ class HumanBody:
     def centre_of_mass(
         self,
         pelvis: np.ndarray,
-        torso_pitch_rad: np.ndarray,
-        torso_yaw_rad: np.ndarray,
-        torso_roll_rad: np.ndarray,
+        torso_pitch_rad: Angle,
+        torso_yaw_rad: Angle,
+        torso_roll_rad: Angle,
         l_hand: np.ndarray,
         r_hand: np.ndarray,
     ) -> np.ndarray:
