@@ -16,6 +16,7 @@ import signal
 import sys
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 
 from operator_station.inputs.base import InputSource
@@ -26,24 +27,31 @@ from shared.errors import ConfigError, PrescientError
 from shared.realtime import try_realtime
 from shared.transport import add_transport_arguments, transport_from_args
 
-__all__ = ["build_source", "main"]
+__all__ = ["build_source", "console_from_args", "main"]
+
+if TYPE_CHECKING:
+    from operator_station.console.security import ConsoleSecurity
 
 log = logging.getLogger("operator")
 
 
 def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motions: int = 4,
-                 dataset: str | None = None, split: str = "test", rest_s: float = 5.0) -> InputSource:
+                 dataset: str | None = None, split: str = "test", rest_s: float = 5.0,
+                 input_timeout_s: float = 0.5) -> InputSource:
     """The input source named on the command line, from the registry (:func:`operator_station.inputs.make_source`),
     always looping (the station stops by duration or Ctrl-C).
 
     ``synthetic``: ``n_motions`` trials of ``task`` from the human operator model, retargeted to the robot and
-    played with rests in between; ``dataset``: the trajectories of a dataset split played one after another.
+    played with rests in between; ``dataset``: the trajectories of a dataset split played one after another;
+    ``browser``: the person at the operator console (no input for ``input_timeout_s`` [s]: no commands).
     """
     import operator_station.humans.source  # noqa: F401  (registers "synthetic")
+    import operator_station.inputs.browser  # noqa: F401  (registers "browser")
     from operator_station.inputs import make_source
 
     options = {"synthetic": {"task": task, "seed": seed, "n_motions": n_motions},
-               "dataset": {"dataset": dataset, "split": split}}.get(kind, {})  # fmt: skip
+               "dataset": {"dataset": dataset, "split": split},
+               "browser": {"input_timeout_s": input_timeout_s}}.get(kind, {})  # fmt: skip
     return make_source(kind, rest_s=rest_s, **options)
 
 
@@ -64,7 +72,10 @@ def _parser() -> argparse.ArgumentParser:
                    "ns) to this MCAP file (default: none)")
     p.add_argument("--meta", default="{}", help="JSON object stored in the recording's /session message")
     p.add_argument("--robot-id", default="icub", help="robot to drive (default icub)")
-    p.add_argument("--input", choices=("synthetic", "dataset"), default="synthetic", help="command source")
+    p.add_argument("--input", choices=("synthetic", "dataset", "browser"), default="synthetic",
+                   help="command source: the synthetic operator, a dataset, or the person at the operator console "
+                   "(browser: pointer, keyboard, gamepad or WebXR; turns the console on) (default synthetic)")
+    _add_console_arguments(p)
     p.add_argument("--task", default="BottleTable", help="task of the synthetic operator (default BottleTable)")
     p.add_argument("--motions", type=int, default=4, help="synthetic trials played in a loop (default 4)")
     p.add_argument("--dataset", default=None, help="dataset directory (with --input dataset)")
@@ -95,6 +106,36 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--estop-reset-at", type=float, default=None, metavar="S",
                    help="send the explicit reset of the emergency stop S seconds after start")
     return p
+
+
+def _add_console_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("operator console (in the browser; docs/console.md)")
+    g.add_argument("--console", action="store_true",
+                   help="serve the operator console (view, figures, e-stop; with --input browser also the input); "
+                   "its URL, with this run's token, is printed")
+    g.add_argument("--console-host", default="127.0.0.1",
+                   help="address of the console (default 127.0.0.1; any other needs the three --console-* TLS files)")
+    g.add_argument("--console-port", type=int, default=0, help="port of the console (default 0: a free one)")
+    g.add_argument("--console-cert", default=None, metavar="PEM", help="HTTPS: the console's server certificate")
+    g.add_argument("--console-key", default=None, metavar="PEM", help="HTTPS: its private key")
+    g.add_argument("--console-client-ca", default=None, metavar="PEM",
+                   help="HTTPS: CA of the operators' browser client certificates (required), e.g. DIR/ca/operator-ca.pem")
+    g.add_argument("--input-timeout-s", type=float, default=0.5, metavar="S",
+                   help="browser input: no input message for S seconds and no command is sent (the robot's watchdog "
+                   "stops it) (default 0.5)")
+
+
+def console_from_args(args: argparse.Namespace) -> "ConsoleSecurity | None":
+    """The console's settings from the options (None when it is off); raises ConfigError."""
+    from operator_station.console.security import ConsoleSecurity, ConsoleTLS
+
+    if not (args.console or args.input == "browser"):
+        return None
+    files = (args.console_cert, args.console_key, args.console_client_ca)
+    if any(f is not None for f in files) and not all(f is not None for f in files):
+        raise ConfigError("HTTPS for the console needs all three of --console-cert, --console-key, --console-client-ca")
+    tls = ConsoleTLS(*files) if all(f is not None for f in files) else None  # type: ignore[arg-type]
+    return ConsoleSecurity(host=args.console_host, port=args.console_port, tls=tls)
 
 
 def _estop_keys(requests, stop: threading.Event) -> None:
@@ -139,12 +180,16 @@ def main(argv: list[str] | None = None) -> int:
             estop_at_s=args.estop_at,
             estop_reset_at_s=args.estop_reset_at,
         )
+        console = console_from_args(args)
+        if console is not None and args.live_view == "auto":
+            args.live_view = "none"  # the console shows the view
         video = video_config_from_args(args)
         meta = json.loads(args.meta)
         if not isinstance(meta, dict):
             raise ConfigError(f"--meta must be a JSON object, got {args.meta!r}")
         source = build_source(args.input, task=args.task, seed=args.seed, n_motions=args.motions,
-                              dataset=args.dataset, split=args.split, rest_s=args.rest_s)
+                              dataset=args.dataset, split=args.split, rest_s=args.rest_s,
+                              input_timeout_s=args.input_timeout_s)  # fmt: skip
     except (PrescientError, json.JSONDecodeError) as e:
         print(f"teleop operator: {e}", file=sys.stderr)
         return 2
@@ -168,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         with source:
             stats = run_with_video(cfg, source, video, record_session=args.record_session, meta=meta,
                                    duration_s=args.duration_s, stop=stop, secure_dir=args.secure,
-                                   estop_requests=estop_requests)  # fmt: skip
+                                   estop_requests=estop_requests, console=console)  # fmt: skip
     except PrescientError as e:
         print(f"teleop operator: {e}", file=sys.stderr)
         return 1

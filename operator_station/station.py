@@ -137,6 +137,7 @@ def run(
     playout_latency: Callable[[], tuple[int | None, int | None]] | None = None,
     secure_dir: str | None = None,
     estop_requests: "queue.SimpleQueue[bool] | None" = None,
+    on_event: Callable[[str, dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Run the operator station until ``duration_s`` elapses, ``stop`` is set or the source finishes.
 
@@ -144,6 +145,10 @@ def run(
     command sent (seq and operator timestamp inside); ``on_telemetry`` every telemetry message drained, with its
     arrival time on the operator clock [ns]; ``playout_latency`` returns the (L [ns], effective seq) to announce
     (e.g. the L chosen by the video pipeline), replacing the fixed ``cfg.playout_latency_ms``.
+
+    ``on_event(kind, facts)`` hears what the station learns and does: ``"robot"`` (the robot's mode, e-stop state
+    and presence changed: ``mode``, ``estop``, ``presence``), ``"estop_sent"`` (``engage``, ``seq``, ``sent``) and
+    ``"estop_ack"`` (``engage``, ``ack_ms``, ``robot_estop``); the operator console shows them.
 
     ``secure_dir``: the operator's folder of a secure deployment (``teleop certs``): the session uses TLS with
     mutual authentication (endpoints ``tls/HOST:PORT``), and every command and stop is signed with the
@@ -154,6 +159,7 @@ def run(
     machine's monotonic clock and of this station's clock at the same instant).
     """
     stop = stop or threading.Event()
+    event = on_event or (lambda kind, facts: None)
     clock = clock or MonotonicClock(
         offset_ns=int(round(cfg.clock_offset_s * 1e9)), drift_ppm=cfg.clock_drift_ppm
     )
@@ -201,6 +207,7 @@ def run(
             pend = {"engage": engage, "t_sent_ns": m.t_operator_ns, "sent": 0}
             log.warning("emergency stop %s sent (seq %d)", "ENGAGE" if engage else "RESET", m.seq)
         pend.update(seq=m.seq, sent=pend["sent"] + 1, next_mono=time.monotonic_ns() + int(cfg.estop_resend_s * 1e9))
+        event("estop_sent", {"engage": engage, "seq": m.seq, "sent": pend["sent"]})
         return pend
 
     def on_robot_state(now_op_ns: int, **changes: Any) -> None:
@@ -208,6 +215,7 @@ def run(
         robot_seen.append({"t_operator_ns": now_op_ns, "mode": seen["mode"], "estop": seen["estop"],
                            "presence": seen["presence"]})  # fmt: skip
         log.info("robot: mode %s, e-stop %s, presence %s", seen["mode"], seen["estop"], seen["presence"])
+        event("robot", {"mode": seen["mode"], "estop": seen["estop"], "presence": seen["presence"]})
 
     with session_cm as session, OperatorLink(
         session, keys, clock, config=cfg.link, on_frame=frame_sink, sign=sign
@@ -301,6 +309,7 @@ def run(
                                    "messages_sent": pending["sent"], "robot_estop": est})  # fmt: skip
                     log.warning("robot acknowledged the emergency %s after %.0f ms: e-stop %s",
                                 "stop" if pending["engage"] else "reset", estops[-1]["ack_ms"], est)  # fmt: skip
+                    event("estop_ack", {"engage": pending["engage"], "ack_ms": estops[-1]["ack_ms"], "robot_estop": est})
                     pending = None
             ra = link.robot_announcement()
             if ra is not None and ra[1] != seen["announce_t"]:

@@ -269,6 +269,7 @@ class OperatorVideoPipeline:
         self._started = False
         self._saved_switch_interval: float | None = None
         self._display_listeners: list[Callable[[DisplayEvent, int], None]] = []
+        self._view_listeners: list[Callable[[np.ndarray], None]] = []
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -441,6 +442,16 @@ class OperatorVideoPipeline:
             raise ConfigError("add display listeners before the video pipeline starts")
         self._display_listeners.append(listener)
 
+    def add_view_listener(self, listener: Callable[[np.ndarray], None]) -> None:
+        """Call ``listener(image_bgr)`` with every composed view ((h, w, 3) uint8, both cameras and the overlay,
+        as shown at the playout latency), on the view thread (the operator console plugs in here). Needs
+        ``compose``; add listeners before :meth:`start`."""
+        if self._started:
+            raise ConfigError("add view listeners before the video pipeline starts")
+        if not self.cfg.compose:
+            raise ConfigError("view listeners need compose=True")
+        self._view_listeners.append(listener)
+
     def _on_display(self, ev: DisplayEvent, t_display_ns: int) -> None:
         """Display sink (display thread): sync error now, then queue the event for the view thread."""
         frame = ev.frame.payload
@@ -517,6 +528,8 @@ class OperatorVideoPipeline:
                         self._web.publish(img)
                     if self._window is not None:
                         self._window.publish(img)
+                    for listener in self._view_listeners:
+                        listener(img)
                     self._views_composed += 1
                     with self._info_lock:
                         self._view_lag_ms.append((self._clock.now_ns() - t_last) / 1e6)

@@ -23,7 +23,7 @@ import queue
 import threading
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,9 @@ from operator_station.video_pipeline import OperatorVideoPipeline, VideoPipeline
 from shared.clock import MonotonicClock
 from shared.messages import Command, Telemetry, VideoFrame
 from shared.session_recorder import SessionRecorder
+
+if TYPE_CHECKING:
+    from operator_station.console.security import ConsoleSecurity
 
 __all__ = ["run_with_video"]
 
@@ -77,7 +80,8 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
                    record_session: str | Path | None = None, meta: dict[str, Any] | None = None,
                    duration_s: float | None = None, stop: threading.Event | None = None,
                    secure_dir: str | None = None,
-                   estop_requests: "queue.SimpleQueue[bool] | None" = None) -> dict[str, Any]:  # fmt: skip
+                   estop_requests: "queue.SimpleQueue[bool] | None" = None,
+                   console: "ConsoleSecurity | None" = None) -> dict[str, Any]:  # fmt: skip
     """Run the operator station with the video pipeline and, if asked, the session recording (module docstring).
 
     Args:
@@ -91,6 +95,8 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
             commands; see :func:`operator_station.station.run`).
         estop_requests: emergency stop (True) and reset (False) requests to send (see
             :func:`operator_station.station.run`).
+        console: serve the operator console (:mod:`operator_station.console`) with these settings; its page
+            shows the view and the session's state, sends e-stops and, with the ``browser`` source, the input.
 
     Returns:
         The station's statistics with ``"video"`` (the pipeline's flat statistics) and, when recording,
@@ -154,17 +160,38 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
                     rec.write("/announce", clock.now_ns(), {"playout_latency_ns": now[0], "playout_effective_seq": now[1]})
             return now
 
-        pipeline.start()
-        if pipeline.web_url is not None:
-            print(f"operator: live view at {pipeline.web_url}", flush=True)
+        server = on_event = None
+        if console is not None:
+            from operator_station.console.app import open_console
+
+            estop_requests = estop_requests if estop_requests is not None else queue.SimpleQueue()
+            server, state = open_console(console, source, pipeline, estop_requests)
+            on_event, record_telemetry = state.on_event, on_telemetry
+
+            def on_telemetry(tel: Telemetry, t_arrival_ns: int) -> None:  # noqa: F811  (the console sees it too)
+                record_telemetry(tel, t_arrival_ns)
+                state.on_telemetry(tel, t_arrival_ns)
+
         try:
+            pipeline.start()
+            if pipeline.web_url is not None:
+                print(f"operator: live view at {pipeline.web_url}", flush=True)
+            if server is not None:
+                print(f"operator: console at {server.url}", flush=True)
             stats = run(cfg, source if rec is None else _StartRecorded(source, rec), duration_s=duration_s,
                         stop=stop, frame_sink=on_frame, clock=clock, on_command=on_command,
                         on_telemetry=on_telemetry, playout_latency=playout_latency, secure_dir=secure_dir,
-                        estop_requests=estop_requests)  # fmt: skip
+                        estop_requests=estop_requests, on_event=on_event)  # fmt: skip
         finally:
             vstats = pipeline.stop()
+            if server is not None:
+                stats_console = dict(server.counters)
+                server.close()
         stats["video"] = vstats.as_dict()
+        if server is not None:
+            stats["console"] = stats_console
+            if hasattr(source, "stats"):
+                stats["browser_input"] = source.stats()
         stats["video"]["recording"] = None if vstats.recording is None else asdict(vstats.recording)
         if rec is not None:
             rec.write("/stats", clock.now_ns(), json.loads(json.dumps(stats, default=str)))
