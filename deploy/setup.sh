@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs everything Prescient needs on a fresh Debian 12 machine (run as root for the apt part):
 #   - Debian: Mesa EGL/OSMesa for offscreen MuJoCo rendering on the CPU, iproute2 for network namespaces,
-#     ffmpeg for the operator-view video, and the venv module (python3.X-venv) when the interpreter lacks it.
+#     ffmpeg for the operator-view video, chromium (headless, for the operator console's real-browser tests, driven
+#     by Playwright pointed at /usr/bin/chromium: Playwright's own browser download is not used), and the venv
+#     module (python3.X-venv) when the interpreter lacks it.
 #   - Python: the project in editable mode with the robot, test, LSTM and plot extras, into the virtual environment
 #     .venv/ at the repository root (always, whichever Python it is; Debian's own is externally managed, PEP 668),
 #     at the versions in deploy/constraints.txt. The venv is made with $PYTHON (default: python3 on PATH) and is
@@ -37,7 +39,7 @@ venv_ok() {  # the venv exists, runs, was made with $PY and has pip
     && "$VENV/bin/python" -m pip --version >/dev/null 2>&1
 }
 
-APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libosmesa6 iproute2 ffmpeg)
+APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libosmesa6 iproute2 ffmpeg chromium)
 # Debian's and Ubuntu's Pythons ship `venv` without ensurepip; it comes with the package python3.X-venv.
 if ! venv_ok && ! "$PY" -c 'import ensurepip, venv' >/dev/null 2>&1; then
   APT_PACKAGES+=("python$PY_VER-venv")
