@@ -178,3 +178,16 @@ def test_the_registry_builds_the_browser_source() -> None:
 
     src = make_source("browser", input_timeout_s=0.3, rest_s=5.0)
     assert isinstance(src, BrowserInput) and src.config.input_timeout_s == 0.3
+
+
+def test_the_fast_pointer_map_agrees_with_the_full_retargeting() -> None:
+    """Second implementation as the oracle: the cached-posture map equals human posture + R on every sample,
+    reachable or clamped targets, raised or lowered waist, any lean."""
+    m = BrowserPoseMapper()
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        lh = m.rest_l_hand + rng.uniform(-0.4, 0.4, 3)
+        rh = m.rest_r_hand + rng.uniform(-0.4, 0.4, 3)
+        dz, pitch = float(rng.uniform(-0.15, 0.05)), float(rng.choice([-0.3, 0.0, 0.25, 0.8]))
+        full = m.pointer_command(lh, rh, dz, pitch)
+        assert np.allclose(m.pointer_command_fast(lh, rh, dz, pitch), full, atol=1e-12, rtol=0)

@@ -23,7 +23,7 @@ import numpy as np
 
 from operator_station.humans.tasks import REST_OFFSET_FROM_SHOULDER_M
 from operator_station.inputs.browser_messages import InputMessage
-from operator_station.retargeting import HUMAN_CHANNELS, Retargeting
+from operator_station.retargeting import HUMAN_CHANNELS, HUMAN_JOINTS, Retargeting
 from shared.channels import CHANNEL_NAMES
 
 __all__ = ["XR_TO_HUMAN", "BrowserPoseMapper"]
@@ -33,6 +33,8 @@ XR_TO_HUMAN = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 _XR_TO_HUMAN = XR_TO_HUMAN.copy()
 XR_TO_HUMAN.setflags(write=False)
 _IDX = {n: i for i, n in enumerate(HUMAN_CHANNELS)}
+_J = {n: i for i, n in enumerate(HUMAN_JOINTS)}
+_C = {n: i for i, n in enumerate(CHANNEL_NAMES)}
 
 
 class BrowserPoseMapper:
@@ -50,6 +52,7 @@ class BrowserPoseMapper:
         #: the ready pose's hand targets in the robot frame, left and right, each (3,) [m]
         self.rest_l_hand = ls + np.array([ox, oy, oz])
         self.rest_r_hand = rs + np.array([ox, -oy, oz])
+        self._postures: dict[tuple[float, float], dict[str, np.ndarray]] = {}
 
     def rest_command(self) -> np.ndarray:
         """The command of a person standing in the ready pose, shape (20,) in CHANNEL_NAMES order."""
@@ -61,7 +64,58 @@ class BrowserPoseMapper:
             assert msg.head is not None
             return self.xr_command(msg.head, msg.l_grip, msg.r_grip)
         assert msg.l_hand is not None and msg.r_hand is not None
-        return self.pointer_command(msg.l_hand, msg.r_hand, msg.waist_dz_m, msg.torso_pitch_rad)
+        return self.pointer_command_fast(msg.l_hand, msg.r_hand, msg.waist_dz_m, msg.torso_pitch_rad)
+
+    def _posture(self, waist_dz_m: float, torso_pitch_rad: float) -> dict[str, np.ndarray]:
+        """What depends on the posture only (cached: keys change it rarely, drags change only the hands)."""
+        key = (float(waist_dz_m), float(torso_pitch_rad))
+        hit = self._postures.get(key)
+        if hit is not None:
+            return hit
+        b, rt, pitch = self.body, self.rt, key[1]
+        pelvis = b.pelvis(-key[0] / rt.k_body, pitch)
+        ls_h, rs_h = b.shoulders(pelvis, pitch, 0.0, 0.0)
+        q = rt.robot_joints(np.array([pitch if j == "torso_pitch" else 0.0 for j in HUMAN_JOINTS]))
+        waist = float(np.clip(rt.robot_waist(pelvis[2]), *rt.config.robot_waist_range_m))
+        ls_r, rs_r = rt.robot_shoulders(waist, q[_J["torso_pitch"]], q[_J["torso_yaw"]], q[_J["torso_roll"]])
+        zero = np.zeros(3)
+        com0 = b.centre_of_mass(pelvis, pitch, 0.0, 0.0, zero, zero)
+        # the centre of mass is affine in each hand (Winter's arm segments): its gain per metre of hand motion
+        k_hand = float((b.centre_of_mass(pelvis, pitch, 0.0, 0.0, np.array([1.0, 0.0, 0.0]), zero) - com0)[0])
+        base = self._retarget(pelvis, pitch, self.rest_l_hand, self.rest_r_hand, neck_pitch_rad=0.0, neck_yaw_rad=0.0)
+        hit = {"pelvis": pelvis, "l_sh": ls_h, "r_sh": rs_h, "l_sr": ls_r, "r_sr": rs_r, "com0": com0,
+               "k_hand": np.array(k_hand), "base": base, "pitch": np.array(pitch)}  # fmt: skip
+        if len(self._postures) > 256:
+            self._postures.clear()
+        self._postures[key] = hit
+        return hit
+
+    def pointer_command_fast(self, l_hand: np.ndarray, r_hand: np.ndarray, waist_dz_m: float,
+                             torso_pitch_rad: float) -> np.ndarray:  # fmt: skip
+        """:meth:`pointer_command` without recomputing what depends on the posture only (the same map, a second
+        implementation: tests check they agree). About 10 times cheaper, so that a sample's command is ready
+        well within one 10 ms command period."""
+        P = self._posture(waist_dz_m, torso_pitch_rad)
+        rt, b = self.rt, self.body
+        out = np.array(P["base"], dtype=np.float64, copy=True)
+        q_h = np.array([float(P["pitch"]) if j == "torso_pitch" else 0.0 for j in HUMAN_JOINTS])
+        hands_h = {}
+        for side, target in (("l", np.asarray(l_hand, dtype=np.float64)), ("r", np.asarray(r_hand, dtype=np.float64))):
+            s_h, s_r = P[f"{side}_sh"], P[f"{side}_sr"]
+            hands_h[side] = s_h + (target - s_r) / rt.k_arm
+            robot = rt.clamp_hand(s_r + rt.k_arm * (hands_h[side] - s_h), s_r)
+            for axis, x in zip("xyz", robot):
+                out[_C[f"{side}_hand_{axis}"]] = x
+            q_h[_J[f"{side}_elbow"]] = _elbow_flexion(s_h, hands_h[side], b.upper_arm_m, b.forearm_m + b.hand_grip_m)
+            q_h[_J[f"{side}_shoulder_yaw"]] = _upper_arm_rotation(s_h, hands_h[side], side, b.arm_length_m)
+        q_r = rt.robot_joints(q_h)
+        for j in ("l_elbow", "l_shoulder_yaw", "r_elbow", "r_shoulder_yaw"):
+            out[_C[j]] = q_r[_J[j]]
+        com = P["com0"] + float(P["k_hand"]) * (hands_h["l"] + hands_h["r"])
+        out[_C["com_x"]] = np.clip(rt.k_body * com[0], *rt.config.com_x_range_m)
+        out[_C["com_y"]] = np.clip(rt.k_body * com[1], *rt.config.com_y_range_m)
+        out.setflags(write=False)
+        return out
 
     def pointer_command(self, l_hand: np.ndarray, r_hand: np.ndarray, waist_dz_m: float, torso_pitch_rad: float) -> np.ndarray:
         """Robot-space hand targets (3,) [m], waist offset [m] and torso lean [rad] -> command (20,)."""
