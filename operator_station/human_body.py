@@ -113,7 +113,7 @@ class HumanBody:
         """Shoulder line to the eyes (0.936 H - 0.818 H) [m]."""
         return 0.118 * self.height_m
 
-    def pelvis(self, drop_m: np.ndarray, torso_pitch_rad: np.ndarray) -> np.ndarray:
+    def pelvis(self, drop_m: float | np.ndarray, torso_pitch_rad: Angle) -> np.ndarray:
         """Pelvis (hip centre) position, shape (..., 3) [m], for a knee-bend drop [m] and a trunk pitch [rad]."""
         drop = np.asarray(drop_m, dtype=np.float64)
         pitch = np.asarray(torso_pitch_rad, dtype=np.float64)
