@@ -25,18 +25,18 @@ import logging
 import queue
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-import numpy as np
 
 from operator_station.command_link import OperatorLink, OperatorLinkConfig, ReceivedFrame
 from operator_station.inputs.base import InputSource
+from operator_station.robot_view import EStopSender, RobotView
 from shared.clock import MonotonicClock
 from shared.errors import ConfigError, PrescientError
 from shared.keys import Keys
 from shared.messages import Command, Telemetry
+from shared.pacer import Pacer
 from shared.transport import TransportConfig, open_session
 
 __all__ = ["OperatorStationConfig", "ClockStep", "run"]
@@ -124,6 +124,147 @@ def _wait_for_robot(link: OperatorLink, timeout_s: float, stop: threading.Event,
                     "refused until it does; is the robot running, and the emulator between?)", timeout_s)  # fmt: skip
 
 
+@dataclass(frozen=True)
+class StationHooks:
+    """What plugs into the station (the video pipeline, the session recorder, the console; see :func:`run`)."""
+
+    frame_sink: Callable[[ReceivedFrame], None] | None = None
+    on_command: Callable[[Command], None] | None = None
+    on_telemetry: Callable[[Telemetry, int], None] | None = None
+    playout_latency: Callable[[], tuple[int | None, int | None]] | None = None
+    estop_requests: "queue.SimpleQueue[bool] | None" = None
+    on_event: Callable[[str, dict[str, Any]], None] | None = None
+
+
+def _open_session(cfg: OperatorStationConfig, secure_dir: str | None) -> tuple[Any, Any, Callable[[float], str] | None]:
+    """(session context manager, command signer or None, what to say if the robot stays silent or None)."""
+    if secure_dir is None:
+        return open_session(cfg.transport), None, None
+    from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport, silence_help
+
+    dep = SecureDeployment.load(secure_dir)
+    if dep.robot_id != cfg.robot_id:
+        raise ConfigError(f"the secure deployment in {secure_dir} is for robot id {dep.robot_id!r}, not "
+                          f"{cfg.robot_id!r}: pass --robot-id {dep.robot_id}")  # fmt: skip
+    cm = open_secure_session(dep, secure_transport(dep, cfg.transport, side="operator"))
+    return cm, dep.signer(), lambda waited_s: silence_help(dep, waited_s)
+
+
+class _Loop:
+    """The station's 100 Hz loop over an open link (one method a concern; :func:`run` composes them)."""
+
+    def __init__(self, cfg: OperatorStationConfig, source: InputSource, link: OperatorLink, presence: Any,
+                 clock: MonotonicClock, hooks: StationHooks, silence_hint: Callable[[float], str] | None) -> None:  # fmt: skip
+        self.cfg, self.source, self.link, self.presence, self.clock, self.hooks = cfg, source, link, presence, clock, hooks
+        self.silence_hint = silence_hint
+        event = hooks.on_event or (lambda kind, facts: None)
+        self.view = RobotView(event)
+        schedule = [(t, True) for t in (cfg.estop_at_s,) if t is not None] + \
+            [(t, False) for t in (cfg.estop_reset_at_s,) if t is not None]  # fmt: skip
+        self.estops = EStopSender(link, cfg.estop_resend_s, schedule, event)
+        self.pacer = Pacer.at_rate(cfg.command_rate_hz, now_ns=clock.now_ns)
+        self.playout_ns = None if cfg.playout_latency_ms is None else int(round(cfg.playout_latency_ms * 1e6))
+        self.pending_steps = sorted(cfg.clock_steps, key=lambda st: st.at_s)
+        self.steps_done: list[dict[str, float]] = []
+        self.n_no_sample = 0
+        self.t_start_mono = self.next_announce = 0
+
+    def announce(self, status: str) -> None:
+        if self.hooks.playout_latency is None:
+            self.link.announce(self.playout_ns, status=status)
+        else:
+            lat_ns, eff_seq = self.hooks.playout_latency()
+            self.link.announce(lat_ns, playout_effective_seq=eff_seq, status=status)
+
+    def start(self, stop: threading.Event) -> None:
+        """Announce, let the declarations propagate, wait for the robot to take this run, start the source."""
+        self.announce("starting")
+        stop.wait(self.cfg.warmup_s)
+        _wait_for_robot(self.link, self.cfg.robot_wait_s, stop, lambda: self.announce("starting"))
+        self.t_start_mono = self.next_announce = time.monotonic_ns()
+        t0 = self.clock.now_ns()
+        self.source.start(t0)
+        self.pacer.start(t0)
+        print("operator: running", flush=True)
+
+    def step_clock(self, now_mono: int) -> None:
+        """The configured artificial steps of this station's clock that are due."""
+        while self.pending_steps and now_mono - self.t_start_mono >= self.pending_steps[0].at_s * 1e9:
+            st = self.pending_steps.pop(0)
+            self.clock.step(int(round(st.delta_s * 1e9)))
+            self.steps_done.append({"mono_ns": float(time.monotonic_ns()), "delta_ns": st.delta_s * 1e9})
+            log.info("operator clock stepped by %+.3f s", st.delta_s)
+
+    def send(self) -> bool:
+        """The command of this tick, stamped now; False once the source has finished."""
+        now = self.clock.now_ns()
+        values = self.source.sample(now)
+        if values is None:
+            self.n_no_sample += 1
+            return not self.source.finished
+        try:
+            sent = self.link.send_command(values, t_operator_ns=now)
+            if self.hooks.on_command is not None:
+                self.hooks.on_command(sent)
+        except PrescientError as e:
+            log.warning("command not sent: %s", e)
+        return True
+
+    def announce_if_due(self, now_mono: int) -> None:
+        if time.monotonic_ns() < self.next_announce:
+            return
+        self.announce("running")
+        self.next_announce += int(self.cfg.announce_period_s * 1e9)
+        waited_s = (now_mono - self.t_start_mono) * 1e-9
+        if self.silence_hint is not None and waited_s > 5 and self.link.robot_announcement() is None:
+            log.warning("%s", self.silence_hint(waited_s))
+            self.silence_hint = None
+
+    def drain(self) -> None:
+        """Frames (when nothing sinks them), telemetry, the robot's announcement and presence."""
+        if self.hooks.frame_sink is None:
+            self.link.poll_frames()
+        for tel, t_arrival_ns in self.link.poll_telemetry():
+            if self.hooks.on_telemetry is not None:
+                self.hooks.on_telemetry(tel, t_arrival_ns)
+            self.view.on_telemetry(tel, t_arrival_ns)
+            self.estops.on_telemetry(tel, t_arrival_ns)
+        ra = self.link.robot_announcement()
+        if ra is not None and self.view.on_announcement(ra[1]):
+            self.presence.on_announcement(ra[0].status)  # (a step of the station clock must not age it)
+        if self.pacer.stats.ticks % 10 == 0:
+            self.view.on_presence(self.presence.poll(), self.clock.now_ns())
+
+    def run(self, stop: threading.Event, duration_s: float | None) -> None:
+        end_mono = None if duration_s is None else self.t_start_mono + int(duration_s * 1e9)
+        while not stop.is_set():
+            now_mono = time.monotonic_ns()
+            if end_mono is not None and now_mono >= end_mono:
+                break
+            self.step_clock(now_mono)
+            if self.pacer.wait(stop) is None:
+                break
+            if not self.send():
+                break
+            self.announce_if_due(now_mono)
+            self.estops.poll((now_mono - self.t_start_mono) * 1e-9, time.monotonic_ns(), self.hooks.estop_requests)
+            self.drain()
+            self.pacer.done()
+
+    def figures(self) -> dict[str, Any]:
+        """The loop's own statistics (added to the link's)."""
+        summary = self.pacer.stats.summary()
+        lat = self.pacer.stats.start_lateness_ms
+        return {
+            "robot_seen": list(self.view.history), "estops": list(self.estops.acknowledged),
+            "estop_unacknowledged": self.estops.unacknowledged(),
+            "ticks": self.pacer.stats.ticks, "ticks_missed": self.pacer.stats.skipped,
+            "ticks_without_sample": self.n_no_sample,
+            "tick_lateness_ms": {"p50": summary["start_lateness_ms_p50"], "p99": summary["start_lateness_ms_p99"],
+                                 "max": float(lat.peak) if len(lat) else 0.0},
+        }  # fmt: skip
+
+
 def run(
     cfg: OperatorStationConfig,
     source: InputSource,
@@ -154,189 +295,29 @@ def run(
     mutual authentication (endpoints ``tls/HOST:PORT``), and every command and stop is signed with the
     operator's key (docs/security.md). None: plain transport, unsigned commands.
 
+    Commands go out on absolute deadlines of the operator's clock (:class:`shared.pacer.Pacer`: missed ticks
+    skipped and counted, a backward step of the clock restarts the grid).
+
     Returns the final statistics (the link's counters, the loop's lateness, the clock's parameters so a
     benchmark can compute the true offset: ``operator_clock.mono_ref_ns`` / ``.op_ref_ns`` are one reading of the
     machine's monotonic clock and of this station's clock at the same instant).
     """
-    stop = stop or threading.Event()
-    event = on_event or (lambda kind, facts: None)
-    clock = clock or MonotonicClock(
-        offset_ns=int(round(cfg.clock_offset_s * 1e9)), drift_ppm=cfg.clock_drift_ppm
-    )
-    mono_ref = time.monotonic_ns()
-    op_ref = clock.now_ns()
-    keys = Keys(cfg.robot_id)
-    period_ns = int(round(1e9 / cfg.command_rate_hz))
-    lateness_ms: list[float] = []
-    n_ticks = n_missed = n_no_sample = 0
-    steps_done: list[dict[str, float]] = []
-    playout_ns = None if cfg.playout_latency_ms is None else int(round(cfg.playout_latency_ms * 1e6))
-    def announce(status: str) -> None:
-        if playout_latency is None:
-            link.announce(playout_ns, status=status)
-        else:
-            lat_ns, eff_seq = playout_latency()
-            link.announce(lat_ns, playout_effective_seq=eff_seq, status=status)
-
-    sign = None
-    silence_hint: Callable[[float], str] | None = None  # secure mode: say what to check if the robot stays silent
-    if secure_dir is not None:
-        from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport, silence_help
-
-        dep = SecureDeployment.load(secure_dir)
-        if dep.robot_id != cfg.robot_id:
-            raise ConfigError(f"the secure deployment in {secure_dir} is for robot id {dep.robot_id!r}, not "
-                              f"{cfg.robot_id!r}: pass --robot-id {dep.robot_id}")  # fmt: skip
-        sign = dep.signer()
-        silence_hint = lambda waited_s: silence_help(dep, waited_s)  # noqa: E731
-        session_cm = open_secure_session(dep, secure_transport(dep, cfg.transport, side="operator"))
-    else:
-        session_cm = open_session(cfg.transport)
     from shared.presence import Presence
 
-    robot_seen: deque[dict[str, Any]] = deque(maxlen=256)  # bounded: the last 256 changes of the robot's state
-    estops: deque[dict[str, Any]] = deque(maxlen=64)
-    seen = {"mode": None, "estop": None, "ack_seq": -1, "presence": None, "announce_t": None, "t_robot_ns": None}
-    pending: dict[str, Any] | None = None  # the stop or reset not yet acknowledged
-    schedule = sorted([(t, True) for t in (cfg.estop_at_s,) if t is not None]
-                      + [(t, False) for t in (cfg.estop_reset_at_s,) if t is not None])  # fmt: skip
-
-    def send_estop(engage: bool, pend: dict[str, Any] | None) -> dict[str, Any]:
-        m = link.send_estop(engage)
-        if pend is None or pend["engage"] != engage:
-            pend = {"engage": engage, "t_sent_ns": m.t_operator_ns, "sent": 0}
-            log.warning("emergency stop %s sent (seq %d)", "ENGAGE" if engage else "RESET", m.seq)
-        pend.update(seq=m.seq, sent=pend["sent"] + 1, next_mono=time.monotonic_ns() + int(cfg.estop_resend_s * 1e9))
-        event("estop_sent", {"engage": engage, "seq": m.seq, "sent": pend["sent"]})
-        return pend
-
-    def on_robot_state(now_op_ns: int, **changes: Any) -> None:
-        seen.update(changes)
-        robot_seen.append({"t_operator_ns": now_op_ns, "mode": seen["mode"], "estop": seen["estop"],
-                           "presence": seen["presence"]})  # fmt: skip
-        log.info("robot: mode %s, e-stop %s, presence %s", seen["mode"], seen["estop"], seen["presence"])
-        event("robot", {"mode": seen["mode"], "estop": seen["estop"], "presence": seen["presence"]})
-
-    with session_cm as session, OperatorLink(
-        session, keys, clock, config=cfg.link, on_frame=frame_sink, sign=sign
-    ) as link, Presence(session, keys, "operator", time.monotonic_ns) as presence:  # ages: not the station clock
-        announce("starting")
-        stop.wait(cfg.warmup_s)
-        _wait_for_robot(link, cfg.robot_wait_s, stop, lambda: announce("starting"))
-        t_start_mono = time.monotonic_ns()
-        t0 = clock.now_ns()
-        source.start(t0)
-        end_mono = None if duration_s is None else t_start_mono + int(duration_s * 1e9)
-        next_announce = t_start_mono
-        pending_steps = sorted(cfg.clock_steps, key=lambda s: s.at_s)
-        k = 0
-        print("operator: running", flush=True)
-        while not stop.is_set():
-            now_mono = time.monotonic_ns()
-            if end_mono is not None and now_mono >= end_mono:
-                break
-            while pending_steps and now_mono - t_start_mono >= pending_steps[0].at_s * 1e9:
-                st = pending_steps.pop(0)
-                clock.step(int(round(st.delta_s * 1e9)))
-                steps_done.append({"mono_ns": float(time.monotonic_ns()), "delta_ns": st.delta_s * 1e9})
-                log.info("operator clock stepped by %+.3f s", st.delta_s)
-            # absolute deadlines on the operator clock, slept on the monotonic clock
-            deadline = t0 + k * period_ns
-            wait_s = (clock.to_monotonic_ns(deadline) - time.monotonic_ns()) * 1e-9
-            if wait_s > 0:
-                if stop.wait(wait_s):
-                    break
-            now = clock.now_ns()
-            late_ns = now - deadline
-            if late_ns > period_ns:  # skip missed ticks instead of bursting stale commands
-                skip = late_ns // period_ns
-                n_missed += int(skip)
-                k += int(skip)
-                deadline = t0 + k * period_ns
-                late_ns = now - deadline
-            if late_ns < -period_ns:  # the clock stepped backwards: restart the schedule from now
-                t0, k, deadline, late_ns = now, 0, now, 0
-            values = source.sample(now)
-            if values is None:
-                n_no_sample += 1
-                if source.finished:
-                    break
-            else:
-                try:
-                    sent = link.send_command(values, t_operator_ns=now)
-                    if on_command is not None:
-                        on_command(sent)
-                except PrescientError as e:
-                    log.warning("command not sent: %s", e)
-            lateness_ms.append(late_ns * 1e-6)
-            n_ticks += 1
-            k += 1
-            if time.monotonic_ns() >= next_announce:
-                announce("running")
-                next_announce += int(cfg.announce_period_s * 1e9)
-                if silence_hint is not None and now_mono - t_start_mono > 5e9 and link.robot_announcement() is None:
-                    log.warning("%s", silence_hint((now_mono - t_start_mono) * 1e-9))
-                    silence_hint = None
-            # emergency stop: scheduled or requested; repeated until acknowledged
-            while schedule and now_mono - t_start_mono >= schedule[0][0] * 1e9:
-                pending = send_estop(schedule.pop(0)[1], None)
-            while estop_requests is not None:
-                try:
-                    pending = send_estop(bool(estop_requests.get_nowait()), None)
-                except queue.Empty:
-                    break
-            if pending is not None and time.monotonic_ns() >= pending["next_mono"]:
-                pending = send_estop(pending["engage"], pending)
-            if frame_sink is None:
-                link.poll_frames()
-            for tel, t_arrival_ns in link.poll_telemetry():
-                if on_telemetry is not None:
-                    on_telemetry(tel, t_arrival_ns)
-                mode, est = tel.info.get("mode"), tel.info.get("estop")
-                ack_run, ack = tel.info.get("estop_ack_run"), tel.info.get("estop_ack_seq")
-                # the state shown is the newest one: telemetry that arrives after a newer tick's (reordered by
-                # the link) is not shown, or the display would flicker between old and new states
-                newest = seen["t_robot_ns"] is None or tel.t_robot_ns >= seen["t_robot_ns"] or (
-                    tel.t_robot_ns < seen["t_robot_ns"] - 60 * 10**9)  # a restarted robot with an earlier clock
-                if newest:
-                    seen["t_robot_ns"] = tel.t_robot_ns
-                if newest and (mode != seen["mode"] or est != seen["estop"]):
-                    on_robot_state(t_arrival_ns, mode=mode, estop=est)
-                # only an acknowledgement naming this run counts (a restarted operator's seqs start at 0 again)
-                if pending is not None and link.estop_acknowledged(ack_run, ack, pending["seq"]):
-                    estops.append({"engage": pending["engage"], "t_sent_operator_ns": pending["t_sent_ns"],
-                                   "t_ack_operator_ns": t_arrival_ns, "ack_ms": (t_arrival_ns - pending["t_sent_ns"]) * 1e-6,
-                                   "messages_sent": pending["sent"], "robot_estop": est})  # fmt: skip
-                    log.warning("robot acknowledged the emergency %s after %.0f ms: e-stop %s",
-                                "stop" if pending["engage"] else "reset", estops[-1]["ack_ms"], est)  # fmt: skip
-                    event("estop_ack", {"engage": pending["engage"], "ack_ms": estops[-1]["ack_ms"], "robot_estop": est})
-                    pending = None
-            ra = link.robot_announcement()
-            if ra is not None and ra[1] != seen["announce_t"]:
-                seen["announce_t"] = ra[1]
-                presence.on_announcement(ra[0].status)  # (a step of the station clock must not age it)
-            if n_ticks % 10 == 0:
-                p = presence.poll()
-                if p != seen["presence"]:
-                    on_robot_state(now, presence=p)
-            if len(lateness_ms) > 100_000:
-                del lateness_ms[:50_000]
-        announce("stopping")
+    stop = stop or threading.Event()
+    clock = clock or MonotonicClock(offset_ns=int(round(cfg.clock_offset_s * 1e9)), drift_ppm=cfg.clock_drift_ppm)
+    hooks = StationHooks(frame_sink, on_command, on_telemetry, playout_latency, estop_requests, on_event)
+    mono_ref, op_ref = time.monotonic_ns(), clock.now_ns()
+    keys = Keys(cfg.robot_id)
+    session_cm, sign, silence_hint = _open_session(cfg, secure_dir)
+    with session_cm as session, OperatorLink(session, keys, clock, config=cfg.link, on_frame=frame_sink, sign=sign) as link, \
+            Presence(session, keys, "operator", time.monotonic_ns) as presence:  # ages: not the station clock  # fmt: skip
+        loop = _Loop(cfg, source, link, presence, clock, hooks, silence_hint)
+        loop.start(stop)
+        loop.run(stop, duration_s)
+        loop.announce("stopping")
         stats = link.stats()
-        stats.update(robot_seen=list(robot_seen), estops=list(estops),
-                     estop_unacknowledged=None if pending is None else {"engage": pending["engage"], "sent": pending["sent"]})  # fmt: skip
-    lat = np.asarray(lateness_ms) if lateness_ms else np.zeros(1)
-    stats.update(
-        ticks=n_ticks,
-        ticks_missed=n_missed,
-        ticks_without_sample=n_no_sample,
-        tick_lateness_ms={"p50": float(np.median(lat)), "p99": float(np.percentile(lat, 99)), "max": float(lat.max())},
-        operator_clock={
-            "offset_s": cfg.clock_offset_s,
-            "drift_ppm": cfg.clock_drift_ppm,
-            "mono_ref_ns": mono_ref,
-            "op_ref_ns": op_ref,
-            "steps": steps_done,
-        },
-    )
+        stats.update(loop.figures())
+    stats["operator_clock"] = {"offset_s": cfg.clock_offset_s, "drift_ppm": cfg.clock_drift_ppm, "mono_ref_ns": mono_ref,
+                               "op_ref_ns": op_ref, "steps": loop.steps_done}  # fmt: skip
     return stats

@@ -2,7 +2,7 @@
 
 :class:`RobotStation` is one tick of the station without I/O or sleeping (time comes in as ``now_ns``), so
 tests and the bench drive it directly. :func:`run_station` is the loop: absolute-deadline pacing on the
-monotonic clock (:class:`robot_station.pacing.Pacer`), commands from a :class:`CommandSource` (the Zenoh
+monotonic clock (:class:`shared.pacer.Pacer`), commands from a :class:`CommandSource` (the Zenoh
 :class:`robot_station.command_link.RobotLink`, or a generator in the bench), cameras in their own thread,
 telemetry every tick.
 
@@ -41,7 +41,7 @@ from robot_station.controller import ControllerConfig, ControllerOutput, WholeBo
 from robot_station.deadman import Deadman, DeadmanConfig
 from robot_station.estop import EStop, EStopInput
 from robot_station.model import JOINT_NAMES
-from robot_station.pacing import WINDOW, Pacer
+from shared.pacer import WINDOW, Pacer
 from robot_station.policy import IncomingCommand, make_policy, source_label
 from robot_station.scene import load_scene_variant
 from robot_station.simulation import Simulation, SimulationConfig

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from operator_station.humans import generate_dataset
-from operator_station.inputs import INPUT_SOURCES, InputSource, Pacer, ReplaySource, build_session, make_source, play_source
+from operator_station.inputs import INPUT_SOURCES, InputSource, ReplaySource, build_session, make_source
+from shared.pacer import Pacer
 from shared.channels import CHANNEL_NAMES
 from shared.clock import ManualClock, MonotonicClock
 from shared.errors import ConfigError
@@ -75,21 +76,38 @@ def test_session_concatenates_motions_with_rests_and_ground_truth(motions):
 
 def test_pacer_keeps_absolute_deadlines_despite_slow_callbacks():
     """On a manual clock whose sleep advances time: each callback costs 4 ms, one stalls 35 ms. Deadlines stay
-    on the 10 ms grid (no drift) and the ticks the stall overran are skipped, not run in a burst."""
+    on the 10 ms grid (no drift) and the ticks the stall overran are skipped, not run in a burst: the one due last
+    before the stall ended runs at once (5 ms late), the others are counted."""
     clock = ManualClock(1_000_000_000)
-    pacer = Pacer(clock, 100.0, sleep=lambda s: clock.advance(int(round(s * 1e9))))
+    pacer = Pacer.at_rate(100.0, now_ns=clock.now_ns, sleep=lambda s: clock.advance(int(round(s * 1e9))))
+    pacer.start(1_000_000_000)
     seen = []
-
-    def cb(k: int, deadline_ns: int) -> None:
-        seen.append((k, deadline_ns, clock.now_ns()))
-        clock.advance(35_000_000 if k == 10 else 4_000_000)
-
-    stats = pacer.run(cb, duration_s=0.5)
+    for _ in range(48):
+        deadline = pacer.wait()
+        seen.append((pacer.k, deadline, clock.now_ns()))
+        clock.advance(35_000_000 if pacer.k == 10 else 4_000_000)
+        pacer.done()
     ks = [k for k, _, _ in seen]
     assert all(d == 1_000_000_000 + k * 10_000_000 for k, d, _ in seen)
-    assert all(now == d for k, d, now in seen)  # every tick that runs starts at its deadline
-    assert 11 not in ks and 12 not in ks and 13 not in ks and 14 in ks
-    assert stats.missed == 3 and stats.ticks == 50 - 3
+    assert all(now == d for k, d, now in seen if k != 13)  # every tick on time but the one after the stall
+    assert [now - d for k, d, now in seen if k == 13] == [5_000_000]
+    assert 11 not in ks and 12 not in ks and 13 in ks and ks[-1] == 49
+    assert pacer.stats.skipped == 2 and pacer.stats.ticks == 48 and pacer.stats.late == 1
+
+
+def test_pacer_restarts_its_grid_when_the_clock_jumps_back_and_a_stop_ends_its_wait():
+    import threading
+
+    clock = ManualClock(5_000_000_000)
+    pacer = Pacer.at_rate(100.0, now_ns=clock.now_ns, sleep=lambda s: clock.advance(int(round(s * 1e9))))
+    assert pacer.wait() == 5_000_000_000
+    pacer.done()
+    clock.advance(-2_000_000_000)  # an NTP-like step back by 2 s: no 2 s sleep, a new grid from now
+    assert pacer.wait() == 3_000_000_000 and pacer.stats.restarts == 1
+    pacer.done()
+    stop = threading.Event()
+    stop.set()
+    assert pacer.wait(stop) is None
 
 
 @pytest.mark.slow
@@ -98,33 +116,24 @@ def test_replay_paced_at_100_hz_in_real_time(motions):
     clock = MonotonicClock()
     tr = motions[0]
     src = ReplaySource(tr)
-    got: list[tuple[int, int, np.ndarray]] = []
-
-    def cb(k: int, deadline_ns: int) -> None:
-        now = clock.now_ns()
-        got.append((k, now, src.sample(deadline_ns)))
-
+    got: list[tuple[int, int, np.ndarray | None]] = []
     t0 = clock.now_ns() + 20_000_000
     src.start(t0)
-    stats = Pacer(clock, 100.0).run(cb, duration_s=1.5, t0_ns=t0)
-    assert stats.ticks + stats.missed == 150  # the schedule never drifts: every deadline is run or counted
+    pacer = Pacer.at_rate(100.0, now_ns=clock.now_ns)
+    pacer.start(t0)
+    while True:
+        deadline = pacer.wait()
+        if deadline is None or deadline >= t0 + 1_500_000_000:
+            break
+        got.append((pacer.k, clock.now_ns(), src.sample(deadline)))
+        pacer.done()
+    stats = pacer.stats
+    assert stats.ticks + stats.skipped == 150  # the schedule never drifts: every deadline is run or counted
     # Missed ticks are counted, not hidden; on a loaded 2-core machine a few percent are normal (the pacer's
     # figures belong to a benchmark, this only checks that it is paced at all).
     assert stats.ticks >= 120
     calls = np.array([now for _, now, _ in got])
     assert float(np.median(np.diff(calls))) == pytest.approx(10e6, abs=1e6)
-    assert stats.lateness_percentiles_ms()["median"] < 3.0
+    assert stats.summary()["start_lateness_ms_p50"] < 3.0
     for k, _, v in got:  # each tick plays exactly the sample of its deadline
         np.testing.assert_array_equal(v, tr.values[k])
-
-
-def test_play_source_stamps_every_sample_on_the_100_hz_grid_and_stops_at_the_end(motions):
-    tr = motions[0]
-    clock = ManualClock(2_000_000_000)
-    pacer = Pacer(clock, 100.0, sleep=lambda s: clock.advance(int(round(s * 1e9))))
-    sent: list[tuple[int, np.ndarray]] = []
-    stats = play_source(ReplaySource(tr), clock, lambda t, v: sent.append((t, v)), pacer=pacer, t0_ns=2_000_000_000)
-    assert len(sent) == tr.n_samples and stats.missed == 0
-    stamps = np.array([t for t, _ in sent])
-    np.testing.assert_array_equal(stamps - stamps[0], np.arange(tr.n_samples) * 10_000_000)
-    np.testing.assert_array_equal(np.stack([v for _, v in sent]), tr.values)

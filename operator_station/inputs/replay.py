@@ -5,7 +5,7 @@
   100 Hz motion-capture device would (the last one for one sample period, then ``None``).
 * :func:`build_session` concatenates several motions into one continuous operator stream: rest, motion, rest,
   another motion, ... and returns the ground-truth motion boundaries with it.
-* The real-time pacing lives in :mod:`operator_station.inputs.pacer`.
+* The real-time pacing is the operator station's loop (:mod:`operator_station.station`, with :mod:`shared.pacer`).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
-"""Absolute-deadline pacing with an injected clock: on the grid, overruns counted, missed deadlines skipped."""
+"""The one pacer (shared.pacer) with an injected clock: on the grid, overruns counted, missed deadlines skipped, a backward clock jump restarts the grid, a stop ends a wait."""
 
 from __future__ import annotations
 
-from robot_station.pacing import Pacer
+from shared.pacer import Pacer
 
 MS = 1_000_000
 
