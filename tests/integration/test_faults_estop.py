@@ -38,7 +38,10 @@ def test_estop_acknowledged_disables_and_needs_the_reset(tmp_path: Path) -> None
     t_run = next(e["t_operator_ns"] for e in ops["robot_seen"][i_dis:] if e["mode"] == "running")
     assert t_run > reset["t_sent_operator_ns"] > t_dis
     c = rs["counters"]
-    assert c["estops"] == 1 and c["estop_resets"] == 1 and c["stops"] == 0
+    assert c["estops"] == 1 and c["estop_resets"] == 1
+    # no controlled stop while the operator ran (a loaded machine can take a second to stop the robot after the
+    # operator has left, and its watchdog then stops it: that one the operator never saw)
+    assert c["stops"] == 0 or not any(e["mode"] in ("stopping", "stopped") for e in ops["robot_seen"]), ops["robot_seen"]
 
 
 @pytest.mark.slow
