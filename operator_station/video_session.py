@@ -162,16 +162,10 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
 
         server = on_event = None
         if console is not None:
-            from operator_station.console.app import open_console
+            from operator_station.console.app import attach_console
 
-            estop_requests = estop_requests if estop_requests is not None else queue.SimpleQueue()
-            server, state = open_console(console, source, pipeline, estop_requests)
-            on_event, record_telemetry = state.on_event, on_telemetry
-
-            def on_telemetry(tel: Telemetry, t_arrival_ns: int) -> None:  # noqa: F811  (the console sees it too)
-                record_telemetry(tel, t_arrival_ns)
-                state.on_telemetry(tel, t_arrival_ns)
-
+            server, on_event, on_telemetry, estop_requests = attach_console(console, source, pipeline, estop_requests,
+                                                                            on_telemetry)  # fmt: skip
         try:
             pipeline.start()
             if pipeline.web_url is not None:
@@ -185,13 +179,10 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
         finally:
             vstats = pipeline.stop()
             if server is not None:
-                stats_console = dict(server.counters)
                 server.close()
         stats["video"] = vstats.as_dict()
         if server is not None:
-            stats["console"] = stats_console
-            if hasattr(source, "stats"):
-                stats["browser_input"] = source.stats()
+            stats.update(server.final_stats())
         stats["video"]["recording"] = None if vstats.recording is None else asdict(vstats.recording)
         if rec is not None:
             rec.write("/stats", clock.now_ns(), json.loads(json.dumps(stats, default=str)))

@@ -9,7 +9,7 @@ passes :meth:`ConsoleState.on_event` and :meth:`ConsoleState.on_telemetry` to th
 from __future__ import annotations
 
 import queue
-from typing import Any
+from typing import Any, Callable
 
 import cv2
 import numpy as np
@@ -20,8 +20,12 @@ from operator_station.console.state import ConsoleState
 from operator_station.inputs.base import InputSource
 from operator_station.inputs.browser import BrowserInput
 from operator_station.video_pipeline import OperatorVideoPipeline
+from shared.messages import Telemetry
 
-__all__ = ["open_console", "workspace_hello"]
+OnTelemetry = Callable[[Telemetry, int], None]
+OnEvent = Callable[[str, dict[str, Any]], None]
+
+__all__ = ["open_console", "attach_console", "workspace_hello"]
 
 
 def workspace_hello(source: BrowserInput | None) -> dict[str, Any]:
@@ -54,3 +58,19 @@ def open_console(security: ConsoleSecurity, source: InputSource, pipeline: Opera
 
     pipeline.add_view_listener(on_view)
     return server, state
+
+
+def attach_console(security: ConsoleSecurity, source: InputSource, pipeline: OperatorVideoPipeline,
+                   estop_requests: "queue.SimpleQueue[bool] | None", on_telemetry: OnTelemetry,
+                   ) -> tuple[ConsoleServer, OnEvent, OnTelemetry, "queue.SimpleQueue[bool]"]:  # fmt: skip
+    """:func:`open_console` for :func:`operator_station.video_session.run_with_video`: returns the server, the
+    station's ``on_event`` hook, ``on_telemetry`` extended to feed the console, and the e-stop queue (made when
+    None was given)."""
+    requests: "queue.SimpleQueue[bool]" = estop_requests if estop_requests is not None else queue.SimpleQueue()
+    server, state = open_console(security, source, pipeline, requests)
+
+    def telemetry(tel: Telemetry, t_arrival_ns: int) -> None:
+        on_telemetry(tel, t_arrival_ns)
+        state.on_telemetry(tel, t_arrival_ns)
+
+    return server, state.on_event, telemetry, requests

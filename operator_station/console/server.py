@@ -213,6 +213,14 @@ class ConsoleServer:
             st["console"] = dict(self.counters)
         return st
 
+    def final_stats(self) -> dict[str, Any]:
+        """The console's counters (``console``) and, with a browser source, its counters (``browser_input``)."""
+        with self._cond:
+            out: dict[str, Any] = {"console": dict(self.counters)}
+        if self._source is not None:
+            out["browser_input"] = self._source.stats()
+        return out
+
     def close(self) -> None:
         """Stop serving and close every page's connection (idempotent)."""
         with self._cond:

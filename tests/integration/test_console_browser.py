@@ -116,6 +116,27 @@ def test_a_person_drives_the_robot_and_stops_it_from_the_console(tmp_path: Path,
             assert abs(moved.reference[CHANNEL_INDEX["r_hand_y"]] - page.evaluate("consoleState.targets.r[1]")) < 0.01
             _until(lambda: tel.get().r_hand[0] > x_before + 0.04, 20, "the robot's right hand to follow")
 
+            # keys: W raises the waist 3 cm (within the waist range: -3 cm first with S), arrow up leans the torso
+            i_w, i_p = CHANNEL_INDEX["waist_z"], CHANNEL_INDEX["torso_pitch"]
+            page.click("#top", position={"x": 5, "y": 5})  # focus the page (no target there: nothing moves)
+            for key in ("KeyS", "KeyS", "KeyS"):
+                page.keyboard.press(key)
+            waist_low = _until(lambda: (lambda r: r if r < 0.606 - 0.025 else None)(float(tel.get().reference[i_w])),
+                               10, "S to lower the waist reference")  # fmt: skip
+            page.keyboard.press("ArrowUp")
+            page.keyboard.press("ArrowUp")
+            _until(lambda: abs(tel.get().reference[i_p] - 0.1) < 1e-6, 10, "arrow up to lean the torso forward")
+            page.keyboard.press("KeyW")
+            _until(lambda: tel.get().reference[i_w] > waist_low + 0.009, 10, "W to raise the waist reference")
+
+            # a gamepad (scripted through the Gamepad API: there is no device here): the left stick pushed forward
+            page.evaluate("""() => { const pad = {connected: true, axes: [0, -1, 0, 0], buttons: []};
+                navigator.getGamepads = () => [pad]; setTimeout(() => { pad.axes = [0, 0, 0, 0]; }, 400); }""")
+            i_lx = CHANNEL_INDEX["l_hand_x"]
+            lx = float(tel.get().reference[i_lx])
+            _until(lambda: page.evaluate("consoleState.source") == "gamepad", 5, "the gamepad to be the source")
+            _until(lambda: tel.get().reference[i_lx] > lx + 0.05, 10, "the left stick to move the left hand forward")
+
             # e-stop: the button, the robot's category-1 stop, the acknowledgement on the page, then the reset
             page.screenshot(path=str(tmp_path / "console.png"), full_page=True)
             page.click("#estop")
