@@ -58,12 +58,13 @@ def client_main(url: str, origin: str, rate_hz: float, duration_s: float) -> int
     """The page's stand-in, in its own process as a browser is: pointer input (a right-hand target on a 3 cm
     circle) at ``rate_hz`` for ``duration_s``; prints the number of messages sent."""
     from websockets.sync.client import connect
+    from websockets.typing import Origin
 
     from operator_station.inputs.browser_pose import BrowserPoseMapper
 
     m = BrowserPoseMapper()
     period_s, seq = 1.0 / rate_hz, 0
-    with connect(url, origin=origin, proxy=None, open_timeout=10, compression=None) as ws:  # type: ignore[arg-type]
+    with connect(url, origin=Origin(origin), proxy=None, open_timeout=10, compression=None) as ws:
         json.loads(ws.recv(timeout=10))  # hello
         t_next = t_start = time.monotonic()
         while time.monotonic() - t_start < duration_s:

@@ -71,8 +71,10 @@ def test_the_page_needs_the_runs_token(console) -> None:  # type: ignore[no-unty
         with pytest.raises(urllib.error.HTTPError) as e:
             _NO_PROXY.open(url, timeout=5)
         assert e.value.code == 403
-    page = _NO_PROXY.open(server.url, timeout=5).read().decode()
+    resp = _NO_PROXY.open(server.url, timeout=5)
+    page = resp.read().decode()
     assert "EMERGENCY" in page and "/ws?token=" in page
+    assert resp.headers["X-Frame-Options"] == "DENY" and resp.headers["Referrer-Policy"] == "no-referrer"
     assert server.url.startswith("http://127.0.0.1:") and server.security.token in server.url
     assert server.counters["refused_token"] == 3
 

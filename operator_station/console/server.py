@@ -47,8 +47,10 @@ def _page() -> bytes:
 
 
 def _response(status: HTTPStatus, body: bytes, ctype: str) -> Response:
+    # no framing by other sites (a hidden e-stop or drag view under someone else's page), no token in a Referer
     headers = Headers([("Content-Type", ctype), ("Content-Length", str(len(body))), ("Cache-Control", "no-store"),
-                       ("Connection", "close"), ("X-Content-Type-Options", "nosniff")])  # fmt: skip
+                       ("Connection", "close"), ("X-Content-Type-Options", "nosniff"), ("X-Frame-Options", "DENY"),
+                       ("Content-Security-Policy", "frame-ancestors 'none'"), ("Referrer-Policy", "no-referrer")])  # fmt: skip
     return Response(status.value, status.phrase, headers, body)
 
 

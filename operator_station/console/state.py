@@ -63,7 +63,7 @@ class ConsoleState:
     def on_telemetry(self, tel: Telemetry, t_arrival_ns: int) -> None:
         """Telemetry as drained by the station (arrival on the operator clock: not used, the age is monotonic)."""
         ref = tel.reference
-        facts = {name: [float(ref[CHANNEL_INDEX[c]]) for c in chans] for name, chans in _HANDS.items()}
+        facts: dict[str, Any] = {name: [float(ref[CHANNEL_INDEX[c]]) for c in chans] for name, chans in _HANDS.items()}
         facts.update(l_hand=[float(v) for v in tel.l_hand], r_hand=[float(v) for v in tel.r_hand],
                      reference_source=tel.reference_source, seq=int(tel.seq),
                      mode=tel.info.get("mode"), estop=tel.info.get("estop"))  # fmt: skip

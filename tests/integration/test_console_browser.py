@@ -137,6 +137,21 @@ def test_a_person_drives_the_robot_and_stops_it_from_the_console(tmp_path: Path,
             _until(lambda: page.evaluate("consoleState.source") == "gamepad", 5, "the gamepad to be the source")
             _until(lambda: tel.get().reference[i_lx] > lx + 0.05, 10, "the left stick to move the left hand forward")
 
+            # WebXR: no headset here, so the page's XR state is scripted (poses as XRRigidTransform.matrix gives
+            # them); the page sends them as "xr" input and the robot's right hand follows the right grip forward
+            def xr(z_grip: float) -> None:
+                head = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 1.64, 0, 1]  # column-major, eyes 1.64 m up
+                grip = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0.2, 1.0, z_grip, 1]
+                page.evaluate(f"consoleState.xr = {{pose: {{head: {head}, l_grip: null, r_grip: {grip}}}}}")
+
+            xr(-0.30)
+            _until(lambda: page.evaluate("consoleState.last.input.held.source") == "xr", 10, "xr input to be used")
+            time.sleep(1.0)  # the hand reference settles at the XR pose
+            x_near = float(tel.get().reference[i_x])
+            xr(-0.45)  # 15 cm forward (-z in XR)
+            _until(lambda: tel.get().reference[i_x] > x_near + 0.04, 10, "the right grip to move the hand forward")
+            page.evaluate("consoleState.xr = null")
+
             # e-stop: the button, the robot's category-1 stop, the acknowledgement on the page, then the reset
             page.screenshot(path=str(tmp_path / "console.png"), full_page=True)
             page.click("#estop")
