@@ -5,6 +5,7 @@ connection (and the e-stop) keep working."""
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import json
 import ssl
@@ -198,6 +199,23 @@ def test_https_requires_the_operators_client_certificate(tmp_path: Path) -> None
         ConsoleTLS(cert, key, str(tmp_path / "missing.pem"))
     # HTTPS may listen beyond loopback
     assert ConsoleSecurity(host="0.0.0.0", tls=tls).scheme == "https"
+
+
+def test_pages_beyond_the_limit_are_closed_and_a_failed_upgrade_keeps_no_slot(console) -> None:  # type: ignore[no-untyped-def]
+    server, _, _ = console
+    plain = urllib.request.Request(f"http://127.0.0.1:{server.port}/ws?token={server.security.token}",
+                                   headers={"Origin": f"http://127.0.0.1:{server.port}"})  # not an upgrade
+    for _ in range(6):
+        with pytest.raises(urllib.error.HTTPError):
+            _NO_PROXY.open(plain, timeout=5)
+    with contextlib.ExitStack() as stack:
+        opened = [stack.enter_context(_ws(server)) for _ in range(4)]
+        assert all(json.loads(ws.recv(timeout=5))["type"] == "hello" for ws in opened)
+        with _ws(server) as extra:
+            with pytest.raises(WebSocketException):
+                while True:
+                    extra.recv(timeout=5)
+        assert server.counters["refused_busy"] == 1
 
 
 def test_close_ends_open_pages(console) -> None:  # type: ignore[no-untyped-def]

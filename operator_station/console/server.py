@@ -10,8 +10,8 @@ One ``websockets`` server (threads, no event loop) on one port serves
   (:mod:`operator_station.inputs.browser_messages`), which go to the browser source with their arrival time and,
   for the e-stop, to ``on_estop`` at once.
 
-Every refused request (token, Origin, too many pages, unknown path) is counted in :attr:`ConsoleServer.counters`
-and logged; it gets a 403/404/503 and nothing else. The rules are :mod:`operator_station.console.security`.
+Every refused request (token, Origin, unknown path) is counted in :attr:`ConsoleServer.counters` and logged; it
+gets a 403/404 and nothing else; a page beyond ``max_pages`` is closed at once (WebSocket code 1013). The rules are :mod:`operator_station.console.security`.
 Each connection has a receiving thread (the server's) and a sending thread (its own), since a WebSocket
 connection must not be sent on from two threads at once.
 """
@@ -64,7 +64,7 @@ class ConsoleServer:
         source: the browser input source, or None (the console then only shows and stops: input is refused).
         hello: JSON-able facts sent once to each page (workspace geometry, rest pose).
         status_period_s: status message period [s].
-        max_pages: pages served at once (more are refused with 503).
+        max_pages: pages served at once (more are closed at once with code 1013, "try again later").
     """
 
     def __init__(self, security: ConsoleSecurity, *, status: Callable[[], dict[str, Any]],
@@ -131,22 +131,23 @@ class ConsoleServer:
                                 f"origin {request.headers.get('Origin')!r} may not open the console's WebSocket")
         if not websocket:
             return _response(HTTPStatus.OK, self._page, "text/html; charset=utf-8")
-        with self._cond:
-            if self._pages >= self._max_pages:
-                busy = True
-            else:
-                busy, self._pages = False, self._pages + 1
-        if busy:
-            return self._refuse("busy", request, HTTPStatus.SERVICE_UNAVAILABLE,
-                                f"{self._max_pages} console pages are open already; close one")
         return None
 
     # ---------------------------------------------------------------- one page
     def _handle(self, conn: ServerConnection) -> None:
         with self._cond:
-            self._next_id += 1
-            cid = self._next_id
-            self.counters["pages"] += 1
+            busy = self._pages >= self._max_pages
+            if busy:
+                self.counters["refused_busy"] += 1
+            else:
+                self._pages += 1
+                self._next_id += 1
+                cid = self._next_id
+                self.counters["pages"] += 1
+        if busy:  # counted here, where every accepted WebSocket ends, so that a failed upgrade cannot leak a slot
+            log.warning("console: refused a page: %d pages are open already", self._max_pages)
+            conn.close(1013, f"{self._max_pages} console pages are open already; close one")
+            return
         controls = self._source.connect(cid) if self._source is not None else False
         done = threading.Event()
         sender = threading.Thread(target=self._send_loop, args=(conn, cid, done), name=f"console-send-{cid}", daemon=True)
