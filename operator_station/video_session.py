@@ -23,7 +23,7 @@ import queue
 import threading
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -161,11 +161,12 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
             return now
 
         server = on_event = None
+        telemetry_sink: Callable[[Telemetry, int], None] = on_telemetry  # the console hears telemetry too
         if console is not None:
             from operator_station.console.app import attach_console
 
-            server, on_event, on_telemetry, estop_requests = attach_console(console, source, pipeline, estop_requests,
-                                                                            on_telemetry)  # fmt: skip
+            server, on_event, telemetry_sink, estop_requests = attach_console(console, source, pipeline,
+                                                                              estop_requests, on_telemetry)  # fmt: skip
         try:
             pipeline.start()
             if pipeline.web_url is not None:
@@ -174,7 +175,7 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
                 print(f"operator: console at {server.url}", flush=True)
             stats = run(cfg, source if rec is None else _StartRecorded(source, rec), duration_s=duration_s,
                         stop=stop, frame_sink=on_frame, clock=clock, on_command=on_command,
-                        on_telemetry=on_telemetry, playout_latency=playout_latency, secure_dir=secure_dir,
+                        on_telemetry=telemetry_sink, playout_latency=playout_latency, secure_dir=secure_dir,
                         estop_requests=estop_requests, on_event=on_event)  # fmt: skip
         finally:
             vstats = pipeline.stop()
