@@ -26,7 +26,7 @@ import queue
 import threading
 from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -189,17 +189,12 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
             return now
 
         server = on_event = None
+        telemetry_sink: Callable[[Telemetry, int], None] = on_telemetry  # the console hears telemetry too
         if console is not None:
-            from operator_station.console.app import open_console
+            from operator_station.console.app import attach_console
 
-            estop_requests = estop_requests if estop_requests is not None else queue.SimpleQueue()
-            server, state = open_console(console, source, pipeline, estop_requests)
-            on_event, record_telemetry = state.on_event, on_telemetry
-
-            def on_telemetry(tel: Telemetry, t_arrival_ns: int) -> None:  # noqa: F811  (the console sees it too)
-                record_telemetry(tel, t_arrival_ns)
-                state.on_telemetry(tel, t_arrival_ns)
-
+            server, on_event, telemetry_sink, estop_requests = attach_console(console, source, pipeline,
+                                                                              estop_requests, on_telemetry)  # fmt: skip
         try:
             pipeline.start()
             if pipeline.web_url is not None:
@@ -208,18 +203,15 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
                 print(f"operator: console at {server.url}", flush=True)
             stats = run(cfg, source if rec is None else _StartRecorded(source, rec), duration_s=duration_s,
                         stop=stop, frame_sink=on_frame, clock=clock, on_command=on_command,
-                        on_telemetry=on_telemetry, playout_latency=playout_latency, secure_dir=secure_dir,
+                        on_telemetry=telemetry_sink, playout_latency=playout_latency, secure_dir=secure_dir,
                         estop_requests=estop_requests, on_event=on_event)  # fmt: skip
         finally:
             vstats = pipeline.stop()
             if server is not None:
-                stats_console = dict(server.counters)
                 server.close()
         stats["video"] = vstats.as_dict()
         if server is not None:
-            stats["console"] = stats_console
-            if hasattr(source, "stats"):
-                stats["browser_input"] = source.stats()
+            stats.update(server.final_stats())
         stats["video"]["recording"] = None if vstats.recording is None else asdict(vstats.recording)
         if rec is not None:
             rec.write("/stats", clock.now_ns(), json.loads(json.dumps(stats, default=str)))

@@ -116,6 +116,42 @@ def test_a_person_drives_the_robot_and_stops_it_from_the_console(tmp_path: Path,
             assert abs(moved.reference[CHANNEL_INDEX["r_hand_y"]] - page.evaluate("consoleState.targets.r[1]")) < 0.01
             _until(lambda: tel.get().r_hand[0] > x_before + 0.04, 20, "the robot's right hand to follow")
 
+            # keys: W raises the waist 3 cm (within the waist range: -3 cm first with S), arrow up leans the torso
+            i_w, i_p = CHANNEL_INDEX["waist_z"], CHANNEL_INDEX["torso_pitch"]
+            page.click("#top", position={"x": 5, "y": 5})  # focus the page (no target there: nothing moves)
+            for key in ("KeyS", "KeyS", "KeyS"):
+                page.keyboard.press(key)
+            waist_low = _until(lambda: (lambda r: r if r < 0.606 - 0.025 else None)(float(tel.get().reference[i_w])),
+                               10, "S to lower the waist reference")  # fmt: skip
+            page.keyboard.press("ArrowUp")
+            page.keyboard.press("ArrowUp")
+            _until(lambda: abs(tel.get().reference[i_p] - 0.1) < 1e-6, 10, "arrow up to lean the torso forward")
+            page.keyboard.press("KeyW")
+            _until(lambda: tel.get().reference[i_w] > waist_low + 0.009, 10, "W to raise the waist reference")
+
+            # a gamepad (scripted through the Gamepad API: there is no device here): the left stick pushed forward
+            page.evaluate("""() => { const pad = {connected: true, axes: [0, -1, 0, 0], buttons: []};
+                navigator.getGamepads = () => [pad]; setTimeout(() => { pad.axes = [0, 0, 0, 0]; }, 400); }""")
+            i_lx = CHANNEL_INDEX["l_hand_x"]
+            lx = float(tel.get().reference[i_lx])
+            _until(lambda: page.evaluate("consoleState.source") == "gamepad", 5, "the gamepad to be the source")
+            _until(lambda: tel.get().reference[i_lx] > lx + 0.05, 10, "the left stick to move the left hand forward")
+
+            # WebXR: no headset here, so the page's XR state is scripted (poses as XRRigidTransform.matrix gives
+            # them); the page sends them as "xr" input and the robot's right hand follows the right grip forward
+            def xr(z_grip: float) -> None:
+                head = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 1.64, 0, 1]  # column-major, eyes 1.64 m up
+                grip = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0.2, 1.0, z_grip, 1]
+                page.evaluate(f"consoleState.xr = {{pose: {{head: {head}, l_grip: null, r_grip: {grip}}}}}")
+
+            xr(-0.30)
+            _until(lambda: page.evaluate("consoleState.last.input.held.source") == "xr", 10, "xr input to be used")
+            time.sleep(1.0)  # the hand reference settles at the XR pose
+            x_near = float(tel.get().reference[i_x])
+            xr(-0.45)  # 15 cm forward (-z in XR)
+            _until(lambda: tel.get().reference[i_x] > x_near + 0.04, 10, "the right grip to move the hand forward")
+            page.evaluate("consoleState.xr = null")
+
             # e-stop: the button, the robot's category-1 stop, the acknowledgement on the page, then the reset
             page.screenshot(path=str(tmp_path / "console.png"), full_page=True)
             page.click("#estop")
