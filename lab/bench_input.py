@@ -141,13 +141,36 @@ def latency_figures(latencies_ms: np.ndarray) -> dict[str, float | int | None]:
             "input_to_command_ms_max": round(float(a.max()), 3), "n_samples": int(a.size)}  # fmt: skip
 
 
+#: input kinds measured end to end by a function of their own instead of a registered source: the browser's
+#: input is turned into commands in its WebSocket thread, so its bench drives a real client over loopback
+#: (lab.bench_input_browser)
+WHOLE_BENCH_KINDS = ("browser",)
+
+
+def all_kinds() -> tuple[str, ...]:
+    return (*INPUT_BENCH_KINDS, *WHOLE_BENCH_KINDS)
+
+
+def _browser_kind(duration_s: float) -> dict[str, Any]:
+    from lab.bench_input_browser import measure_browser_input
+
+    r = measure_browser_input(duration_s=duration_s)
+    fig = {k: round(float(r[k]), 3) for k in ("input_to_command_ms_p50", "input_to_command_ms_p99", "input_to_command_ms_max")}
+    fig.update(n_samples=r["samples"], samples_accepted=r["samples"] + r["superseded"],
+               samples_rejected=sum(r["refused"].values()), commands_sent=r["commands_sent"],
+               tick_lateness_ms_p99=round(float((r["tick_lateness_ms"] or {}).get("p99", float("nan"))), 3))  # fmt: skip
+    return fig
+
+
 def bench_kind(kind: str, duration_s: float) -> dict[str, Any]:
     """Run the station for ``duration_s`` [s] on the input ``kind``; its figures (without the target verdict)."""
     from operator_station.station import OperatorStationConfig, run
     from shared.transport import TransportConfig
 
+    if kind == "browser":
+        return _browser_kind(duration_s)
     if kind not in INPUT_BENCH_KINDS:
-        raise ConfigError(f"unknown input kind {kind!r}; valid: {', '.join(sorted(INPUT_BENCH_KINDS))}")
+        raise ConfigError(f"unknown input kind {kind!r}; valid: {', '.join(all_kinds())}")
     lat_ms: list[float] = []
     cfg = OperatorStationConfig(transport=TransportConfig(mode="peer"), robot_id="benchinput", robot_wait_s=0.0,
                                 warmup_s=0.2)  # fmt: skip
@@ -171,19 +194,19 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="teleop bench input",
         description="Input-to-command latency [ms] of the live operator inputs: from a sample's arrival at the "
-        "operator station (MVN datagram, BVH frame) to the publication of the first command built from it, per "
+        "operator station (MVN datagram, BVH frame, console WebSocket message) to the publication of the first command built from it, per "
         f"input kind, with the machine's floor; target p99 < {TARGET_P99_MS:g} ms.",
     )
     ap.add_argument("--json", required=True, metavar="PATH", help="write the figures here")
-    ap.add_argument("--kinds", default=",".join(INPUT_BENCH_KINDS),
-                    help=f"comma-separated input kinds (default {','.join(INPUT_BENCH_KINDS)})")
+    ap.add_argument("--kinds", default=",".join(all_kinds()),
+                    help=f"comma-separated input kinds (default {','.join(all_kinds())})")
     ap.add_argument("--duration-s", type=float, default=20.0, help="station run per kind [s] (default 20)")
     add_floor_arguments(ap)
     args = ap.parse_args(argv)
     kinds = [k for k in args.kinds.split(",") if k]
-    unknown = [k for k in kinds if k not in INPUT_BENCH_KINDS]
+    unknown = [k for k in kinds if k not in all_kinds()]
     if unknown or not 1.0 <= args.duration_s <= 3600.0:
-        print(f"teleop bench input: unknown kinds {unknown} (valid: {', '.join(INPUT_BENCH_KINDS)}) or --duration-s "
+        print(f"teleop bench input: unknown kinds {unknown} (valid: {', '.join(all_kinds())}) or --duration-s "
               "outside [1, 3600] s", file=sys.stderr)  # fmt: skip
         return 2
     out: dict[str, Any] = {"kinds": {}, "input_to_command_ms_p99": {}, "target_ms": TARGET_P99_MS,
