@@ -58,11 +58,12 @@ def test_a_registered_kind_is_measured():
 
 
 @pytest.mark.slow
-def test_bench_cli_writes_both_kinds_with_the_machine_floor(tmp_path):
+def test_bench_cli_writes_every_kind_with_the_machine_floor(tmp_path):
     out = tmp_path / "input.json"
     code = main(["--json", str(out), "--duration-s", "2", "--floor-s", "0.5"])
     r = json.loads(out.read_text())
-    assert set(r["kinds"]) == {"mvn", "bvh"} and set(r["input_to_command_ms_p99"]) == {"mvn", "bvh"}
+    kinds = {"mvn", "bvh", "browser"}
+    assert set(r["kinds"]) == kinds and set(r["input_to_command_ms_p99"]) == kinds
     for kind, fig in r["kinds"].items():
         assert fig["n_samples"] >= 60 and not fig["samples_rejected"], (kind, fig)
         assert fig["met"] == (fig["input_to_command_ms_p99"] < fig["bound_ms"])
