@@ -14,6 +14,7 @@ elbow = flexion (0 straight).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +35,9 @@ def trunk_rotation(pitch_rad: np.ndarray, yaw_rad: np.ndarray, roll_rad: np.ndar
     y = np.asarray(yaw_rad, dtype=np.float64)
     r = np.asarray(roll_rad, dtype=np.float64)
     shape = np.broadcast(p, y, r).shape
+    if p.size == 1 and y.size == 1 and r.size == 1:
+        # one rotation (the live inputs' case, 100 times a second): the same products without stacking arrays
+        return _trunk_rotation_one(float(p.flat[0]), float(y.flat[0]), float(r.flat[0])).reshape(shape + (3, 3))
     p, y, r = (np.broadcast_to(a, shape) for a in (p, y, r))
     one, zero = np.ones(shape), np.zeros(shape)
     cy, sy = np.cos(-y), np.sin(-y)
@@ -45,6 +49,15 @@ def trunk_rotation(pitch_rad: np.ndarray, yaw_rad: np.ndarray, roll_rad: np.ndar
     Rx = np.swapaxes(Rx, -1, -2)
     # pitch about y, positive tilts the top toward +x
     Ry = np.stack([np.stack([cp, zero, sp], -1), np.stack([zero, one, zero], -1), np.stack([-sp, zero, cp], -1)], -2)
+    return Ry @ Rx @ Rz
+
+
+def _trunk_rotation_one(p: float, y: float, r: float) -> np.ndarray:
+    """:func:`trunk_rotation` of one (pitch, yaw, roll) [rad], shape (3, 3)."""
+    cy, sy, cr, sr, cp, sp = math.cos(-y), math.sin(-y), math.cos(r), math.sin(r), math.cos(p), math.sin(p)
+    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, sr], [0.0, -sr, cr]])
+    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
     return Ry @ Rx @ Rz
 
 
