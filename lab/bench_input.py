@@ -2,7 +2,8 @@
 
 For each input kind, the operator station (:func:`operator_station.station.run`, its real 100 Hz loop and a real
 Zenoh session on loopback; no robot is needed to publish) runs with a live source fed as in use: ``mvn`` a
-simulated suit sending MXTP02 datagrams over UDP at 60 Hz (:mod:`lab.mvn_send`), ``bvh`` a BVH file played at
+simulated suit in its own process sending MXTP02 datagrams over UDP at 60 Hz (:mod:`lab.mvn_send`), ``bvh`` a
+BVH file played at
 60 Hz. The latency of a sample is the time from its arrival at the station (the datagram returned by the
 socket, the frame handed over by the player; :class:`operator_station.inputs.live.SampleUse`) to the
 publication of the first command built from it (``on_command``, right after the link's ``put``); it includes
@@ -24,10 +25,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
+import subprocess
 import sys
 import tempfile
-import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -62,32 +62,30 @@ def register_input_bench(name: str) -> Callable[[Callable[[float], ContextManage
 @register_input_bench("mvn")
 @contextmanager
 def _mvn(duration_s: float) -> Iterator[LiveSource]:
-    """An MVN source on a free loopback port, fed at 60 Hz by a simulated suit in a thread."""
-    from lab.mvn_send import datagram_schedule, human_session, send
+    """An MVN source on a free loopback port, fed at 60 Hz by the simulated suit in its own process (a suit's
+    sender is another program: it must not share this process's interpreter)."""
     from operator_station.humans import generate_dataset
     from operator_station.inputs.mvn import MvnSource
+    from shared.dataset import save_dataset
 
-    ds = generate_dataset("multiple-tasks", 0, tasks=("BottleTable",))
-    t, v = human_session([ds.human[ds.test[0].name]], rest_s=1.0, lead_in_s=0.5, tail_s=0.5)
-    src = MvnSource(0)
-    stop = threading.Event()
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sched = datagram_schedule(t, v, rate_hz=60.0, loop=True)
-        feeder = threading.Thread(target=lambda: send(_until(sched, stop), sock, (src.host, src.port)), daemon=True)
-        feeder.start()
+    with tempfile.TemporaryDirectory() as d:
+        save_dataset(generate_dataset("multiple-tasks", 0, tasks=("BottleTable",)), d)
+        src = MvnSource(0)
+        sender = subprocess.Popen([sys.executable, "-m", "lab.cli", "tools", "mvn-send", d, "--port", str(src.port),
+                                   "--split", "test", "--limit", "1", "--loop", "--duration-s", f"{duration_s + 60:g}"],
+                                  stdout=subprocess.DEVNULL)  # fmt: skip
         try:
+            src.start(0)
+            t_end = time.monotonic() + 60.0
+            while src.stats()["accepted"] == 0 and sender.poll() is None and time.monotonic() < t_end:
+                time.sleep(0.05)
+            if src.stats()["accepted"] == 0:
+                raise ConfigError("the simulated MVN sender sent nothing within 60 s (see `teleop tools mvn-send --help`)")
             yield src
         finally:
-            stop.set()
-            feeder.join(2.0)
+            sender.terminate()
+            sender.wait(5.0)
             src.close()
-
-
-def _until(schedule: Iterator[tuple[float, bytes]], stop: threading.Event) -> Iterator[tuple[float, bytes]]:
-    for item in schedule:
-        if stop.is_set():
-            return
-        yield item
 
 
 def _bvh_text(n_frames: int, frame_time_s: float) -> str:
@@ -186,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"teleop bench input: unknown kinds {unknown} (valid: {', '.join(INPUT_BENCH_KINDS)}) or --duration-s "
               "outside [1, 3600] s", file=sys.stderr)  # fmt: skip
         return 2
+    sys.setswitchinterval(2e-4)  # as teleop operator sets it (pongs and receivers beside the command loop)
     out: dict[str, Any] = {"kinds": {}, "input_to_command_ms_p99": {}, "target_ms": TARGET_P99_MS,
                            "duration_s": args.duration_s}  # fmt: skip
     with FloorRun(floor_config_from_args(args)) as floor:

@@ -2,9 +2,11 @@
 
 A receiver thread (a UDP socket, a file played in real time, a WebSocket) calls :meth:`LiveSource.offer` with
 each human-space sample (:data:`operator_station.retargeting.HUMAN_CHANNELS`) and its arrival time, or
-:meth:`LiveSource.reject` with the reason when what arrived cannot be used. The station's 100 Hz loop calls
-:meth:`LiveSource.sample`: it returns the newest sample, retargeted to the 20 command channels (held, not
-interpolated: a tick never waits for the next sample), or ``None`` when the newest sample is older than
+:meth:`LiveSource.reject` with the reason when what arrived cannot be used. Each sample is retargeted to the
+20 command channels there, on arrival (a few hundred microseconds that then overlap the wait for the next
+command tick instead of delaying it). The station's 100 Hz loop calls :meth:`LiveSource.sample`: it returns
+the newest retargeted sample (held, not interpolated: a tick never waits for the next sample), or ``None``
+when the newest sample is older than
 ``stale_after_s``. On ``None`` the operator station sends no command (``operator_station.station.run`` counts the
 tick in ``ticks_without_sample``), so the robot's command watchdog stops it as for a lost link; commands resume
 with the next fresh sample.
@@ -93,10 +95,9 @@ class LiveSource(InputSource):
         self._retarget = Retargeting(self.config.retargeting)
         self._stale_ns = int(round(self.config.stale_after_s * 1e9))
         self._lock = threading.Lock()
-        self._newest: tuple[int, int, np.ndarray] | None = None  # (seq, t_arrival_ns, human values)
+        self._newest: tuple[int, int, np.ndarray] | None = None  # (seq, t_arrival_ns, retargeted values)
         self._n_accepted = 0
         self._rejected: Counter[str] = Counter()
-        self._cached: tuple[int, np.ndarray] | None = None  # (seq, robot values) of the newest retargeted sample
         self._last_use: SampleUse | None = None
         self._stale = True
         self._n_stale = 0
@@ -117,10 +118,10 @@ class LiveSource(InputSource):
             bad = [HUMAN_CHANNELS[i] for i in np.flatnonzero(~np.isfinite(h))]
             self.reject("nan", f"non-finite values in {', '.join(bad)}")
             return False
-        h = h.copy()
-        h.setflags(write=False)
+        robot = self._retarget.retarget_values(h[None, :])[0]
+        robot.setflags(write=False)
         with self._lock:
-            self._newest = (self._n_accepted, t, h)
+            self._newest = (self._n_accepted, t, robot)
             self._n_accepted += 1
         return True
 
@@ -134,7 +135,7 @@ class LiveSource(InputSource):
 
     # ---- the station side ------------------------------------------------------------------------------
     def sample(self, t_ns: int) -> np.ndarray | None:
-        """The newest sample retargeted, shape (20,) in CHANNEL_NAMES order (m, rad), read-only; ``None`` before
+        """The newest sample (retargeted on arrival), shape (20,) in CHANNEL_NAMES order (m, rad), read-only; ``None`` before
         the first sample or when the newest is older than ``stale_after_s``. ``t_ns`` (the station's operator
         clock) is not used: a live input is always "now"."""
         with self._lock:
@@ -143,17 +144,13 @@ class LiveSource(InputSource):
         if newest is None or now - newest[1] > self._stale_ns:
             self._mark_stale(newest, now)
             return None
-        seq, t_arrival, human = newest
+        seq, t_arrival, robot = newest
         if self._stale:
             self._stale = False
             log.info("%s input live (sample %d): sending commands", self.name, seq)
-        if self._cached is None or self._cached[0] != seq:
-            robot = self._retarget.retarget_values(human[None, :])[0]
-            robot.setflags(write=False)
-            self._cached = (seq, robot)
         first = self._last_use is None or self._last_use.seq != seq
         self._last_use = SampleUse(seq, t_arrival, first)
-        return self._cached[1]
+        return robot
 
     def _mark_stale(self, newest: tuple[int, int, np.ndarray] | None, now: int) -> None:
         self._n_stale += 1

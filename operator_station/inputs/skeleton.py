@@ -152,8 +152,8 @@ def human_channels_from_pose(
         raise DecodeError(f"skeleton: missing segments {', '.join(missing)} (needed: {', '.join(REQUIRED_SEGMENTS)})",
                           reason="segments")  # fmt: skip
     H, origin = _heading_frame(pos_w)
-    p = {k: H.T @ (np.asarray(v, dtype=np.float64) - origin) for k, v in pos_w.items()}
-    R = {k: H.T @ np.asarray(v, dtype=np.float64) for k, v in rot_w.items()}
+    p = {k: H.T @ (np.asarray(pos_w[k], dtype=np.float64) - origin) for k in REQUIRED_SEGMENTS}
+    R = {k: H.T @ np.asarray(rot_w[k], dtype=np.float64) for k in REQUIRED_SEGMENTS}
     out = np.zeros(len(HUMAN_CHANNELS))
     pelvis = 0.5 * (p["l_upper_leg"] + p["r_upper_leg"])
     up = _unit(0.5 * (p["l_upper_arm"] + p["r_upper_arm"]) - pelvis, "the trunk (hips to shoulders)")
