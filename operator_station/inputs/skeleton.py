@@ -176,7 +176,8 @@ def human_channels_from_pose(
     out[_HI["neck_pitch"]] = -np.arctan2(-Rn[2, 0], Rn[2, 2])
     out[_HI["torso_pitch"]], out[_HI["torso_yaw"]], out[_HI["torso_roll"]] = pitch, yaw, roll
     out[[_HI["pelvis_x"], _HI["pelvis_y"], _HI["pelvis_z"]]] = pelvis
-    com = body.centre_of_mass(pelvis, pitch, yaw, roll, hands["l"], hands["r"])
+    angles = (np.asarray(pitch), np.asarray(yaw), np.asarray(roll))
+    com = body.centre_of_mass(pelvis, *angles, hands["l"], hands["r"])
     out[[_HI["com_x"], _HI["com_y"], _HI["com_z"]]] = com
     return out
 
@@ -217,8 +218,9 @@ def pose_from_human_channels(human: np.ndarray, body: HumanBody = HumanBody()) -
     """
     h = np.asarray(human, dtype=np.float64)
     g = lambda n: float(h[_HI[n]])  # noqa: E731
+    trunk = (np.asarray(g("torso_pitch")), np.asarray(g("torso_yaw")), np.asarray(g("torso_roll")))
     P = np.array([g("pelvis_x"), g("pelvis_y"), g("pelvis_z")])
-    Rt = trunk_rotation(g("torso_pitch"), g("torso_yaw"), g("torso_roll"))
+    Rt = trunk_rotation(*trunk)
     L, hw = body.trunk_length_m, 0.5 * body.shoulder_half_width_m
     I3 = np.eye(3)
     pos: dict[str, np.ndarray] = {}
@@ -236,7 +238,7 @@ def pose_from_human_channels(human: np.ndarray, body: HumanBody = HumanBody()) -
     Rz = np.array([[np.cos(ny), -np.sin(ny), 0.0], [np.sin(ny), np.cos(ny), 0.0], [0.0, 0.0, 1.0]])
     Ry = np.array([[np.cos(-npitch), 0.0, np.sin(-npitch)], [0.0, 1.0, 0.0], [-np.sin(-npitch), 0.0, np.cos(-npitch)]])
     pos["head"], rot["head"] = P + Rt @ np.array([0.0, 0.0, L + 0.05 * body.height_m]), Rt @ Rz @ Ry
-    shoulders = dict(zip("lr", body.shoulders(P, g("torso_pitch"), g("torso_yaw"), g("torso_roll"))))
+    shoulders = dict(zip("lr", body.shoulders(P, *trunk)))
     ax = DISTAL_AXIS_MVN
     for side, sign in (("l", 1.0), ("r", -1.0)):
         S = shoulders[side]
