@@ -19,6 +19,7 @@ from pathlib import Path
 
 
 from operator_station.inputs.base import InputSource
+from operator_station.inputs.live import LiveSource
 from operator_station.station import ClockStep, OperatorStationConfig
 from operator_station.video_options import add_video_arguments, video_config_from_args
 from operator_station.video_session import run_with_video
@@ -191,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     print(f"operator: sent {stats['commands_sent']} commands, answered {stats['pongs_sent']} pings, "
           f"received {stats['frames_received']} frames and {stats['telemetry_received']} telemetry messages")
+    if isinstance(source, LiveSource):  # samples accepted, rejected by reason, polls while stale
+        print(f"operator: input {json.dumps(source.stats())}")
     v = stats["video"]
     if v.get("playout_latency_ms") is not None:
         print(f"operator: L = {v['playout_latency_ms']:.0f} ms, display error p99 {v['display_error_ms_p99']:.2f} ms")

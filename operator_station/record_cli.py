@@ -11,12 +11,14 @@ Only parses: the work is :func:`operator_station.record.run_record`.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import signal
 import sys
 import threading
 
 from operator_station.cli import build_source
+from operator_station.inputs.live import LiveSource
 from operator_station.record import RecordConfig, run_record
 from operator_station.station import OperatorStationConfig
 from operator_station.video_options import add_video_arguments, video_config_from_args
@@ -77,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     print(f"record: {len(stats['recorded'])} demonstrations of {args.task} written to {args.out} "
           f"({stats['commands_sent']} commands sent)", flush=True)  # fmt: skip
+    if isinstance(source, LiveSource):
+        print(f"record: input {json.dumps(source.stats())}", flush=True)
     return 0
 
 
