@@ -52,6 +52,9 @@ class MvnSource(LiveSource):
         self._sock.settimeout(0.1)  # the receiver checks for close() this often
         self.host, self.port = self._sock.getsockname()[:2]
         self._body = self.config.retargeting.human
+        # receive from now on, not from the station's start: a datagram is stamped when it arrives, never
+        # read late from the socket's buffer with a fresh stamp
+        self.start(0)
 
     def _receive(self, stop: threading.Event) -> None:
         while not stop.is_set():
