@@ -21,6 +21,7 @@ from operator_station.inputs.skeleton import (
     SEGMENTS, _trunk_angles, human_channels_from_pose, pose_from_human_channels, twist_angle,
 )  # fmt: skip
 from operator_station.retargeting import HUMAN_CHANNELS, Retargeting
+from shared.channels import lower_bounds, upper_bounds
 from shared.errors import ConfigError, DecodeError
 
 HI = {n: i for i, n in enumerate(HUMAN_CHANNELS)}
@@ -198,3 +199,30 @@ def test_mvn_port_in_use_is_a_config_error():
             MvnSource(s.getsockname()[1])
     finally:
         s.close()
+
+
+@pytest.fixture(scope="module")
+def receiver():
+    src = MvnSource(0)
+    yield src
+    src.close()
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_fuzzed_datagrams_never_raise_in_the_source(datagram, receiver, data):
+    """Byte flips of a valid datagram (absurd but finite poses included) through parse, mapping, retargeting:
+    the source accepts a finite, plausible command or counts a rejection; it never raises."""
+    b = bytearray(datagram)
+    for _ in range(data.draw(st.integers(1, 6))):
+        b[data.draw(st.integers(0, len(b) - 1))] = data.draw(st.integers(0, 255))
+    before = receiver.stats()
+    ok = receiver.handle_datagram(bytes(b), 0)
+    after = receiver.stats()
+    if ok:
+        assert after["accepted"] == before["accepted"] + 1
+        newest = receiver._newest[2]
+        assert np.all(np.isfinite(newest))
+        assert np.all(newest >= lower_bounds()) and np.all(newest <= upper_bounds())  # the robot would accept it
+    else:
+        assert sum(after["rejected"].values()) == sum(before["rejected"].values()) + 1
