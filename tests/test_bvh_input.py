@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from operator_station.cli import build_source
 from operator_station.inputs.bvh import forward_kinematics, parse_bvh
@@ -266,3 +267,29 @@ def test_bad_bvh_file_is_refused_before_the_station_starts(tmp_path):
         build_source(f"bvh:{f}")
     with pytest.raises(ConfigError, match="cannot read the BVH file"):
         build_source(f"bvh:{tmp_path / 'missing.bvh'}")
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data())
+def test_fuzzed_files_raise_only_decode_errors(data):
+    """Tokens of a valid file dropped, duplicated or replaced: a parsed motion whose mapping gives finite
+    samples, or a DecodeError; nothing else."""
+    lines = [ln.split() for ln in _body(_frame(), _frame(LeftElbow=(0, -45, 0))).splitlines()]
+    for _ in range(data.draw(st.integers(1, 4))):
+        ln = lines[data.draw(st.integers(0, len(lines) - 1))]
+        if not ln:
+            continue
+        i = data.draw(st.integers(0, len(ln) - 1))
+        op = data.draw(st.sampled_from(["drop", "dup", "replace"]))
+        if op == "drop":
+            del ln[i]
+        elif op == "dup":
+            ln.insert(i, ln[i])
+        else:
+            ln[i] = data.draw(st.sampled_from(["{", "}", "JOINT", "End", "1e308", "-0", "nan", "x", "3", "OFFSET", "720"]))
+    text = "\n".join(" ".join(ln) for ln in lines)
+    try:
+        h = bvh_human_samples(parse_bvh(text), load_mapping())
+    except DecodeError:
+        return
+    assert np.all(np.isfinite(h))
