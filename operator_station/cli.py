@@ -40,8 +40,8 @@ def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motio
 
     ``synthetic``: ``n_motions`` trials of ``task`` from the human operator model, retargeted to the robot and
     played with rests in between; ``dataset``: the trajectories of a dataset split played one after another
-    (both looping: the station stops by duration or Ctrl-C); ``mvn[:PORT]``: the Xsens MVN network stream on
-    udp 127.0.0.1:PORT (default 9763); ``bvh:FILE[:MAPPING.json]``: a BVH file played as a live operator (looping).
+    (both looping: the station stops by duration or Ctrl-C); ``mvn[:[ADDRESS:]PORT]``: the Xsens MVN network
+    stream on udp ADDRESS:PORT (default 127.0.0.1:9763); ``bvh:FILE[:MAPPING.json]``: a BVH file played as a live operator (looping).
     A live input older than ``stale_after_s`` [s] stops the commands.
     """
     import operator_station.humans.source  # noqa: F401  (registers "synthetic")
@@ -51,11 +51,12 @@ def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motio
 
     name, _, arg = kind.partition(":")
     if name == "mvn":
+        host, _, port_s = arg.rpartition(":")
         try:
-            port = int(arg) if arg else 9763
+            port = int(port_s) if port_s else 9763
         except ValueError:
-            raise ConfigError(f"--input {kind!r}: the port must be an integer, e.g. mvn:9763") from None
-        return make_source("mvn", port=port, stale_after_s=stale_after_s)
+            raise ConfigError(f"--input {kind!r}: the port must be an integer, e.g. mvn:9763 or mvn:ADDRESS:9763") from None
+        return make_source("mvn", port=port, host=host or "127.0.0.1", stale_after_s=stale_after_s)
     if name == "bvh":
         if not arg:
             raise ConfigError("--input bvh needs a file: --input bvh:FILE.bvh (or bvh:FILE.bvh:MAPPING.json)")
@@ -84,8 +85,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--meta", default="{}", help="JSON object stored in the recording's /session message")
     p.add_argument("--robot-id", default="icub", help="robot to drive (default icub)")
     p.add_argument("--input", default="synthetic", metavar="KIND[:ARGS]",
-                   help="command source: synthetic, dataset, mvn[:PORT] (Xsens MVN stream, udp 127.0.0.1, default "
-                   "port 9763), bvh:FILE[:MAPPING.json] (a BVH file played live); default synthetic")
+                   help="command source: synthetic, dataset, mvn[:[ADDRESS:]PORT] (Xsens MVN stream, udp, default "
+                   "127.0.0.1:9763; another ADDRESS of this host accepts the suit's datagrams from the network), bvh:FILE[:MAPPING.json] (a BVH file played live); default synthetic")
     p.add_argument("--input-stale-s", type=float, default=0.25, metavar="S",
                    help="a live input (mvn, bvh) older than this stops the commands, so the robot's watchdog stops "
                    "the robot [s] (default 0.25)")

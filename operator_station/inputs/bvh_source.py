@@ -25,7 +25,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -182,7 +182,6 @@ class BvhSource(LiveSource):
 
 
 @register_source("bvh")
-def bvh_source(*, path: str, mapping: str | None = None, loop: bool = True, stale_after_s: float = 0.25,
-               **_ignored: Any) -> InputSource:  # fmt: skip
+def bvh_source(*, path: str, mapping: str | None = None, loop: bool = True, stale_after_s: float = 0.25) -> InputSource:
     """The BVH file at ``path`` played live (looping by default), mapped with ``mapping`` (default: MVN export)."""
     return BvhSource(path, mapping=mapping, loop=loop, config=LiveInputConfig(stale_after_s=stale_after_s))

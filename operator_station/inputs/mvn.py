@@ -1,7 +1,8 @@
 """``--input mvn[:PORT]``: the Xsens MVN network stream (UDP) as a live operator input.
 
 A receiver thread reads datagrams from a UDP socket (default port 9763, MVN's default; bound on
-``127.0.0.1`` unless another host address is given, since the stream is an unauthenticated control input),
+``127.0.0.1`` unless another address of this host is given, since the stream is an unauthenticated control
+input: a warning says so),
 stamps each with its arrival time, parses it (:func:`operator_station.inputs.mvn_datagram.parse_mvn_datagram`),
 maps the 23 segments to the human channels (:func:`operator_station.inputs.skeleton.human_channels_from_pose`)
 and offers the sample to :class:`operator_station.inputs.live.LiveSource`, which the station polls at 100 Hz.
@@ -10,6 +11,8 @@ A malformed datagram, or one whose pose cannot be mapped, is counted by reason, 
 
 from __future__ import annotations
 
+import ipaddress
+import logging
 import socket
 import threading
 import time
@@ -22,6 +25,8 @@ from operator_station.inputs.skeleton import human_channels_from_pose
 from shared.errors import ConfigError, DecodeError
 
 __all__ = ["MVN_DEFAULT_PORT", "MvnSource", "mvn_source"]
+
+log = logging.getLogger(__name__)
 
 #: MVN's default network-streamer port
 MVN_DEFAULT_PORT = 9763
@@ -49,6 +54,9 @@ class MvnSource(LiveSource):
             self._sock.close()
             raise ConfigError(f"cannot receive the MVN stream on udp {host}:{port}: {e} (is another program using the "
                               "port? choose another with --input mvn:PORT and set it in MVN's network streamer)") from e  # fmt: skip
+        if not ipaddress.ip_address(self._sock.getsockname()[0]).is_loopback:
+            log.warning("MVN input on udp %s:%s accepts unauthenticated datagrams from the network: anyone who can "
+                        "reach this port moves the robot (use a dedicated network to the suit's computer)", host, port)  # fmt: skip
         self._sock.settimeout(0.1)  # the receiver checks for close() this often
         self.host, self.port = self._sock.getsockname()[:2]
         self._body = self.config.retargeting.human
@@ -82,7 +90,6 @@ class MvnSource(LiveSource):
 
 
 @register_source("mvn")
-def mvn_source(*, port: int = MVN_DEFAULT_PORT, host: str = "127.0.0.1", stale_after_s: float = 0.25,
-               **_ignored: object) -> InputSource:  # fmt: skip
+def mvn_source(*, port: int = MVN_DEFAULT_PORT, host: str = "127.0.0.1", stale_after_s: float = 0.25) -> InputSource:
     """The MVN stream on udp ``host:port``; input older than ``stale_after_s`` [s] stops the commands."""
     return MvnSource(port, host=host, config=LiveInputConfig(stale_after_s=stale_after_s))

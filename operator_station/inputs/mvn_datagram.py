@@ -155,8 +155,9 @@ def parse_mvn_datagram(data: bytes) -> MvnPose:
         raise DecodeError(f"MVN pose lacks body segments (missing ids {missing}, {got.size} body items for "
                           f"{np.unique(got).size} distinct ids; need ids 1..23 once each)", reason="segments")  # fmt: skip
     order = np.argsort(got)
-    pos = rec["pos"][body][order].astype(np.float64)
-    quat = rec["quat"][body][order].astype(np.float64)
+    with np.errstate(invalid="ignore"):  # signalling NaNs on the wire: checked just below
+        pos = rec["pos"][body][order].astype(np.float64)
+        quat = rec["quat"][body][order].astype(np.float64)
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
         raise DecodeError("MVN pose has NaN or infinite values", reason="nan")
     if np.any(np.abs(pos) > MAX_POSITION_M):
