@@ -69,7 +69,8 @@ class Demonstration:
 
     Attributes:
         t_s: sample times from 0, uniform at 100 Hz, shape (n,) [s].
-        values: shape (n, 20), CHANNEL_NAMES order (m, rad).
+        values: shape (n, C): the columns fed to :meth:`DemonstrationCutter.update` (the 20 command channels in
+            CHANNEL_NAMES order first; m, rad).
         motion_start_s, motion_end_s: the onset and the end in ``t_s`` [s].
         t_onset_operator_ns: the onset on the operator clock [ns].
     """
@@ -116,7 +117,8 @@ class DemonstrationCutter:
         return self._onset_ns is not None
 
     def update(self, t_ns: int, values: np.ndarray) -> list[Demonstration]:
-        """One command (operator time ``t_ns`` [ns], shape (20,)); returns the demonstrations it completed."""
+        """One command (operator time ``t_ns`` [ns], shape (C,): the 20 command channels first, then any columns
+        to keep alongside, e.g. the human sample); returns the demonstrations it completed."""
         t = int(t_ns)
         if self._buf and t <= self._buf[-1][0]:
             return []

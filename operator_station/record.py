@@ -24,9 +24,11 @@ import numpy as np
 
 from operator_station.demonstrations import CutterConfig, Demonstration, DemonstrationCutter
 from operator_station.inputs.base import InputSource
+from operator_station.inputs.live import LiveSource
+from operator_station.retargeting import HUMAN_CHANNELS
 from operator_station.station import OperatorStationConfig
 from operator_station.video_pipeline import VideoPipelineConfig
-from shared.channels import CHANNEL_NAMES
+from shared.channels import CHANNEL_NAMES, N_CHANNELS
 from shared.dataset import append_trajectories
 from shared.errors import ConfigError
 from shared.trajectory import Trajectory
@@ -37,8 +39,9 @@ log = logging.getLogger(__name__)
 
 
 class RecordingSource(InputSource):
-    """Passes ``inner``'s commands through unchanged and hands every one to ``cutter``; completed
-    demonstrations go to ``on_demo``."""
+    """Passes ``inner``'s commands through unchanged and hands every one to ``cutter`` (a live source's human
+    sample appended after the 20 command values, so demonstrations keep the motion in human space too);
+    completed demonstrations go to ``on_demo``."""
 
     def __init__(self, inner: InputSource, cutter: DemonstrationCutter, on_demo: Callable[[Demonstration], None]) -> None:
         self.inner, self.cutter, self.on_demo = inner, cutter, on_demo
@@ -50,7 +53,9 @@ class RecordingSource(InputSource):
     def sample(self, t_ns: int) -> np.ndarray | None:
         v = self.inner.sample(t_ns)
         if v is not None:
-            for d in self.cutter.update(t_ns, v):
+            use = self.inner.last_use() if isinstance(self.inner, LiveSource) else None
+            row = v if use is None else np.concatenate([v, use.human])
+            for d in self.cutter.update(t_ns, row):
                 self.on_demo(d)
         return v
 
@@ -111,8 +116,12 @@ def _writer(rc: RecordConfig, demos: "queue.SimpleQueue[Demonstration | None]", 
         name = f"{rc.task}_rec{k:04d}"
         meta = {"source": "teleop record", "input": rc.input_kind, "motion_start_s": d.motion_start_s,
                 "motion_end_s": d.motion_end_s, "recorded_unix_s": round(time.time(), 3)}  # fmt: skip
-        append_trajectories(rc.out_dir, [Trajectory(d.t_s, d.values, CHANNEL_NAMES, task=rc.task, name=name, meta=meta)],
-                            split=rc.split, manifest_defaults={"preset": "recorded"})  # fmt: skip
+        robot = Trajectory(d.t_s, d.values[:, :N_CHANNELS], CHANNEL_NAMES, task=rc.task, name=name, meta=meta)
+        human = None
+        if d.values.shape[1] == N_CHANNELS + len(HUMAN_CHANNELS):
+            human = {name: Trajectory(d.t_s, d.values[:, N_CHANNELS:], HUMAN_CHANNELS, task=rc.task, name=name,
+                                      meta={"space": "human"})}  # fmt: skip
+        append_trajectories(rc.out_dir, [robot], split=rc.split, human=human, manifest_defaults={"preset": "recorded"})
         log.info("recorded %s: motion %.2f s (%d samples) -> %s", name, d.motion_end_s - d.motion_start_s,
                  len(d.t_s), rc.out_dir)  # fmt: skip
         print(f"record: demonstration {name} ({d.motion_end_s - d.motion_start_s:.1f} s of motion)", flush=True)

@@ -226,10 +226,12 @@ def save_dataset(dataset: Dataset, path: str | Path) -> Path:
 
 
 def append_trajectories(path: str | Path, trajectories: Sequence[Trajectory], *, split: str = "train",
+                        human: Mapping[str, Trajectory] | None = None,
                         manifest_defaults: Mapping[str, Any] | None = None) -> Path:
     """Add robot-space ``trajectories`` (names not yet in the dataset) to ``split`` of the dataset at ``path``,
-    created if it has no manifest yet (then with ``manifest_defaults``, e.g. its preset). Only the new CSVs
-    and the manifest are written; the manifest is replaced atomically (a crash leaves the old one).
+    with their human-space versions from ``human`` (by name) where given, created if it has no manifest yet
+    (then with ``manifest_defaults``, e.g. its preset). Only the new CSVs and the manifest are written; the
+    manifest is replaced atomically (a crash leaves the old one).
 
     Returns:
         The manifest path.
@@ -256,6 +258,10 @@ def append_trajectories(path: str | Path, trajectories: Sequence[Trajectory], *,
         write_trajectory_csv(tr, root / rel)
         entry: dict[str, Any] = {"name": tr.name, "task": tr.task, "file": rel}
         entry.update({k: _jsonable(v) for k, v in tr.meta.items()})
+        h = (human or {}).get(tr.name)
+        if h is not None:
+            write_trajectory_csv(h, root / f"human/{tr.name}.csv")
+            entry.update(human_file=f"human/{tr.name}.csv", human_meta={k: _jsonable(v) for k, v in h.meta.items()})
         entry.update(split=split, n_samples=tr.n_samples, duration_s=round(tr.duration_s, 6))
         entries.append(entry)
         names.add(tr.name)

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from operator_station.retargeting import HUMAN_CHANNELS
 from shared.dataset import load_dataset
 from shared.min_jerk import min_jerk_profile
 
@@ -50,3 +51,12 @@ def test_record_from_a_bvh_file(tmp_path):
         motion_s = t.meta["motion_end_s"] - t.meta["motion_start_s"]
         assert 1.0 < motion_s < 2.5, motion_s  # the 1.5 s reach, not the 3 s hold nor the return
         assert t.meta["input"] == f"bvh:{f}"
+        # the human-space motion is kept too: the left elbow goes from straight to 90 deg during the reach
+        h = ds.human[t.name]
+        assert h.channels == HUMAN_CHANNELS and h.n_samples == t.n_samples
+        elbow = h.column("l_elbow")
+        assert elbow[0] == pytest.approx(0.0, abs=1e-3) and elbow.max() == pytest.approx(np.pi / 2, abs=1e-3)
+    # a recorded dataset streams again through the simulated suit
+    from lab.mvn_send import load_human_motions
+
+    assert [m.name for m in load_human_motions(out)] == ["Reach_rec0000", "Reach_rec0001"]

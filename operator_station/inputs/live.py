@@ -68,11 +68,13 @@ class SampleUse(NamedTuple):
         seq: the sample's index among the accepted samples (0 for the first).
         t_arrival_ns: when it arrived, on the source's clock [ns].
         first_use: True if this call was the first to return it (the first command built from it).
+        human: the sample before retargeting, shape (len(HUMAN_CHANNELS),) (m, rad), read-only.
     """
 
     seq: int
     t_arrival_ns: int
     first_use: bool
+    human: np.ndarray
 
 
 class LiveSource(InputSource):
@@ -95,7 +97,8 @@ class LiveSource(InputSource):
         self._retarget = Retargeting(self.config.retargeting)
         self._stale_ns = int(round(self.config.stale_after_s * 1e9))
         self._lock = threading.Lock()
-        self._newest: tuple[int, int, np.ndarray] | None = None  # (seq, t_arrival_ns, retargeted values)
+        # (seq, t_arrival_ns, retargeted values, human values)
+        self._newest: tuple[int, int, np.ndarray, np.ndarray] | None = None
         self._n_accepted = 0
         self._rejected: Counter[str] = Counter()
         self._last_use: SampleUse | None = None
@@ -119,9 +122,11 @@ class LiveSource(InputSource):
             self.reject("nan", f"non-finite values in {', '.join(bad)}")
             return False
         robot = self._retarget.retarget_values(h[None, :])[0]
-        robot.setflags(write=False)
+        h = h.copy()
+        for a in (robot, h):
+            a.setflags(write=False)
         with self._lock:
-            self._newest = (self._n_accepted, t, robot)
+            self._newest = (self._n_accepted, t, robot, h)
             self._n_accepted += 1
         return True
 
@@ -144,15 +149,15 @@ class LiveSource(InputSource):
         if newest is None or now - newest[1] > self._stale_ns:
             self._mark_stale(newest, now)
             return None
-        seq, t_arrival, robot = newest
+        seq, t_arrival, robot, human = newest
         if self._stale:
             self._stale = False
             log.info("%s input live (sample %d): sending commands", self.name, seq)
         first = self._last_use is None or self._last_use.seq != seq
-        self._last_use = SampleUse(seq, t_arrival, first)
+        self._last_use = SampleUse(seq, t_arrival, first, human)
         return robot
 
-    def _mark_stale(self, newest: tuple[int, int, np.ndarray] | None, now: int) -> None:
+    def _mark_stale(self, newest: tuple[int, int, np.ndarray, np.ndarray] | None, now: int) -> None:
         self._n_stale += 1
         if not self._stale:
             self._stale = True

@@ -77,6 +77,7 @@ def test_record_then_train_then_prescient_session_recognises_each_task(tmp_path:
             assert f"{N_DEMOS} demonstrations of {task} written" in Path(rec.log_path).read_text()
         ds = load_dataset(demos)
         assert ds.tasks == TASKS and len(ds.train) == 2 * N_DEMOS
+        assert set(ds.human) == {t.name for t in ds.train}  # the human-space motion is kept beside each
         assert all(t.meta["input"].startswith("mvn:") and t.meta["motion_end_s"] > t.meta["motion_start_s"] for t in ds.train)
         # 2. train on the recorded demonstrations
         tr = group.start("train", "lab.cli", ["train", str(demos), "--out", str(library)])
