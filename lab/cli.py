@@ -56,7 +56,7 @@ _HELP = {
     "report": "regenerate a report from session recordings",
     "certs": "create a CA, certificates and keys for a secure deployment",
     "record": "teleoperate without delay and record each demonstration of a task into a dataset",
-    "tools": "helpers for trying the stations without devices (mvn-send: a simulated Xsens MVN suit)",
+    "tools": "stand-ins for devices, to try the stations without them (mvn-send: a simulated Xsens MVN suit)",
     # the list is read from the table so that a new benchmark cannot be left out of the help
     "bench": f"benchmarks that print their figures ({', '.join(COMMANDS['bench'])})",
     "experiment": "the paper's experiments (prediction: Fig. 4/5, compensation: Table S2, Fig. 6/7)",
