@@ -33,16 +33,14 @@ log = logging.getLogger("operator")
 
 
 def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motions: int = 4,
-                 dataset: str | None = None, split: str = "test", rest_s: float = 5.0,
-                 stale_after_s: float = 0.25) -> InputSource:
+                 dataset: str | None = None, split: str = "test", rest_s: float = 5.0) -> InputSource:
     """The input source named on the command line, ``KIND[:ARGS]``, from the registry
     (:func:`operator_station.inputs.make_source`).
 
     ``synthetic``: ``n_motions`` trials of ``task`` from the human operator model, retargeted to the robot and
     played with rests in between; ``dataset``: the trajectories of a dataset split played one after another
-    (both looping: the station stops by duration or Ctrl-C); ``mvn[:[ADDRESS:]PORT]``: the Xsens MVN network
-    stream on udp ADDRESS:PORT (default 127.0.0.1:9763); ``bvh:FILE[:MAPPING.json]``: a BVH file played as a live operator (looping).
-    A live input older than ``stale_after_s`` [s] stops the commands.
+    (both looping: the station stops by duration or Ctrl-C); ``mvn[:PORT]``: the Xsens MVN network stream on
+    udp 127.0.0.1:PORT (default 9763); ``bvh:FILE[:MAPPING.json]``: a BVH file played as a live operator.
     """
     import operator_station.humans.source  # noqa: F401  (registers "synthetic")
     import operator_station.inputs.bvh_source  # noqa: F401  (registers "bvh")
@@ -50,18 +48,18 @@ def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motio
     from operator_station.inputs import make_source
 
     name, _, arg = kind.partition(":")
-    if name == "mvn":
+    if name == "mvn":  # mvn[:[ADDRESS:]PORT]: another ADDRESS of this host takes a suit's datagrams from the network
         host, _, port_s = arg.rpartition(":")
         try:
             port = int(port_s) if port_s else 9763
         except ValueError:
             raise ConfigError(f"--input {kind!r}: the port must be an integer, e.g. mvn:9763 or mvn:ADDRESS:9763") from None
-        return make_source("mvn", port=port, host=host or "127.0.0.1", stale_after_s=stale_after_s)
+        return make_source("mvn", port=port, host=host or "127.0.0.1")
     if name == "bvh":
         if not arg:
             raise ConfigError("--input bvh needs a file: --input bvh:FILE.bvh (or bvh:FILE.bvh:MAPPING.json)")
         path, _, mapping = arg.rpartition(":") if arg.endswith(".json") else (arg, "", "")
-        return make_source("bvh", path=path, mapping=mapping or None, stale_after_s=stale_after_s)
+        return make_source("bvh", path=path, mapping=mapping or None)
     options = {"synthetic": {"task": task, "seed": seed, "n_motions": n_motions},
                "dataset": {"dataset": dataset, "split": split}}.get(name, {})  # fmt: skip
     return make_source(name, rest_s=rest_s, **options)
@@ -85,11 +83,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--meta", default="{}", help="JSON object stored in the recording's /session message")
     p.add_argument("--robot-id", default="icub", help="robot to drive (default icub)")
     p.add_argument("--input", default="synthetic", metavar="KIND[:ARGS]",
-                   help="command source: synthetic, dataset, mvn[:[ADDRESS:]PORT] (Xsens MVN stream, udp, default "
-                   "127.0.0.1:9763; another ADDRESS of this host accepts the suit's datagrams from the network), bvh:FILE[:MAPPING.json] (a BVH file played live); default synthetic")
-    p.add_argument("--input-stale-s", type=float, default=0.25, metavar="S",
-                   help="a live input (mvn, bvh) older than this stops the commands, so the robot's watchdog stops "
-                   "the robot [s] (default 0.25)")
+                   help="command source: synthetic, dataset, mvn[:PORT] (Xsens MVN stream, udp 127.0.0.1, default "
+                   "port 9763), bvh:FILE[:MAPPING.json] (a BVH file played live); default synthetic")
     p.add_argument("--task", default="BottleTable", help="task of the synthetic operator (default BottleTable)")
     p.add_argument("--motions", type=int, default=4, help="synthetic trials played in a loop (default 4)")
     p.add_argument("--dataset", default=None, help="dataset directory (with --input dataset)")
@@ -169,8 +164,7 @@ def main(argv: list[str] | None = None) -> int:
         if not isinstance(meta, dict):
             raise ConfigError(f"--meta must be a JSON object, got {args.meta!r}")
         source = build_source(args.input, task=args.task, seed=args.seed, n_motions=args.motions,
-                              dataset=args.dataset, split=args.split, rest_s=args.rest_s,
-                              stale_after_s=args.input_stale_s)
+                              dataset=args.dataset, split=args.split, rest_s=args.rest_s)
     except (PrescientError, json.JSONDecodeError) as e:
         print(f"teleop operator: {e}", file=sys.stderr)
         return 2

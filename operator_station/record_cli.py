@@ -43,8 +43,6 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--input", default="mvn", metavar="KIND[:ARGS]",
                    help="input: mvn[:PORT] (Xsens MVN stream on udp 127.0.0.1, default 9763), bvh:FILE[:MAPPING.json], "
                    "synthetic or dataset (default mvn)")
-    p.add_argument("--input-stale-s", type=float, default=0.25, metavar="S",
-                   help="a live input older than this stops the commands [s] (default 0.25)")
     p.add_argument("--out", required=True, help="dataset directory (created, or appended to)")
     p.add_argument("--split", choices=("train", "test"), default="train", help="dataset split (default train)")
     p.add_argument("--demos", type=int, default=None, metavar="N", help="stop after N demonstrations (default: Ctrl-C)")
@@ -65,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
                                     robot_wait_s=args.robot_wait_s)  # fmt: skip
         rc = RecordConfig(args.out, args.task, input_kind=args.input, split=args.split, max_demos=args.demos)
         video = video_config_from_args(args)
-        source = build_source(args.input, stale_after_s=args.input_stale_s)
+        source = build_source(args.input)
     except PrescientError as e:
         print(f"teleop record: {e}", file=sys.stderr)
         return 2
