@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 
 from operator_station.inputs.base import InputSource
+from operator_station.inputs.live import LiveSource
 from operator_station.station import ClockStep, OperatorStationConfig
 from operator_station.video_options import add_video_arguments, video_config_from_args
 from operator_station.video_session import run_with_video
@@ -55,11 +56,13 @@ def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motio
     from operator_station.inputs import make_source
 
     name, _, arg = kind.partition(":")
-    if name == "mvn":
+    if name == "mvn":  # mvn[:[ADDRESS:]PORT]: another ADDRESS of this host takes a suit's datagrams from the network
+        host, _, port_s = arg.rpartition(":")
         try:
-            return make_source("mvn", port=int(arg) if arg else 9763)
+            port = int(port_s) if port_s else 9763
         except ValueError:
-            raise ConfigError(f"--input {kind!r}: the port must be an integer, e.g. mvn:9763") from None
+            raise ConfigError(f"--input {kind!r}: the port must be an integer, e.g. mvn:9763 or mvn:ADDRESS:9763") from None
+        return make_source("mvn", port=port, host=host or "127.0.0.1")
     if name == "bvh":
         if not arg:
             raise ConfigError("--input bvh needs a file: --input bvh:FILE.bvh (or bvh:FILE.bvh:MAPPING.json)")
@@ -240,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     print(f"operator: sent {stats['commands_sent']} commands, answered {stats['pongs_sent']} pings, "
           f"received {stats['frames_received']} frames and {stats['telemetry_received']} telemetry messages")
+    if isinstance(source, LiveSource):  # samples accepted, rejected by reason, polls while stale
+        print(f"operator: input {json.dumps(source.stats())}")
     v = stats["video"]
     if v.get("playout_latency_ms") is not None:
         print(f"operator: L = {v['playout_latency_ms']:.0f} ms, display error p99 {v['display_error_ms_p99']:.2f} ms")
