@@ -28,6 +28,7 @@ import heapq
 import json
 import math
 import os
+import queue
 import threading
 import time
 from dataclasses import dataclass, field
@@ -365,7 +366,7 @@ def run(
         VideoPipelineConfig(
             cameras=cfg.cameras, reference_camera=cfg.cameras[0], latency=cfg.latency, compose=cfg.compose,
             record_path=cfg.record_path, record_fps=cfg.fps,
-            live_view="none" if cfg.web_port is None or not cfg.compose else "web", web_port=cfg.web_port or 0,
+            live_view="none", web_port=cfg.web_port or 0,  # the web page is the console, opened below
             gil_switch_interval_s=cfg.gil_switch_interval_s,
             display_realtime_priority=cfg.display_realtime_priority,
         ),
@@ -382,6 +383,12 @@ def run(
 
     threads = [threading.Thread(target=commands, name="bench-commands", daemon=True)]
     stack = contextlib.ExitStack()
+    if cfg.web_port is not None and cfg.compose:  # the live page: the operator console showing the view
+        from operator_station.console.app import open_console
+        from operator_station.console.security import ConsoleSecurity
+
+        server, _ = open_console(ConsoleSecurity(port=cfg.web_port), None, pipeline, queue.SimpleQueue())
+        stack.callback(server.close)
     try:
         pipeline.start()
         if on_start is not None:

@@ -45,7 +45,8 @@ def add_video_arguments(parser: argparse.ArgumentParser, *, web_port: int = 8080
     g.add_argument("--record-fps", type=float, default=30.0, metavar="HZ", help="recording frame rate [Hz] (default 30)")
     g.add_argument("--live-view", choices=("auto", "web", "window", "none"), default="auto",
                    help="where to show the view live: a window if OpenCV has a GUI and a display is set, else a "
-                   "local web page (auto, default), or force one, or none")
+                   "local web page, the operator console in view mode (view, figures, e-stop; its URL with the run's "
+                   "token is printed) (auto, default), or force one, or none")
     g.add_argument("--web-port", type=int, default=web_port, metavar="PORT",
                    help=f"port of the live page on 127.0.0.1 (default {web_port}; 0 picks a free one)")
     g.add_argument("--display-priority", type=int, default=None, metavar="N",

@@ -51,7 +51,7 @@ from operator_station.playout_latency import PlayoutLatencyChoice, PlayoutLatenc
 from operator_station.sync_error import CommandHistory, SyncErrorTracker, sync_error
 from operator_station.video_recorder import RecordingSummary, VideoRecorder
 from operator_station.view_compositor import OverlayInfo, ViewCompositor, ViewCompositorConfig
-from operator_station.web_view import WebView, gui_available
+from operator_station.window_view import gui_available
 from operator_station.window_view import WindowView
 from shared.clock import Clock
 from shared.errors import ConfigError, DecodeError, ValidationError
@@ -81,9 +81,10 @@ class VideoPipelineConfig:
         record_fps: frame rate of the recording [Hz].
         record_backend: "auto", "ffmpeg" or "opencv".
         live_view: "auto" (a window where OpenCV has a GUI backend and a display is set, else the web page),
-            "web", "window" or "none".
-        web_port: port of the live web page on 127.0.0.1 (0: any free port).
-        web_jpeg_quality: JPEG quality of the live stream, 1..100.
+            "web", "window" or "none". The web page is the operator console (:mod:`operator_station.console`,
+            served by :func:`operator_station.video_session.run_with_video`: view, figures and e-stop).
+        web_port: port of that page on 127.0.0.1 (0: any free port).
+        web_jpeg_quality: JPEG quality of the view sent to the page, 1..100.
         command_history: operator commands kept for the sync error (100 Hz: 512 = about 5 s).
         display_realtime_priority: SCHED_FIFO priority of the display thread, 1..99 (needs root or
             CAP_SYS_NICE; a failure is logged and counted, the thread then runs normally); None: off.
@@ -136,6 +137,12 @@ class VideoPipelineConfig:
         if (self.record_path is not None or self.live_view != "none") and not self.compose:
             raise ConfigError("recording and the live view need compose=True (or live_view='none')")
         JitterBufferConfig(cameras=self.cameras, max_frames=self.max_frames, frame_period_ns=self.frame_period_ns)
+
+    def live_view_mode(self) -> str:
+        """"window", "web" or "none": ``live_view`` with "auto" resolved for this host."""
+        if self.live_view != "auto":
+            return self.live_view
+        return "window" if gui_available() else "web"
 
     def view_config(self) -> ViewCompositorConfig:
         return self.view or ViewCompositorConfig(cameras=self.cameras)
@@ -259,8 +266,8 @@ class OperatorVideoPipeline:
         self._compositor = ViewCompositor(self.cfg.view_config()) if self.cfg.compose else None
         self._recorder: VideoRecorder | None = None
         self._recording: RecordingSummary | None = None
-        self._web: WebView | None = None
         self._window: WindowView | None = None
+        self._web_url: str | None = None
         self._frames_decoded = 0
         self._views_composed = 0
         self._view_lag_ms: deque[float] = deque(maxlen=16_384)
@@ -285,14 +292,8 @@ class OperatorVideoPipeline:
                 if self.cfg.record_path is not None:
                     self._recorder = VideoRecorder(self.cfg.record_path, fps=self.cfg.record_fps,
                                                    backend=self.cfg.record_backend)  # type: ignore[arg-type]
-                mode = self.cfg.live_view
-                if mode == "auto":
-                    mode = "window" if gui_available() else "web"
-                if mode == "window":
-                    self._window = WindowView()
-                elif mode == "web":
-                    self._web = WebView(self.cfg.web_port, jpeg_quality=self.cfg.web_jpeg_quality,
-                                        stats=self._stats_json, latency_text="the fixed playout latency L")
+                if self.cfg.live_view_mode() == "window":
+                    self._window = WindowView()  # (the web view is the operator console: video_session)
                 self._view_thread = threading.Thread(target=self._view_run, name="operator-view", daemon=True)
                 self._view_thread.start()
             self._display.start()
@@ -316,8 +317,6 @@ class OperatorVideoPipeline:
                         self._recording = self._recorder.close()
                         self._recorder = None
                 finally:
-                    if self._web is not None:
-                        self._web.close()
                     if self._window is not None:
                         self._window.close()
                     if self._saved_switch_interval is not None:
@@ -334,7 +333,12 @@ class OperatorVideoPipeline:
 
     @property
     def web_url(self) -> str | None:
-        return None if self._web is None else self._web.url
+        """The live page: the operator console showing this pipeline's view (None when none is open)."""
+        return self._web_url
+
+    def set_web_url(self, url: str | None) -> None:
+        """Name the page that shows this pipeline's view (the console does, :func:`operator_station.console.app.open_console`)."""
+        self._web_url = url
 
     # ------------------------------------------------------------------ inputs
     def on_payload(self, payload: bytes | bytearray | memoryview) -> PushOutcome | None:
@@ -524,8 +528,6 @@ class OperatorVideoPipeline:
                     t_last = real[-1].t_display_ns
                     if self._recorder is not None:
                         self._recorder.write(img, t_last)
-                    if self._web is not None:
-                        self._web.publish(img)
                     if self._window is not None:
                         self._window.publish(img)
                     for listener in self._view_listeners:
@@ -573,5 +575,3 @@ class OperatorVideoPipeline:
             web_url=self.web_url,
         )
 
-    def _stats_json(self) -> dict[str, Any]:
-        return self.stats().as_dict()

@@ -190,17 +190,20 @@ def run_with_video(cfg: OperatorStationConfig, source: InputSource, video: Video
 
         server = on_event = None
         telemetry_sink: Callable[[Telemetry, int], None] = on_telemetry  # the console hears telemetry too
+        as_live_view = console is None and video.compose and video.live_view_mode() == "web"
+        if as_live_view:  # the web live view is the console: view, figures and e-stop, on loopback
+            from operator_station.console.security import ConsoleSecurity
+
+            console = ConsoleSecurity(host="127.0.0.1", port=video.web_port)
         if console is not None:
             from operator_station.console.app import attach_console
 
-            server, on_event, telemetry_sink, estop_requests = attach_console(console, source, pipeline,
-                                                                              estop_requests, on_telemetry)  # fmt: skip
+            server, on_event, telemetry_sink, estop_requests = attach_console(
+                console, source, pipeline, estop_requests, on_telemetry, jpeg_quality=video.web_jpeg_quality)
         try:
             pipeline.start()
-            if pipeline.web_url is not None:
-                print(f"operator: live view at {pipeline.web_url}", flush=True)
             if server is not None:
-                print(f"operator: console at {server.url}", flush=True)
+                print(f"operator: {'live view' if as_live_view else 'console'} at {server.url}", flush=True)
             stats = run(cfg, source if rec is None else _StartRecorded(source, rec), duration_s=duration_s,
                         stop=stop, frame_sink=on_frame, clock=clock, on_command=on_command,
                         on_telemetry=telemetry_sink, playout_latency=playout_latency, secure_dir=secure_dir,

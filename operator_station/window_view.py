@@ -1,22 +1,34 @@
 """The live view in a desktop window (cv2.imshow), where a display and an OpenCV GUI backend exist.
 
 The project depends on opencv-python-headless, which has no GUI backend: there the live view is the web page
-(:mod:`operator_station.web_view`) and constructing a :class:`WindowView` raises with the fix. On a desktop
+(the operator console, :mod:`operator_station.console`) and constructing a :class:`WindowView` raises with the
+fix. :func:`gui_available` tells whether a window could be used: only when OpenCV was built with a GUI backend
+*and* a display is set. On a desktop
 with the full ``opencv-python`` wheel installed instead, the window shows the newest view; OpenCV's HighGUI
 must be driven from one thread, so the window has its own (``imshow`` + ``waitKey`` at about 60 Hz).
 """
 
 from __future__ import annotations
 
+import os
 import threading
 
 import cv2
 import numpy as np
 
-from operator_station.web_view import gui_available
 from shared.errors import MissingDependencyError
 
-__all__ = ["WindowView"]
+__all__ = ["WindowView", "gui_available"]
+
+
+def gui_available() -> bool:
+    """True if cv2.imshow can open a window here (OpenCV built with a GUI backend and a display set)."""
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return False
+    for line in cv2.getBuildInformation().splitlines():
+        if line.strip().startswith("GUI:"):
+            return line.split(":", 1)[1].strip().upper() not in ("NONE", "")
+    return False
 
 
 class WindowView:
@@ -31,7 +43,7 @@ class WindowView:
         if not gui_available():
             raise MissingDependencyError(
                 "no window can be opened here: OpenCV has no GUI backend (opencv-python-headless) or no display is "
-                "set; use the web view (the default), or on a desktop `pip install opencv-python` in place of "
+                "set; use the web view (the operator console, the default), or on a desktop `pip install opencv-python` in place of "
                 "opencv-python-headless and set DISPLAY"
             )
         self._title = title

@@ -26,15 +26,21 @@ def test_jittery_reordered_stream_is_played_out_at_fixed_latency(tmp_path):
     fetched: dict[str, bytes] = {}
 
     def open_page(pipeline) -> None:
-        def fetch() -> None:
+        def fetch() -> None:  # the live page is the operator console: its page, then a view on its WebSocket
+            from urllib.parse import urlsplit
+
+            from websockets.sync.client import connect
+            from websockets.typing import Origin
+
             threading.Event().wait(3.0)
-            for _ in range(20):  # the first view may take a moment on a loaded machine
-                try:
-                    fetched["page"] = urllib.request.urlopen(pipeline.web_url, timeout=5).read()
-                    fetched["frame"] = urllib.request.urlopen(pipeline.web_url + "frame.jpg", timeout=5).read()
-                    return
-                except OSError:
-                    threading.Event().wait(0.2)
+            fetched["page"] = urllib.request.urlopen(pipeline.web_url, timeout=5).read()
+            u = urlsplit(pipeline.web_url)
+            with connect(f"ws://{u.netloc}/ws?{u.query}", origin=Origin(f"http://{u.netloc}"), open_timeout=10) as ws:
+                for _ in range(2000):  # the first view may take a moment on a loaded machine
+                    msg = ws.recv(timeout=10)
+                    if isinstance(msg, bytes) and msg[:2] == b"\xff\xd8":
+                        fetched["frame"] = msg
+                        return
 
         threading.Thread(target=fetch, daemon=True).start()
 
@@ -88,7 +94,7 @@ def test_jittery_reordered_stream_is_played_out_at_fixed_latency(tmp_path):
         n += 1
     cap.release()
     assert n == s.recording.frames_written
-    assert b"/stream.mjpg" in fetched["page"]
+    assert b"Prescient operator console" in fetched["page"]
     img = cv2.imdecode(np.frombuffer(fetched["frame"], np.uint8), cv2.IMREAD_COLOR)
     assert img.shape == (288, 640, 3)
 

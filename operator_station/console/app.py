@@ -38,7 +38,7 @@ def workspace_hello(source: BrowserInput | None) -> dict[str, Any]:
             "shoulders": {"l": ls.tolist(), "r": rs.tolist()}, "reach_m": m.rt.config.reach_max_m}  # fmt: skip
 
 
-def open_console(security: ConsoleSecurity, source: InputSource, pipeline: OperatorVideoPipeline,
+def open_console(security: ConsoleSecurity, source: InputSource | None, pipeline: OperatorVideoPipeline,
                  estop_requests: "queue.SimpleQueue[bool]", *, jpeg_quality: int = 80) -> tuple[ConsoleServer, ConsoleState]:  # fmt: skip
     """Start the console for this station (module docstring); call before ``pipeline.start()``."""
     browser = source if isinstance(source, BrowserInput) else None
@@ -57,17 +57,18 @@ def open_console(security: ConsoleSecurity, source: InputSource, pipeline: Opera
             server.publish_jpeg(buf.tobytes())
 
     pipeline.add_view_listener(on_view)
+    pipeline.set_web_url(server.url)
     return server, state
 
 
 def attach_console(security: ConsoleSecurity, source: InputSource, pipeline: OperatorVideoPipeline,
-                   estop_requests: "queue.SimpleQueue[bool] | None", on_telemetry: OnTelemetry,
-                   ) -> tuple[ConsoleServer, OnEvent, OnTelemetry, "queue.SimpleQueue[bool]"]:  # fmt: skip
+                   estop_requests: "queue.SimpleQueue[bool] | None", on_telemetry: OnTelemetry, *,
+                   jpeg_quality: int = 80) -> tuple[ConsoleServer, OnEvent, OnTelemetry, "queue.SimpleQueue[bool]"]:  # fmt: skip
     """:func:`open_console` for :func:`operator_station.video_session.run_with_video`: returns the server, the
     station's ``on_event`` hook, ``on_telemetry`` extended to feed the console, and the e-stop queue (made when
     None was given)."""
     requests: "queue.SimpleQueue[bool]" = estop_requests if estop_requests is not None else queue.SimpleQueue()
-    server, state = open_console(security, source, pipeline, requests)
+    server, state = open_console(security, source, pipeline, requests, jpeg_quality=jpeg_quality)
 
     def telemetry(tel: Telemetry, t_arrival_ns: int) -> None:
         on_telemetry(tel, t_arrival_ns)

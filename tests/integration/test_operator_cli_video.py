@@ -17,6 +17,26 @@ pytest.importorskip("mujoco")
 
 
 @pytest.mark.slow
+def _first_view(url: str, *, timeout_s: float) -> bytes:
+    """The first JPEG view the console's WebSocket sends (b"" if none came within ``timeout_s`` [s])."""
+    from urllib.parse import urlsplit
+
+    from websockets.sync.client import connect
+    from websockets.typing import Origin
+
+    u = urlsplit(url)
+    deadline = time.monotonic() + timeout_s
+    with connect(f"ws://{u.netloc}/ws?{u.query}", origin=Origin(f"http://{u.netloc}"), open_timeout=10) as ws:
+        while time.monotonic() < deadline:
+            try:
+                msg = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
+            except TimeoutError:
+                break
+            if isinstance(msg, bytes) and msg[:2] == b"\xff\xd8":
+                return msg
+    return b""
+
+
 def test_teleop_operator_runs_the_video_pipeline_and_the_recorder(tmp_path: Path, spawn, loopback_endpoint, wait_line) -> None:  # type: ignore[no-untyped-def]
     ep = loopback_endpoint()
     robot = spawn("robot", "robot_station", ["--listen", ep, "--robot-id", "vtest", "--duration-s", "40",
@@ -30,17 +50,9 @@ def test_teleop_operator_runs_the_video_pipeline_and_the_recorder(tmp_path: Path
                                                 "--stats-json", str(tmp_path / "op.json")])
     wait_line(op, "operator: live view at", 30)
     url = next(ln.split(" at ", 1)[1].strip() for ln in op.tail(50).splitlines() if "live view at" in ln)
-    assert url.startswith("http://127.0.0.1:")
-    page = b""
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline:  # the view appears once L is chosen and frames are displayed
-        try:
-            page = urllib.request.urlopen(url + "frame.jpg", timeout=2).read()
-            if page[:2] == b"\xff\xd8":
-                break
-        except OSError:
-            pass
-        time.sleep(0.5)
+    assert url.startswith("http://127.0.0.1:") and "token=" in url
+    assert b"Prescient operator console" in urllib.request.urlopen(url, timeout=5).read()  # the live page is the console
+    page = _first_view(url, timeout_s=20.0)  # the view appears once L is chosen and frames are displayed
     assert page[:2] == b"\xff\xd8", "the live page never served a view"
     deadline = time.monotonic() + 40
     while op.popen.poll() is None and time.monotonic() < deadline:
