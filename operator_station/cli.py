@@ -16,7 +16,7 @@ import signal
 import sys
 import threading
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 
 from operator_station.inputs.base import InputSource
@@ -53,26 +53,10 @@ def build_source(kind: str, *, task: str = "BottleTable", seed: int = 0, n_motio
     import operator_station.inputs.browser  # noqa: F401  (registers "browser")
     import operator_station.inputs.bvh_source  # noqa: F401  (registers "bvh")
     import operator_station.inputs.mvn  # noqa: F401  (registers "mvn")
-    from operator_station.inputs import make_source
+    from operator_station.inputs.base import make_source_from_spec
 
-    name, _, arg = kind.partition(":")
-    if name == "mvn":  # mvn[:[ADDRESS:]PORT]: another ADDRESS of this host takes a suit's datagrams from the network
-        host, _, port_s = arg.rpartition(":")
-        try:
-            port = int(port_s) if port_s else 9763
-        except ValueError:
-            raise ConfigError(f"--input {kind!r}: the port must be an integer, e.g. mvn:9763 or mvn:ADDRESS:9763") from None
-        return make_source("mvn", port=port, host=host or "127.0.0.1")
-    if name == "bvh":
-        if not arg:
-            raise ConfigError("--input bvh needs a file: --input bvh:FILE.bvh (or bvh:FILE.bvh:MAPPING.json)")
-        path, _, mapping = arg.rpartition(":") if arg.endswith(".json") else (arg, "", "")
-        return make_source("bvh", path=path, mapping=mapping or None)
-    by_kind: dict[str, dict[str, Any]] = {"synthetic": {"task": task, "seed": seed, "n_motions": n_motions},
-                                          "dataset": {"dataset": dataset, "split": split},
-                                          "browser": {"input_timeout_s": input_timeout_s}}  # fmt: skip
-    options = by_kind.get(name, {})
-    return make_source(name, rest_s=rest_s, **options)
+    return make_source_from_spec(kind, task=task, seed=seed, n_motions=n_motions, dataset=dataset, split=split,
+                                 rest_s=rest_s, input_timeout_s=input_timeout_s)  # fmt: skip
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -16,7 +16,7 @@ import numpy as np
 from shared.channels import CHANNEL_NAMES
 from shared.errors import ConfigError
 
-__all__ = ["InputSource", "INPUT_SOURCES", "register_source", "make_source"]
+__all__ = ["InputSource", "INPUT_SOURCES", "SOURCE_ARGS", "register_source", "make_source", "make_source_from_spec"]
 
 
 class InputSource(ABC):
@@ -54,18 +54,41 @@ class InputSource(ABC):
 
 #: source name -> factory(**options) -> InputSource
 INPUT_SOURCES: dict[str, Callable[..., InputSource]] = {}
+#: source name -> how the ARGS of ``--input NAME:ARGS`` become the factory's options (absent: it takes none)
+SOURCE_ARGS: dict[str, Callable[[str], dict[str, Any]]] = {}
 
 
-def register_source(name: str) -> Callable[[Callable[..., InputSource]], Callable[..., InputSource]]:
-    """Decorator registering a source factory under ``name``."""
+def register_source(
+    name: str, *, args: Callable[[str], dict[str, Any]] | None = None
+) -> Callable[[Callable[..., InputSource]], Callable[..., InputSource]]:
+    """Decorator registering a source factory under ``name``; ``args`` parses the ARGS of ``NAME:ARGS`` into
+    the factory's options (raising :class:`shared.errors.ConfigError` that names the expected form)."""
 
     def deco(factory: Callable[..., InputSource]) -> Callable[..., InputSource]:
         if name in INPUT_SOURCES:
             raise ConfigError(f"input source {name!r} is already registered")
         INPUT_SOURCES[name] = factory
+        if args is not None:
+            SOURCE_ARGS[name] = args
         return factory
 
     return deco
+
+
+def make_source_from_spec(spec: str, **options: Any) -> InputSource:
+    """Build the source a ``KIND[:ARGS]`` spec names (``teleop operator --input``): ARGS parsed by the kind's own
+    rule, and of ``options`` (every source option the command line has) those its factory takes."""
+    import inspect
+
+    name, _, arg = spec.partition(":")
+    if name not in INPUT_SOURCES:
+        raise ConfigError(f"unknown input source {name!r}; valid: {', '.join(sorted(INPUT_SOURCES)) or '(none)'}")
+    if arg and name not in SOURCE_ARGS:
+        raise ConfigError(f"--input {name} takes no arguments, got {spec!r}")
+    kw = SOURCE_ARGS[name](arg) if name in SOURCE_ARGS else {}
+    accepted = inspect.signature(INPUT_SOURCES[name]).parameters
+    kw.update({k: v for k, v in options.items() if k in accepted and k not in kw})
+    return INPUT_SOURCES[name](**kw)
 
 
 def make_source(name: str, **options: Any) -> InputSource:

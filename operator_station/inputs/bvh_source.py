@@ -25,7 +25,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -181,7 +181,15 @@ class BvhSource(LiveSource):
         return len(self.human) * self.motion.frame_time_s
 
 
-@register_source("bvh")
+def bvh_args(arg: str) -> dict[str, Any]:
+    """``bvh:FILE[:MAPPING.json]``."""
+    if not arg:
+        raise ConfigError("--input bvh needs a file: --input bvh:FILE.bvh (or bvh:FILE.bvh:MAPPING.json)")
+    path, _, mapping = arg.rpartition(":") if arg.endswith(".json") else (arg, "", "")
+    return {"path": path, "mapping": mapping or None}
+
+
+@register_source("bvh", args=bvh_args)
 def bvh_source(*, path: str, mapping: str | None = None, loop: bool = True, stale_after_s: float = 0.25) -> InputSource:
     """The BVH file at ``path`` played live (looping by default), mapped with ``mapping`` (default: MVN export)."""
     return BvhSource(path, mapping=mapping, loop=loop, config=LiveInputConfig(stale_after_s=stale_after_s))

@@ -16,7 +16,7 @@ import logging
 import socket
 import threading
 import time
-from typing import Callable
+from typing import Any, Callable
 
 from operator_station.inputs.base import InputSource, register_source
 from operator_station.inputs.live import LiveInputConfig, LiveSource
@@ -89,7 +89,17 @@ class MvnSource(LiveSource):
         self._sock.close()
 
 
-@register_source("mvn")
+def mvn_args(arg: str) -> dict[str, Any]:
+    """``mvn[:[ADDRESS:]PORT]``: another ADDRESS of this host takes a suit's datagrams from the network."""
+    host, _, port_s = arg.rpartition(":")
+    try:
+        port = int(port_s) if port_s else MVN_DEFAULT_PORT
+    except ValueError:
+        raise ConfigError(f"--input mvn:{arg}: the port must be an integer, e.g. mvn:9763 or mvn:ADDRESS:9763") from None
+    return {"port": port, "host": host or "127.0.0.1"}
+
+
+@register_source("mvn", args=mvn_args)
 def mvn_source(*, port: int = MVN_DEFAULT_PORT, host: str = "127.0.0.1", stale_after_s: float = 0.25) -> InputSource:
     """The MVN stream on udp ``host:port``; input older than ``stale_after_s`` [s] stops the commands."""
     return MvnSource(port, host=host, config=LiveInputConfig(stale_after_s=stale_after_s))
