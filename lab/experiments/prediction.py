@@ -36,6 +36,7 @@ from robot_station.prediction.blas_threads import rerun_single_threaded
 from robot_station.prediction.config import OnlineConfig, PrompConfig
 from robot_station.prediction.metrics import hand_rms_cm, posture_rms_deg
 from lab.experiments.datasets import iter_datasets
+from lab.experiments.paper_fig4 import PROTOCOL_TASK, paper_protocol_motion, plot_paper_protocol, summarise_paper_protocol
 from robot_station.prediction.motions import motion_segment
 from robot_station.prediction.online import OnlinePredictor
 from robot_station.prediction.predictor import PrompPredictor
@@ -238,6 +239,7 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
         for p in cfg.presets
     }
     seeds_seen: dict[str, list[int]] = {p: [] for p in cfg.presets}
+    paper_protocol: dict[str, list[dict[str, dict[str, float]]]] = {p: [] for p in cfg.presets}
     novelty: dict[str, dict[str, dict[str, list[bool]]]] = {}
     timing: dict[str, float] = {"fit_s": 0.0, "fig4_s": 0.0, "fig5_promp_s": 0.0, "lstm_train_s": 0.0}
     paper_online = OnlineConfig(correlated=False, rerecognize_every_s=0.0, speed_spread=0.0, future_sd=0.0)
@@ -254,6 +256,9 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
             m = fig4_motion(lib, tr, cfg)
             m["seed"] = seed
             per_motion[preset].append(m)
+            if tr.task == PROTOCOL_TASK:  # the paper's Fig. 4 protocol on the same motions
+                n_rec = _prefix(tr, cfg.recognition_fraction)
+                paper_protocol[preset].append(paper_protocol_motion(lib, tr, lib.recognize(tr.t_s[:n_rec], tr.values[:n_rec])))
         timing["fig4_s"] += time.perf_counter() - t0
         if cfg.novelty_check:
             nc = novelty_check(train, tests, cfg)
@@ -299,11 +304,13 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
         }
         for p, nd in novelty.items()
     }
+    results["fig4_paper_protocol"] = summarise_paper_protocol(paper_protocol)
     timing["total_s"] = time.perf_counter() - t_start
     results["timing_s"] = timing
     with open(os.path.join(cfg.out_dir, "results.json"), "w", encoding="utf-8") as fh:
         json.dump(results, fh, indent=1)
     _plots(cfg, per_motion, f5, results)
+    plot_paper_protocol(os.path.join(cfg.out_dir, "fig4_paper_protocol.png"), results["fig4_paper_protocol"])
     return results
 
 
