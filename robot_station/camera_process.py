@@ -111,7 +111,7 @@ class StateBuffer:
 
 
 def _child_main(variant: SceneVariant, mesh_reduction: float, cameras: Sequence[CameraConfig], shm_name: str,
-                nq: int, nmocap: int, conn, stop_evt, nice: int) -> None:  # fmt: skip
+                nq: int, nmocap: int, conn, stop_evt, nice: int, plan=None) -> None:  # fmt: skip
     """The render process: rebuild the scene, render the newest state at each camera's rate, send frames."""
     try:
         import signal
@@ -126,7 +126,12 @@ def _child_main(variant: SceneVariant, mesh_reduction: float, cameras: Sequence[
         select_gl_backend()
         from robot_station.scene import build_scene_spec
 
-        model = build_scene_spec(variant, mesh_reduction=mesh_reduction).compile()
+        if plan is not None:  # the session scene (robot_station/session_scene.py): the same bodies, moved by mocap
+            from robot_station.session_scene import build_session_scene_spec
+
+            model = build_session_scene_spec(plan, mesh_reduction=mesh_reduction).compile()
+        else:
+            model = build_scene_spec(variant, mesh_reduction=mesh_reduction).compile()
         if (model.nq, model.nmocap) != (nq, nmocap):
             raise RenderError(f"render scene has nq={model.nq}, nmocap={model.nmocap}; the simulation has {nq}, {nmocap}")
         buf = StateBuffer(nq, nmocap, name=shm_name)
@@ -169,11 +174,14 @@ class CameraProcess(CameraCounters):
         cameras: the streams.
         sink: called in a receiver thread of this process with every frame (``frame.state.sim`` is None).
         nice: niceness added to the render process (lower CPU priority than the control loop).
+        plan: the session plan when the simulation runs a session scene (the child builds the same one).
     """
 
     def __init__(self, variant: SceneVariant, mesh_reduction: float, nq: int, nmocap: int,
-                 cameras: Sequence[CameraConfig], sink: Callable[[Frame], None], *, nice: int = 10) -> None:  # fmt: skip
+                 cameras: Sequence[CameraConfig], sink: Callable[[Frame], None], *, nice: int = 10,
+                 plan=None) -> None:  # fmt: skip
         self.variant, self.mesh_reduction = variant, mesh_reduction
+        self.plan = plan
         self.cameras = tuple(cameras)
         self._sink = sink
         self.nice = int(nice)
@@ -197,7 +205,7 @@ class CameraProcess(CameraCounters):
         self._proc = self._ctx.Process(
             target=_child_main, name="prescient-cameras", daemon=True,
             args=(self.variant, self.mesh_reduction, self.cameras, self.buffer.name, self.buffer.nq,
-                  self.buffer.nmocap, self._child_conn, self._stop_evt, self.nice),
+                  self.buffer.nmocap, self._child_conn, self._stop_evt, self.nice, self.plan),
         )  # fmt: skip
         try:
             self._proc.start()

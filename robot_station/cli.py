@@ -229,6 +229,14 @@ def _meta(text: str | None) -> dict | None:
     return m
 
 
+def _session_plan(path: str | None):
+    if path is None:
+        return None
+    from robot_station.session_plan import load_session_plan
+
+    return load_session_plan(path)
+
+
 def _clock_step(text: str) -> tuple[float, float]:
     from shared.errors import ConfigError
 
@@ -254,6 +262,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="scene variant name, a task's scene (e.g. PickBoxMid), a task's scene with its object at a "
                    "goal x,y,z in the robot frame [m] (e.g. BottleTable@0.25,-0.20,0.60: a trajectory's goal_m), "
                    "or a JSON file (default bottle_table)")
+    p.add_argument("--session-plan", metavar="FILE", default=None,
+                   help="JSON session plan (the motions, their tasks, goals and session times; written by teleop demo "
+                   "and the experiments): one scene with every motion's furniture and objects, each set up during "
+                   "the rest before its motion (overrides --scene)")
     p.add_argument("--duration-s", type=float, default=None, help="stop after this many seconds [s] (default: run until Ctrl-C)")
     p.add_argument("--rate-hz", type=float, default=100.0, help="control rate [Hz] (default 100)")
     p.add_argument("--watchdog-ms", type=float, default=200.0,
@@ -336,6 +348,7 @@ def main(argv: list[str] | None = None) -> int:
             watchdog=WatchdogConfig(timeout_ms=a.watchdog_ms, resume_s=a.resume_s), cameras=cams,
             deadman=DeadmanConfig(continue_s=a.deadman_s),
             camera_mode=a.camera_mode, render_nice=a.render_nice, telemetry=not a.no_telemetry,
+            session_plan=_session_plan(a.session_plan),
         )  # fmt: skip
         stop = threading.Event()
         # SIGINT too (not only Python's KeyboardInterrupt): a station started in the background of a script

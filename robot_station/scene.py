@@ -420,7 +420,8 @@ HEAD_CAMERA_TILT_RAD = 0.5
 HEAD_CAMERA_FOVY_DEG = 70.0
 
 
-def build_scene_spec(variant: SceneVariant, *, mesh_reduction: float = 0.9, max_image_size: tuple[int, int] = (640, 480)):
+def build_scene_spec(variant: SceneVariant, *, mesh_reduction: float = 0.9, max_image_size: tuple[int, int] = (640, 480),
+                     movable_table: bool = False):
     """Compose the scene for ``variant`` as an ``mujoco.MjSpec`` (not compiled).
 
     The robot is attached with the prefix :data:`ROBOT_PREFIX`; its ``root_link`` is a mocap body, so the
@@ -431,6 +432,8 @@ def build_scene_spec(variant: SceneVariant, *, mesh_reduction: float = 0.9, max_
         variant: where things are.
         mesh_reduction: fraction of mesh triangles removed for rendering speed.
         max_image_size: (width, height) of the largest offscreen image [px].
+        movable_table: the table is a mocap body ``table`` (origin on the floor under the top's centre) that a
+            session moves between motions (:mod:`robot_station.session_scene`), instead of static world geoms.
     """
     import mujoco
 
@@ -456,18 +459,19 @@ def build_scene_spec(variant: SceneVariant, *, mesh_reduction: float = 0.9, max_
                 contype=_STATIC_CONTYPE, conaffinity=_STATIC_CONAFFINITY)  # fmt: skip
 
     def static_box(name: str, center, size, rgba):
-        wb.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(center), size=[s / 2 for s in size],
-                    rgba=rgba, contype=_STATIC_CONTYPE, conaffinity=_STATIC_CONAFFINITY)  # fmt: skip
+        add_static_box(wb, name, center, size, rgba)
 
     # the table: a top and four legs
     depth, width = variant.table_size_m
     h = variant.table_height_m
     cx = variant.table_front_x_m + depth / 2
     wood = [0.55, 0.38, 0.22, 1]
-    static_box("table_top", (cx, 0.0, h - 0.015), (depth, width, 0.03), wood)
+    table = wb.add_body(name="table", pos=[cx, 0.0, 0.0], mocap=True) if movable_table else wb
+    x0 = 0.0 if movable_table else cx
+    add_static_box(table, "table_top", (x0, 0.0, h - 0.015), (depth, width, 0.03), wood)
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-        static_box(f"table_leg{i}", (cx + sx * (depth / 2 - 0.03), sy * (width / 2 - 0.03), (h - 0.03) / 2),
-                   (0.04, 0.04, h - 0.03), wood)  # fmt: skip
+        add_static_box(table, f"table_leg{i}", (x0 + sx * (depth / 2 - 0.03), sy * (width / 2 - 0.03), (h - 0.03) / 2),
+                       (0.04, 0.04, h - 0.03), wood)  # fmt: skip
 
     def stand(name: str, xy, top_z: float):
         """A support whose top is at top_z: on the table if it stands above the table, else on the floor."""
@@ -482,21 +486,13 @@ def build_scene_spec(variant: SceneVariant, *, mesh_reduction: float = 0.9, max_
     if variant.box_xy_m is not None:
         z0 = variant.support_height(variant.box_xy_m, variant.box_support_height_m)
         stand("box_stand", variant.box_xy_m, z0)
-        b = wb.add_body(name="box", pos=[variant.box_xy_m[0], variant.box_xy_m[1], z0 + BOX_SIZE_M[2] / 2])
-        b.add_freejoint(name="box_free")
-        b.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=[s / 2 for s in BOX_SIZE_M], mass=BOX_MASS_KG,
-                   rgba=[0.85, 0.65, 0.3, 1], contype=_OBJECT_CONTYPE, conaffinity=_OBJECT_CONAFFINITY,
-                   friction=[1.2, 0.01, 0.001], condim=4)  # fmt: skip
+        add_box_body(wb, (variant.box_xy_m[0], variant.box_xy_m[1], z0 + BOX_SIZE_M[2] / 2))
     if variant.bottle_xy_m is not None:
         if variant.bottle_on_box:
             z0 = variant.support_height(variant.box_xy_m, variant.box_support_height_m) + BOX_SIZE_M[2]
         else:
             z0 = variant.table_height_m
-        b = wb.add_body(name="bottle", pos=[variant.bottle_xy_m[0], variant.bottle_xy_m[1], z0 + BOTTLE_HEIGHT_M / 2])
-        b.add_freejoint(name="bottle_free")
-        b.add_geom(name="bottle", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[BOTTLE_RADIUS_M, BOTTLE_HEIGHT_M / 2, 0],
-                   mass=BOTTLE_MASS_KG, rgba=[0.2, 0.55, 0.85, 1], contype=_OBJECT_CONTYPE,
-                   conaffinity=_OBJECT_CONAFFINITY)  # fmt: skip
+        add_bottle_body(wb, (variant.bottle_xy_m[0], variant.bottle_xy_m[1], z0 + BOTTLE_HEIGHT_M / 2))
     if variant.place_xy_m is not None:
         z0 = variant.support_height(variant.place_xy_m, variant.place_height_m)
         stand("place_stand", variant.place_xy_m, z0)
@@ -509,6 +505,37 @@ def build_scene_spec(variant: SceneVariant, *, mesh_reduction: float = 0.9, max_
 
     _attach_robot(spec, mesh_reduction)
     return spec
+
+
+def add_static_box(parent, name: str, center, size, rgba) -> None:
+    """A static box geom (furniture: touches the objects and the arms) of full extents ``size`` [m] at ``center``
+    in ``parent``'s frame (the world body, or a mocap body of a session's furniture)."""
+    import mujoco
+
+    parent.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(center), size=[s / 2 for s in size],
+                    rgba=rgba, contype=_STATIC_CONTYPE, conaffinity=_STATIC_CONAFFINITY)  # fmt: skip
+
+
+def add_box_body(worldbody, pos) -> None:
+    """The box (free body ``box``, geom ``box``) with its centre at ``pos`` (x, y, z) [m]."""
+    import mujoco
+
+    b = worldbody.add_body(name="box", pos=list(pos))
+    b.add_freejoint(name="box_free")
+    b.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=[s / 2 for s in BOX_SIZE_M], mass=BOX_MASS_KG,
+               rgba=[0.85, 0.65, 0.3, 1], contype=_OBJECT_CONTYPE, conaffinity=_OBJECT_CONAFFINITY,
+               friction=[1.2, 0.01, 0.001], condim=4)  # fmt: skip
+
+
+def add_bottle_body(worldbody, pos) -> None:
+    """The bottle (free body ``bottle``, geom ``bottle``, axis vertical) with its centre at ``pos`` [m]."""
+    import mujoco
+
+    b = worldbody.add_body(name="bottle", pos=list(pos))
+    b.add_freejoint(name="bottle_free")
+    b.add_geom(name="bottle", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[BOTTLE_RADIUS_M, BOTTLE_HEIGHT_M / 2, 0],
+               mass=BOTTLE_MASS_KG, rgba=[0.2, 0.55, 0.85, 1], contype=_OBJECT_CONTYPE,
+               conaffinity=_OBJECT_CONAFFINITY)  # fmt: skip
 
 
 def _on_table(variant: SceneVariant, xy) -> bool:

@@ -21,12 +21,16 @@ than ``grasp_release_gap_m`` beyond their distance when it was attached.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from robot_station.model import JOINT_NAMES
 from robot_station.scene import ROBOT_PREFIX, SceneVariant, build_scene_spec
 from shared.errors import ConfigError, SimulationError
+
+if TYPE_CHECKING:
+    from robot_station.session_plan import SessionPlan
 
 __all__ = ["SimulationConfig", "Simulation", "SimState"]
 
@@ -108,18 +112,24 @@ class Simulation:
     """
 
     def __init__(self, variant: SceneVariant, config: SimulationConfig | None = None, *,
-                 q0: np.ndarray, T_world_base0: np.ndarray) -> None:  # fmt: skip
+                 q0: np.ndarray, T_world_base0: np.ndarray, plan: "SessionPlan | None" = None) -> None:  # fmt: skip
         import mujoco
 
         self._mj = mujoco
         self.config = cfg = config or SimulationConfig()
         self.variant = variant
-        spec = build_scene_spec(variant, mesh_reduction=cfg.mesh_reduction)
+        self.plan = plan
+        if plan is not None:
+            from robot_station.session_scene import build_session_scene_spec
+
+            spec = build_session_scene_spec(plan, mesh_reduction=cfg.mesh_reduction)
+        else:
+            spec = build_scene_spec(variant, mesh_reduction=cfg.mesh_reduction)
         spec.option.timestep = cfg.timestep_s
         for name in JOINT_NAMES:
             a = spec.add_actuator(name=name, target=ROBOT_PREFIX + name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
             a.set_to_position(kp=cfg.kp, kv=cfg.kv)
-        self._has_box = variant.box_xy_m is not None
+        self._has_box = spec.body("box") is not None
         if self._has_box and cfg.grasp:
             spec.add_equality(name="grasp", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
                               name1=ROBOT_PREFIX + "l_hand", name2="box", active=False)  # fmt: skip
@@ -156,6 +166,11 @@ class Simulation:
         self._contact_ticks = 0
         self.grasped = False
         self.time_s = 0.0
+        self.world = None
+        if plan is not None:
+            from robot_station.session_scene import SessionWorld
+
+            self.world = SessionWorld(plan, m)
         self.reset(q0, T_world_base0)
 
     def _subtree_bodies(self, body: int) -> frozenset[int]:
@@ -183,6 +198,31 @@ class Simulation:
         self._T_base = np.array(T_world_base, dtype=float)
         mj.mj_forward(m, d)
         self.time_s = 0.0
+        if self.world is not None:
+            self.set_up_motion(0)
+
+    def set_up_motion(self, k: int) -> None:
+        """Put the furniture and objects where motion ``k`` of the session plan starts (during the rest before
+        it): stands and table moved, objects at rest at their start poses, the grasp released; a placing motion's
+        box welded between the hands where they are now (it starts held at the chest)."""
+        if self.world is None:
+            raise SimulationError("set_up_motion needs a simulation built with a session plan (--session-plan)")
+        mj, m, d = self._mj, self.model, self.data
+        if self._grasp_eq >= 0:
+            d.eq_active[self._grasp_eq] = 0
+        self.grasped, self._contact_ticks = False, 0
+        start = self.world.start_pose(k, "box")
+        lh, rh = self.hand_positions()
+        self.world.apply(k, d, box_held_at_m=(lh + rh) / 2)
+        mj.mj_forward(m, d)
+        if start is not None and start.held and self._grasp_eq >= 0:
+            self._attach()
+
+    def object_pose(self, name: str) -> tuple[np.ndarray, float]:
+        """Centre (3,) [m] of a scene body and the tilt of its z axis from the vertical [deg]."""
+        b = self.model.body(name).id
+        tilt = float(np.degrees(np.arccos(np.clip(self.data.xmat[b][8], -1.0, 1.0))))
+        return self.data.xpos[b].copy(), tilt
 
     def _set_base(self, T: np.ndarray) -> None:
         self.data.mocap_pos[self.mocap_id] = T[:3, 3]

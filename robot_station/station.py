@@ -43,7 +43,8 @@ from robot_station.estop import EStop, EStopInput
 from robot_station.model import JOINT_NAMES
 from robot_station.pacing import WINDOW, Pacer
 from robot_station.policy import IncomingCommand, make_policy, source_label
-from robot_station.scene import load_scene_variant
+from robot_station.scene import SceneVariant, load_scene_variant
+from robot_station.session_plan import PlanFollower, SessionPlan
 from robot_station.simulation import Simulation, SimulationConfig
 from robot_station.watchdog import CommandWatchdog, ResumeBlend, StopRamp, WatchdogConfig
 from shared.channels import CHANNEL_INDEX, LEFT_HAND, RIGHT_HAND, validate_command_vector
@@ -77,6 +78,9 @@ class StationConfig:
         render_nice: niceness added to the render process (``camera_mode="process"``): the higher, the more the
             kernel favours the control loop over rendering on a busy machine (0 to 19).
         telemetry: publish telemetry every tick.
+        session_plan: the session's motions (:mod:`robot_station.session_plan`): the scene holds every motion's
+            furniture and objects and is set up for each motion during the rest before it
+            (:mod:`robot_station.session_scene`); None: the fixed scene of ``scene``.
     """
 
     scene: str = "bottle_table"
@@ -91,6 +95,7 @@ class StationConfig:
     camera_mode: str = "process"
     render_nice: int = 10
     telemetry: bool = True
+    session_plan: SessionPlan | None = None
 
     def __post_init__(self) -> None:
         if self.camera_mode not in ("process", "thread"):
@@ -149,10 +154,19 @@ class RobotStation:
 
     def __init__(self, config: StationConfig | None = None) -> None:
         self.config = cfg = config or StationConfig()
-        self.variant = load_scene_variant(cfg.scene)
+        if cfg.session_plan is None:
+            self.variant = load_scene_variant(cfg.scene)
+        else:
+            names = ", ".join(m.task for m in cfg.session_plan.motions)
+            self.variant = SceneVariant("session", f"session of {len(cfg.session_plan.motions)} motions: {names}")
         self.controller = WholeBodyController(cfg.controller)
         self.sim = Simulation(self.variant, cfg.simulation, q0=self.controller.joint_positions(),
-                              T_world_base0=self.controller.robot.get_T_world_fbase().copy())  # fmt: skip
+                              T_world_base0=self.controller.robot.get_T_world_fbase().copy(),
+                              plan=cfg.session_plan)  # fmt: skip
+        self.plan_follower = PlanFollower(cfg.session_plan) if cfg.session_plan is not None else None
+        #: motion set-ups done: (robot time [ns], motion index, session time executed [s])
+        self.scene_resets: list[tuple[int, int, float]] = []
+        self._newest_stamp_ns: int | None = None
         self.policy = make_policy(cfg.policy, **dict(cfg.policy_options))
         self.watchdog = CommandWatchdog(cfg.watchdog)
         self.deadman = Deadman(cfg.deadman)
@@ -324,6 +338,8 @@ class RobotStation:
         else:
             ref, source = self._last_ref, "hold"
 
+        if self.plan_follower is not None:
+            self._follow_plan(now_ns, valid, out.info, info)
         control = self.controller.step(ref)
         executed = control.reference
         self._last_ref_velocity = (executed - self._last_ref) / self._dt_s
@@ -354,6 +370,35 @@ class RobotStation:
         )
         return TickResult(now_ns, self.mode, executed, source, seq, control, self.sim.joint_positions(), l_hand,
                           r_hand, com, sum(self.rejected.values()) - n_rej0, info)  # fmt: skip
+
+    def _follow_plan(self, now_ns: int, valid: Sequence[IncomingCommand], policy_info: Mapping[str, Any],
+                     info: dict[str, float | int | str]) -> None:  # fmt: skip
+        """Set the scene up for the next motion of the session plan once the operator time executed passes its
+        reset time, and report the motion, the session time executed and the objects' poses in ``info``."""
+        f = self.plan_follower
+        assert f is not None
+        for c in valid:
+            if c.run != f.run:
+                self._newest_stamp_ns = None
+            f.on_command(c.t_operator_ns, c.run)
+            n = self._newest_stamp_ns
+            self._newest_stamp_ns = c.t_operator_ns if n is None else max(n, c.t_operator_ns)
+        # the operator time executed: the prediction's target when compensated, else the newest command's stamp
+        target = policy_info.get("t_target_operator_ns") if policy_info.get("compensated") else None
+        executed_ns = int(target) if isinstance(target, (int, float)) else self._newest_stamp_ns
+        due = f.update(executed_ns)
+        if due:
+            self.sim.set_up_motion(due[-1])
+            self.scene_resets.append((now_ns, due[-1], f.session_t_s))
+            log.info("session plan: scene set up for motion %d (%s) at session time %.2f s", due[-1],
+                     f.plan.motions[due[-1]].name, f.session_t_s)  # fmt: skip
+        info["plan_motion"] = f.current
+        info["session_t_s"] = f.session_t_s if np.isfinite(f.session_t_s) else -1.0
+        for name in ("bottle", "box"):
+            if self.sim.world is not None and self.sim.world.has(name):
+                p, tilt = self.sim.object_pose(name)
+                info.update({f"{name}_x_m": float(p[0]), f"{name}_y_m": float(p[1]), f"{name}_z_m": float(p[2]),
+                             f"{name}_tilt_deg": tilt})  # fmt: skip
 
     def _set_actuators(self, enabled: bool) -> None:
         """Power the simulated actuators on or off (MuJoCo's actuation disable flag: no actuator force at all;
@@ -452,7 +497,7 @@ def run_station(
         if cfg.camera_mode == "process":
             m = station.sim.model
             cams = CameraProcess(station.variant, cfg.simulation.mesh_reduction, m.nq, m.nmocap, cfg.cameras,
-                                 publish_frame, nice=cfg.render_nice)  # fmt: skip
+                                 publish_frame, nice=cfg.render_nice, plan=cfg.session_plan)  # fmt: skip
         else:
             cams = CameraThread(station.sim.model, cfg.cameras, station.latest_capture, publish_frame)
     feed = cams.publish_state if isinstance(cams, CameraProcess) else None
