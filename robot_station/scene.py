@@ -517,9 +517,12 @@ def add_static_box(parent, name: str, center, size, rgba) -> None:
 
 
 def add_box_body(worldbody, pos) -> None:
-    """The box (free body ``box``, geom ``box``) with its centre at ``pos`` (x, y, z) [m]."""
+    """The box (free body ``box``, geom ``box``) with its centre at ``pos`` (x, y, z) [m], and its grip (mocap
+    body ``box_grip``)."""
     import mujoco
 
+    # the grip: a mocap body (no geom) the two hands carry, to which the grasped box is welded
+    worldbody.add_body(name="box_grip", pos=list(pos), mocap=True)
     b = worldbody.add_body(name="box", pos=list(pos))
     b.add_freejoint(name="box_free")
     b.add_geom(name="box", type=mujoco.mjtGeom.mjGEOM_BOX, size=[s / 2 for s in BOX_SIZE_M], mass=BOX_MASS_KG,
@@ -528,9 +531,13 @@ def add_box_body(worldbody, pos) -> None:
 
 
 def add_bottle_body(worldbody, pos) -> None:
-    """The bottle (free body ``bottle``, geom ``bottle``, axis vertical) with its centre at ``pos`` [m]."""
+    """The bottle (free body ``bottle``, geom ``bottle``, axis vertical) with its centre at ``pos`` [m], and its
+    grip (mocap body ``bottle_grip``)."""
     import mujoco
 
+    # the grip: a mocap body (no geom) a grasping hand carries, to which the grasped bottle is welded
+    # (robot_station/simulation.py: the bottle is held upright)
+    worldbody.add_body(name="bottle_grip", pos=list(pos), mocap=True)
     b = worldbody.add_body(name="bottle", pos=list(pos))
     b.add_freejoint(name="bottle_free")
     b.add_geom(name="bottle", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[BOTTLE_RADIUS_M, BOTTLE_HEIGHT_M / 2, 0],

@@ -2,9 +2,10 @@
 
 The demo and the experiments know the motions they play; they write a plan (``teleop robot --session-plan
 FILE``, JSON of :meth:`SessionPlan.to_mapping`) so that the robot's scene follows the session: before each motion,
-during the still part of the rest before it, the motion's furniture and object are put where the motion expects
-them (:mod:`robot_station.session_scene`). Times are *session times*: seconds from the operator's first sample
-(the first command the robot receives of an operator run is stamped there, within one command period).
+where the operator holds still at its start pose, the motion's furniture and object are put where the motion
+expects them (:attr:`SessionPlan.reset_lead_s`, :mod:`robot_station.session_scene`). Times are *session times*:
+seconds from the operator's first sample (the first command the robot receives of an operator run is stamped
+there, within one command period).
 
 :class:`PlanFollower` is pure: fed the operator time the robot is executing each tick (the stamp of the command
 executed, or the prediction's target time when compensated) it says when the next motion's reset is due. The
@@ -73,12 +74,15 @@ class SessionPlan:
 
     Attributes:
         motions: the motions, non-overlapping, in time order.
-        reset_lead_s: a motion's scene is reset this long before its first sample (in the still part of the
-            rest before it; the rests of the demo and the experiments are still for at least 2 s) [s].
+        reset_lead_s: a motion's scene is reset this long before its first sample [s]. Default 0: at the first
+            sample, where the operator's hands have arrived at the motion's start pose and hold still (both
+            session builders end the move between motions there; a recorded motion then starts at rest, at least
+            0.6 s before the operator moves in the generated datasets), so a placing motion's box is attached
+            between the hands where the motion starts holding it.
     """
 
     motions: tuple[PlannedMotion, ...]
-    reset_lead_s: float = 0.5
+    reset_lead_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.motions:
@@ -118,7 +122,7 @@ class SessionPlan:
         except (KeyError, TypeError, ValueError) as e:
             raise ConfigError(f"session plan: each motion needs name, task, t_start_s, t_motion_start_s, "
                               f"t_motion_end_s, t_end_s (goal_m optional): {e!r}") from None  # fmt: skip
-        return cls(motions, reset_lead_s=float(data.get("reset_lead_s", 0.5)))
+        return cls(motions, reset_lead_s=float(data.get("reset_lead_s", 0.0)))
 
     def to_mapping(self) -> dict[str, Any]:
         return {"version": PLAN_VERSION, "reset_lead_s": self.reset_lead_s,
@@ -156,14 +160,15 @@ class PlanFollower:
         self.plan = plan
         self.t0_operator_ns: int | None = None
         self.run: str | None = None
-        #: index of the motion the scene is set up for (0 from the start: the scene is built for it)
-        self.current = 0
+        #: index of the motion the scene was last set up for (-1: none yet; the scene is built for motion 0,
+        #: and set up for it again at its reset time, where a placing motion's hands hold the box)
+        self.current = -1
         self.session_t_s = float("nan")
 
     def on_command(self, t_operator_ns: int, run: str = "") -> None:
         """A command accepted by the station (operator stamp [ns], operator run id)."""
         if run != self.run:
-            self.run, self.t0_operator_ns, self.current = run, int(t_operator_ns), 0
+            self.run, self.t0_operator_ns, self.current = run, int(t_operator_ns), -1
         elif self.t0_operator_ns is None or t_operator_ns < self.t0_operator_ns:
             self.t0_operator_ns = int(t_operator_ns)
 
@@ -179,11 +184,11 @@ class PlanFollower:
         return due
 
     def reset(self) -> None:
-        self.current = 0
+        self.current = -1
 
 
 def plan_from_segments(segments: Sequence[Any], goals: Mapping[str, Sequence[float] | None], *,
-                       reset_lead_s: float = 0.5) -> SessionPlan:  # fmt: skip
+                       reset_lead_s: float = 0.0) -> SessionPlan:  # fmt: skip
     """A plan from session segments (objects with ``name``, ``task``, ``t_start_s``, ``t_end_s`` and either
     ``t_motion_start_s``/``t_motion_end_s`` or ``motion_start_s``/``motion_end_s``) and each motion's goal by name
     (None: the task's nominal goal)."""

@@ -13,9 +13,25 @@ Each control tick (``tick_s``, 10 ms) runs ``substeps`` physics steps of ``times
   velocity-induced lag (STACK.md: 0.22 mm median hand tracking with these settings);
 - implicitfast integration (explicit Euler diverges with stiff position actuators).
 
-Grasp (documented simplification): when both hands touch the box for ``grasp_contact_ticks`` consecutive ticks,
-the box is welded to the left hand at its current relative pose; it is released when the hands move apart by more
-than ``grasp_release_gap_m`` beyond their distance when it was attached.
+Grasps (documented simplifications; the simulated hands have no finger control):
+
+- the box, two-handed: when both hands touch the box for ``grasp_contact_ticks`` consecutive ticks, the box is
+  held where it is: welded to its grip (a mocap body), which the hands carry, at the hands' midpoint plus the
+  box's offset from it at the grasp, turned with the heading of the line between the hands (a box held between
+  two palms does not tilt with one wrist; welded to the left hand it tilted up to 35 degrees). While held it
+  touches the furniture and the bottle, not the robot. It is released when the hands move apart by more than
+  ``grasp_release_gap_m`` beyond their distance when it was attached. A placing motion starts with the box
+  attached between the hands (:meth:`Simulation.set_up_motion`);
+- the bottle, one hand (the paper's bottle tasks use the right hand; either hand may grasp). The simulated
+  fingers are rigid and stretched forward 15 cm: where a real hand's fingers close around the bottle, they
+  would push it over on the way to the grasp (the bottle of the demo's first motion fell so, 0.4 s before the
+  palm arrived). So the hands and wrists make no contact with the bottle (the forearms do), and the grasp is a
+  proximity rule: when the hand's frame (its palm, where the task plans put the hand: the grasp point on the
+  bottle's near side) stays within ``bottle_grasp_reach_m`` of the bottle's axis horizontally, between its
+  bottom and top, for ``grasp_contact_ticks`` consecutive ticks, the bottle is welded to that hand at its current
+  relative pose. It is released when, after being lifted at least ``bottle_lift_to_arm_m`` above where it was
+  grasped, it touches a support again (the table, a stand, the box): a bottle put down is let go, and the hand
+  that let go grasps again only after its palm has left the bottle's reach.
 """
 
 from __future__ import annotations
@@ -46,9 +62,12 @@ class SimulationConfig:
         kv: position actuator damping [N m s / rad].
         velocity_feedforward: add ``(kv + damping) * q_dot_ref`` as a joint torque.
         mesh_reduction: fraction of mesh triangles removed (rendering speed).
-        grasp: enable the two-handed box grasp.
+        grasp: enable the grasps (two-handed box, one-hand bottle).
         grasp_contact_ticks: consecutive ticks with both hands on the box before it is attached.
         grasp_release_gap_m: the box is released when the hands are this much farther apart than its width [m].
+        bottle_grasp_reach_m: largest horizontal distance of the grasping hand's frame from the bottle's axis [m]
+            (the task plans' grasp point is 3.2 cm from it, the bottle's radius 3 cm).
+        bottle_lift_to_arm_m: a grasped bottle is let go on touching a support only once lifted this much [m].
     """
 
     tick_s: float = 0.01
@@ -60,6 +79,8 @@ class SimulationConfig:
     grasp: bool = True
     grasp_contact_ticks: int = 3
     grasp_release_gap_m: float = 0.05
+    bottle_grasp_reach_m: float = 0.055
+    bottle_lift_to_arm_m: float = 0.02
 
     def __post_init__(self) -> None:
         if not 1e-4 <= self.timestep_s <= 0.01:
@@ -132,7 +153,14 @@ class Simulation:
         self._has_box = spec.body("box") is not None
         if self._has_box and cfg.grasp:
             spec.add_equality(name="grasp", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
-                              name1=ROBOT_PREFIX + "l_hand", name2="box", active=False)  # fmt: skip
+                              name1="box_grip", name2="box", active=False)  # fmt: skip
+        self._has_bottle = spec.body("bottle") is not None
+        if self._has_bottle and cfg.grasp:
+            spec.add_equality(name="bottle_grasp", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                              name1="bottle_grip", name2="bottle", active=False)  # fmt: skip
+            for side in "lr":
+                for link in ("wrist_1", "hand"):  # the open fingers close around the bottle: no contact with it
+                    spec.add_exclude(bodyname1=ROBOT_PREFIX + f"{side}_{link}", bodyname2="bottle")
         try:
             self.model = spec.compile()
         except Exception as e:
@@ -158,6 +186,9 @@ class Simulation:
         self._box_body = m.body("box").id if self._has_box else -1
         self._box_geom = m.geom("box").id if self._has_box else -1
         self._grasp_eq = m.equality("grasp").id if (self._has_box and cfg.grasp) else -1
+        self._box_grip = int(m.body_mocapid[m.body("box_grip").id]) if self._has_box else -1
+        self._box_collision = (int(m.geom_contype[self._box_geom]), int(m.geom_conaffinity[self._box_geom])) if self._has_box else (0, 0)
+        self._bottle = BottleGrasp(self, cfg) if (self._has_bottle and cfg.grasp) else None
         self._hand_bodies = {
             "l": self._subtree_bodies(m.body(ROBOT_PREFIX + "l_wrist_1").id),
             "r": self._subtree_bodies(m.body(ROBOT_PREFIX + "r_wrist_1").id),
@@ -209,8 +240,10 @@ class Simulation:
             raise SimulationError("set_up_motion needs a simulation built with a session plan (--session-plan)")
         mj, m, d = self._mj, self.model, self.data
         if self._grasp_eq >= 0:
-            d.eq_active[self._grasp_eq] = 0
-        self.grasped, self._contact_ticks = False, 0
+            self._release_box()
+        self._contact_ticks = 0
+        if self._bottle is not None:
+            self._bottle.release()
         start = self.world.start_pose(k, "box")
         lh, rh = self.hand_positions()
         self.world.apply(k, d, box_held_at_m=(lh + rh) / 2)
@@ -279,6 +312,10 @@ class Simulation:
             d.mocap_pos[self.mocap_id] = p_from + a * (T_world_base[:3, 3] - p_from)
             qq = quat_from + a * (quat_to - quat_from)
             d.mocap_quat[self.mocap_id] = qq / np.linalg.norm(qq)
+            if self._bottle is not None and self._bottle.side:
+                self._bottle.carry()
+            if self.grasped:
+                self._carry_box()
             mj.mj_step(m, d)
         if not np.all(np.isfinite(d.qpos)):
             raise SimulationError("the physics diverged (non-finite qpos); lower kp or the timestep")
@@ -287,22 +324,44 @@ class Simulation:
         self.time_s += cfg.tick_s
         if self._grasp_eq >= 0:
             self._update_grasp()
+        if self._bottle is not None:
+            self._bottle.update()
 
     # -- grasp ---------------------------------------------------------------------------------------------
+    @property
+    def bottle_grasped_by(self) -> str:
+        """``"l"`` or ``"r"``: the hand holding the bottle, ``""`` when none does."""
+        return self._bottle.side if self._bottle is not None else ""
+
     def hands_touching_box(self) -> tuple[bool, bool]:
         """Whether each hand (wrist and hand bodies) is in contact with the box now."""
+        return self.hands_touching(self._box_geom)
+
+    def hands_touching(self, geom: int) -> tuple[bool, bool]:
+        """Whether each hand (wrist and hand bodies) is in contact with geom id ``geom`` now."""
         d, m = self.data, self.model
         touch = {"l": False, "r": False}
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
-            if self._box_geom not in (g1, g2):
+            if geom not in (g1, g2):
                 continue
-            other = int(m.geom_bodyid[g2 if g1 == self._box_geom else g1])
+            other = int(m.geom_bodyid[g2 if g1 == geom else g1])
             for side in "lr":
                 if other in self._hand_bodies[side]:
                     touch[side] = True
         return touch["l"], touch["r"]
+
+    def touches_support(self, geom: int) -> bool:
+        """Whether geom id ``geom`` touches a non-robot geom other than itself (table, stand, floor, the box)."""
+        d, m = self.data, self.model
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
+            if geom in (g1, g2):
+                other = g2 if g1 == geom else g1
+                if int(m.geom_bodyid[other]) not in self._robot_bodies:
+                    return True
+        return False
 
     def robot_object_contacts(self) -> int:
         """Number of active contacts between a robot geom and a scene object (box, bottle)."""
@@ -325,23 +384,122 @@ class Simulation:
         else:
             lh, rh = self.hand_positions()
             if np.linalg.norm(lh - rh) > self._grasp_hand_distance_m + self.config.grasp_release_gap_m:
-                d.eq_active[self._grasp_eq] = 0
-                self.grasped = False
+                self._release_box()
                 self._contact_ticks = 0
 
+    @staticmethod
+    def _yaw(lh: np.ndarray, rh: np.ndarray) -> float:
+        """Heading of the line from the right hand to the left one, minus 90 degrees: the box's x axis [rad]."""
+        v = lh - rh
+        return float(np.arctan2(v[1], v[0]) - np.pi / 2)
+
+    def _grip_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where the held box's grip is now: the hands' midpoint plus the offset at the grasp turned by the hands'
+        heading change, and the box's orientation at the grasp turned by it (about the vertical only)."""
+        lh, rh = self.hand_positions()
+        a = self._yaw(lh, rh) - self._grasp_yaw
+        Rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+        return (lh + rh) / 2 + Rz @ self._grasp_offset, Rz @ self._grasp_R
+
+    def _carry_box(self) -> None:
+        p, R = self._grip_pose()
+        self.data.mocap_pos[self._box_grip] = p
+        self.data.mocap_quat[self._box_grip] = _quat_from_matrix(R)
+
+    def _release_box(self) -> None:
+        m, d = self.model, self.data
+        d.eq_active[self._grasp_eq] = 0
+        m.geom_contype[self._box_geom], m.geom_conaffinity[self._box_geom] = self._box_collision
+        self.grasped = False
+
     def _attach(self) -> None:
-        mj, m, d = self._mj, self.model, self.data
-        p1, R1 = d.xpos[self.l_hand_body], d.xmat[self.l_hand_body].reshape(3, 3)
-        p2, R2 = d.xpos[self._box_body], d.xmat[self._box_body].reshape(3, 3)
-        # weld data: anchor (3, on body2), relpose position (3) and quaternion (4) of body2 in body1, torquescale
-        rel_p = R1.T @ (p2 - p1)
-        rel_q = _quat_from_matrix(R1.T @ R2)
+        """Hold the box where it is: welded to its grip, carried by the hands (:meth:`_grip_pose`); while held it
+        touches the furniture and the bottle but not the robot (the hands' contacts would fight the weld)."""
+        m, d = self.model, self.data
+        lh, rh = self.hand_positions()
+        self._grasp_yaw = self._yaw(lh, rh)
+        self._grasp_offset = d.xpos[self._box_body] - (lh + rh) / 2
+        self._grasp_R = d.xmat[self._box_body].reshape(3, 3).copy()
+        self._carry_box()
         eq = m.eq_data[self._grasp_eq]
-        eq[:3] = 0.0
-        eq[3:6] = rel_p
-        eq[6:10] = rel_q
+        eq[:10] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)  # anchor, relative position and quaternion
         eq[10] = 1.0
         d.eq_active[self._grasp_eq] = 1
-        lh, rh = self.hand_positions()
+        # contype 4 touches no robot geom (robot conaffinity 0 or 1); conaffinity 1 keeps the static world and
+        # the bottle (contype 1) touching it
+        m.geom_contype[self._box_geom], m.geom_conaffinity[self._box_geom] = 4, 1
         self._grasp_hand_distance_m = float(np.linalg.norm(lh - rh))
         self.grasped = True
+
+
+class BottleGrasp:
+    """The one-hand bottle grasp rule of the module docstring, on a :class:`Simulation` with a bottle.
+
+    The grasped bottle is welded to its grip, a mocap body moved every physics step to the grasping hand's
+    position plus the bottle's offset from it at the grasp (robot frame): the bottle follows the hand and stays
+    as upright as when it was grasped (a person carries a bottle upright; a weld to the hand itself tilted it
+    with the wrist by up to 25 degrees, and a bottle put down tilted and turning fell when let go).
+    """
+
+    def __init__(self, sim: Simulation, cfg: SimulationConfig) -> None:
+        m = sim.model
+        self.sim, self.cfg = sim, cfg
+        self.body = m.body("bottle").id
+        self.geom = m.geom("bottle").id
+        self.grip = int(m.body_mocapid[m.body("bottle_grip").id])
+        self.eq = m.equality("bottle_grasp").id
+        self.hand = {"l": sim.l_hand_body, "r": sim.r_hand_body}
+        self.side = ""
+        self._ticks = {"l": 0, "r": 0}
+        self._offset = np.zeros(3)
+        self._z_grasp = 0.0
+        self._armed = False
+        self._away_first: set[str] = set()
+
+    def release(self) -> None:
+        self.sim.data.eq_active[self.eq] = 0
+        if self.side:
+            self._away_first.add(self.side)  # the hand that let go must leave before it grasps again
+        self.side, self._ticks, self._armed = "", {"l": 0, "r": 0}, False
+
+    def _in_palm(self, side: str) -> bool:
+        from robot_station.scene import BOTTLE_HEIGHT_M
+
+        d = self.sim.data
+        h, b = d.xpos[self.hand[side]], d.xpos[self.body]
+        return bool(np.hypot(h[0] - b[0], h[1] - b[1]) <= self.cfg.bottle_grasp_reach_m
+                    and abs(h[2] - b[2]) <= BOTTLE_HEIGHT_M / 2)  # fmt: skip
+
+    def carry(self) -> None:
+        """Move the grip with the grasping hand (before each physics step)."""
+        d = self.sim.data
+        d.mocap_pos[self.grip] = d.xpos[self.hand[self.side]] + self._offset
+
+    def _attach(self, side: str) -> None:
+        m, d = self.sim.model, self.sim.data
+        self._offset = d.xpos[self.body] - d.xpos[self.hand[side]]
+        d.mocap_pos[self.grip] = d.xpos[self.body]
+        d.mocap_quat[self.grip] = d.xquat[self.body]
+        e = m.eq_data[self.eq]
+        e[:10] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)  # anchor, relative position, relative quaternion
+        e[10] = 1.0
+        d.eq_active[self.eq] = 1
+        self.side, self._z_grasp, self._armed = side, float(d.xpos[self.body][2]), False
+
+    def update(self) -> None:
+        """One tick: attach, arm (lifted) or let go."""
+        d = self.sim.data
+        if self.side:
+            z = float(d.xpos[self.body][2])
+            self._armed = self._armed or z >= self._z_grasp + self.cfg.bottle_lift_to_arm_m
+            if self._armed and self.sim.touches_support(self.geom):
+                self.release()
+            return
+        for side in "rl":
+            near = self._in_palm(side)
+            if not near:
+                self._away_first.discard(side)
+            self._ticks[side] = self._ticks[side] + 1 if (near and side not in self._away_first) else 0
+            if self._ticks[side] >= self.cfg.grasp_contact_ticks:
+                self._attach(side)
+                return

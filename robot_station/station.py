@@ -363,6 +363,7 @@ class RobotStation:
             l_hand_ik_error_mm=control.error("l_hand").value,
             r_hand_ik_error_mm=control.error("r_hand").value,
             grasped=int(self.sim.grasped),
+            bottle_grasped=int(bool(self.sim.bottle_grasped_by)),
             deadman=self.deadman.state,
             estop=self.estop.state,
             estop_ack_seq=self.estop.ack_seq,
@@ -392,7 +393,7 @@ class RobotStation:
             self.scene_resets.append((now_ns, due[-1], f.session_t_s))
             log.info("session plan: scene set up for motion %d (%s) at session time %.2f s", due[-1],
                      f.plan.motions[due[-1]].name, f.session_t_s)  # fmt: skip
-        info["plan_motion"] = f.current
+        info["plan_motion"] = max(f.current, 0)
         info["session_t_s"] = f.session_t_s if np.isfinite(f.session_t_s) else -1.0
         for name in ("bottle", "box"):
             if self.sim.world is not None and self.sim.world.has(name):

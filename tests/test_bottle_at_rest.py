@@ -30,12 +30,12 @@ MAX_TILT_DEG = 5.0
 MAX_DISPLACEMENT_M = 0.01
 SCENE_DIR = Path(__file__).resolve().parents[1] / "deploy" / "scenes"
 
-#: Goals positions of seed 0 the resting right hand still touches: test grasp point (0.229, -0.220, 0.600) m, 11 cm
-#: in front of the resting hand (0.137, -0.164, 0.559) m, so its bottle's near side (x = 0.229 m) is within
-#: reach of the fingers (15 cm long, to x = 0.286 m) pointing forward; no forward-pointing rest hand clears both
-#: it and the box of ``bottle_box`` (right edge y = -0.14 m) and the demo's first bottle: pushed 34.7 mm (tilt at
-#: most 11 degrees, then upright again)
-_TOUCHED_AT_REST = {13}
+#: Goals positions of seed 0 the resting right hand used to touch: test grasp point (0.229, -0.220, 0.600) m, 11 cm
+#: in front of the resting hand (0.137, -0.164, 0.559) m, so its bottle's near side (x = 0.229 m) is within reach
+#: of the fingers (15 cm long, to x = 0.286 m) pointing forward; it was pushed 34.7 mm (tilt at most 11 degrees).
+#: Since the hands and wrists make no contact with the bottle (the one-hand grasp rule of
+#: robot_station/simulation.py: the fingers close around it), it stands like the others.
+_TOUCHED_AT_REST: set[int] = set()
 
 
 def _goal_positions() -> list[tuple[float, float, float]]:

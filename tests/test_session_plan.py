@@ -18,7 +18,7 @@ def _plan(lead_s: float = 0.5) -> SessionPlan:
 
 
 def test_a_reset_is_due_once_when_the_executed_time_passes_the_rest_before_each_motion():
-    f = PlanFollower(_plan())
+    f = PlanFollower(_plan(0.5))
     t0 = 1234 * S
     f.on_command(t0 + 10_000_000, "run")
     f.on_command(t0, "run")  # reordered: the earliest stamp is the session's start
@@ -26,15 +26,15 @@ def test_a_reset_is_due_once_when_the_executed_time_passes_the_rest_before_each_
     for k in range(0, 3000):  # 30 s executed at 100 Hz
         for i in f.update(t0 + k * 10_000_000):
             due[i] = k * 0.01
-    assert sorted(due) == [1, 2]
-    assert due[1] == pytest.approx(16.5, abs=0.011) and due[2] == pytest.approx(26.5, abs=0.011)
+    assert sorted(due) == [0, 1, 2]
+    assert due[0] == pytest.approx(7.5, abs=0.011) and due[1] == pytest.approx(16.5, abs=0.011) and due[2] == pytest.approx(26.5, abs=0.011)
 
 
 def test_a_jump_of_the_executed_time_over_two_resets_reports_both_in_order():
     f = PlanFollower(_plan())
     f.on_command(0, "run")
     assert f.update(5 * S) == []
-    assert f.update(40 * S) == [1, 2]
+    assert f.update(40 * S) == [0, 1, 2]
     assert f.update(41 * S) == []
 
 
@@ -44,14 +44,15 @@ def test_a_new_operator_run_starts_the_session_again():
     f.update(20 * S)
     assert f.current == 1
     f.on_command(100 * S, "r2")
-    assert f.current == 0 and f.t0_operator_ns == 100 * S
-    assert f.update(110 * S) == []
+    assert f.current == -1 and f.t0_operator_ns == 100 * S
+    assert f.update(110 * S) == [0]
+    assert f.update(116.4 * S) == []
     assert f.update(117 * S) == [1]
 
 
 def test_no_reset_before_any_command():
     f = PlanFollower(_plan())
-    assert f.update(50 * S) == [] and f.current == 0
+    assert f.update(50 * S) == [] and f.current == -1
 
 
 def test_the_plan_round_trips_through_its_json_file(tmp_path):
@@ -78,7 +79,7 @@ def test_a_bad_plan_is_refused_with_a_config_error(tmp_path, bad):
 def test_motions_without_a_rest_between_them_are_refused():
     with pytest.raises(ConfigError, match="rest"):
         SessionPlan((PlannedMotion("a", "BottleTable", (0.27, -0.11, 0.6), 0, 1, 2, 3),
-                     PlannedMotion("b", "PickBoxMid", (0.27, 0, 0.49), 3.2, 4, 5, 6)))  # fmt: skip
+                     PlannedMotion("b", "PickBoxMid", (0.27, 0, 0.49), 2.8, 4, 5, 6)))  # fmt: skip
 
 
 def test_a_plan_from_session_segments_keeps_their_times_and_goals():
