@@ -31,7 +31,8 @@ from shared.errors import ConfigError, PrescientError
 from lab.process_group import ManagedProcess, ProcessGroup
 from shared.transport import free_tcp_port
 
-__all__ = ["DemoConfig", "RunResult", "prepare_dataset", "prepare_model", "pick_motions", "scene_of_motions", "run_once",
+__all__ = ["DemoConfig", "RunResult", "prepare_dataset", "prepare_model", "pick_motions", "scene_of_motions",
+           "write_session_plan", "task_report", "run_once",
            "run_demo", "main"]
 
 #: one test motion per scenario of Table I's Multiple Tasks dataset: bottle reaching, box picking, box placing
@@ -207,7 +208,8 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
     scene = scene_of_motions(dataset_dir, motions, out_dir=run_dir, log=log)
     robot_args = ["--listen", ep_robot, "--policy", policy, "--watchdog-ms", f"{cfg.watchdog_ms:g}",
                   "--scene", scene, "--stats-json", str(run_dir / "robot.json"),
-                  "--record-session", str(run_dir / "robot.mcap")]  # the robot side's recording (robot_station/recorder.py)
+                  "--record-session", str(run_dir / "robot.mcap"),  # the robot side's recording (robot_station/recorder.py)
+                  "--session-plan", str(write_session_plan(dataset_dir, motions, cfg, run_dir))]
     if policy == "prescient":
         robot_args += ["--library", str(model)]
     netem_args = ["--operator-listen", ep_op, "--robot-connect", ep_robot, "--profile", cfg.profile,
@@ -315,6 +317,42 @@ def scene_of_motions(dataset_dir: Path, motions: Sequence[str], *, out_dir: Path
     return str(path)
 
 
+def write_session_plan(dataset_dir: Path, motions: Sequence[str], cfg: DemoConfig, out_dir: Path) -> Path:
+    """``out_dir/session_plan.json``: the robot's session plan (:mod:`robot_station.session_plan`) for the
+    operator's session of ``motions`` (the same segments as :func:`lab.operator_session.load_session` with the
+    demo's rests; goals from the manifest's ``goal_m``), so the robot's scene follows the session."""
+    from lab.operator_session import load_session
+    from robot_station.session_plan import plan_from_segments
+
+    man = json.loads((dataset_dir / "manifest.json").read_text())
+    goals = {e["name"]: e.get("goal_m") for e in man["trajectories"]}
+    session = load_session(dataset_dir, motions, rest_s=cfg.rest_s, lead_in_s=cfg.lead_in_s)
+    path = Path(out_dir) / "session_plan.json"
+    plan_from_segments(session.segments, goals).write(path)
+    return path
+
+
+def task_report(out: Path, dataset_dir: Path, motions: Sequence[str], cfg: DemoConfig, runs: Sequence[str]) -> dict[str, Any]:
+    """The task figures of each run (:func:`lab.task_runs.task_section`) from its robot recording, against the same
+    motions played with no delay in this process, and for each failed motion its frames in ``out/failures/`` and
+    its time in the run's operator video (:func:`lab.task_runs.failure_frames`)."""
+    import numpy as np
+
+    from lab.operator_session import load_session
+    from lab.task_runs import failure_frames, play_without_delay, task_section, track_of_recording
+    from robot_station.session_plan import load_session_plan
+
+    plan = load_session_plan(write_session_plan(dataset_dir, motions, cfg, out / "runs"))
+    session = load_session(dataset_dir, motions, rest_s=cfg.rest_s, lead_in_s=cfg.lead_in_s)
+    recs = {r: out / "runs" / r / "robot.mcap" for r in runs if (out / "runs" / r / "robot.mcap").is_file()}
+    section = task_section(plan, {r: track_of_recording(p) for r, p in recs.items()},
+                           play_without_delay(np.asarray(session.trajectory.values), plan))  # fmt: skip
+    for r, p in recs.items():
+        op = out / "runs" / r / "operator.mcap"
+        section[r]["failures"] = failure_frames(section[r], p, op if op.is_file() else None, out / "failures", r)
+    return section
+
+
 def _session_length_s(dataset_dir: Path, motions: Sequence[str], cfg: DemoConfig) -> float:
     man = json.loads((dataset_dir / "manifest.json").read_text())
     dur = {e["name"]: float(e["duration_s"]) for e in man["trajectories"]}
@@ -394,6 +432,8 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), *, model: Path | None = 
         (out / "processes.json").write_text(json.dumps(processes, indent=2, default=str) + "\n")
     log("report: scoring the recordings, writing report.json and plots/")
     report = regenerate(out)
+    log("tasks: scoring the objects against the same motions played with no delay; frames of failed motions")
+    report["tasks"] = task_report(out, ds, motions, cfg, [name for name, _ in cfg.policies])
     if cross_check:
         log("cross-check: the same motions in the one-process simulation of the compensation experiment")
         report["fast_mode_same_motions"] = fast_mode_cross_check(ds, lib, motions, cfg)
@@ -441,6 +481,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"teleop demo: {e}", file=sys.stderr)
         return 1
     print("\n".join(summary_lines(report)))
+    for run, sec in (report.get("tasks") or {}).items():
+        if isinstance(sec, dict) and "summary" in sec:
+            t = sec["summary"]
+            print(f"tasks {run}: {t['task_success']}/{t['n_motions']} succeeded, object in place at onset "
+                  f"{t['object_in_place_at_onset']}/{t['n_motions']}")  # fmt: skip
     print(f"wrote {a.out / 'report.json'}, {a.out / 'operator_view.mp4'} and {a.out / 'plots'}/")
     return 0
 

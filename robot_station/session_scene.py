@@ -38,8 +38,8 @@ __all__ = ["ObjectStart", "MotionLayout", "motion_layouts", "build_session_scene
 
 #: height of a parked stand's or marker's centre: under the floor, out of sight and out of reach [m]
 PARK_Z_M = -3.0
-#: where an unused bottle / box waits, standing on the floor behind the robot to its right / left [m]
-BOTTLE_PARK_M = (-0.45, -0.55, BOTTLE_HEIGHT_M / 2)
+#: where an unused bottle / box waits, standing on the floor behind the robot to its left (out of both cameras) [m]
+BOTTLE_PARK_M = (-0.45, 0.85, BOTTLE_HEIGHT_M / 2)
 BOX_PARK_M = (-0.45, 0.55, BOX_SIZE_M[2] / 2)
 _STAND_RGBA = [0.35, 0.4, 0.5, 1]
 

@@ -96,3 +96,32 @@ def test_a_bottle_left_alone_in_a_session_scene_stays_upright_60_s_with_the_robo
             max_tilt = max(max_tilt, st.sim.object_pose("bottle")[1])
     p, tilt = st.sim.object_pose("bottle")
     assert max(max_tilt, tilt) < 5.0 and np.linalg.norm(p - p0) < 0.01, (max_tilt, p - p0)
+
+
+def _object_pixels(rgb: np.ndarray) -> dict[str, int]:
+    """Pixels of the bottle's blue (0.2, 0.55, 0.85) and of the box's yellow (0.85, 0.65, 0.3) under the scene's
+    light; the table's brown (0.55, 0.38, 0.22) and the grey robot and floor match neither."""
+    r, g, b = (rgb[..., i].astype(int) for i in range(3))
+    return {"bottle": int(((b > r + 60) & (b > g + 15)).sum()), "box": int(((r > b + 100) & (g > b + 60) & (r > g)).sum())}
+
+
+def test_a_frame_rendered_at_each_motions_onset_shows_its_object():
+    """Rendered as the robot's render process does: its own build of the session scene, fed the simulation's
+    state (positions and mocap poses) at the motion's set-up."""
+    import robot_station  # noqa: F401  (chooses the MuJoCo GL backend before mujoco is imported)
+    from robot_station.cameras import CameraConfig, render_once
+    from robot_station.session_scene import build_session_scene_spec
+    from robot_station.station import RobotStation, StationConfig
+
+    st = RobotStation(StationConfig(cameras=(), telemetry=False, session_plan=_plan()))
+    render_model = build_session_scene_spec(_plan()).compile()
+    for k, task in enumerate(TASKS):
+        st.sim.set_up_motion(k)
+        _rest(st, 20)
+        px = _object_pixels(render_once(render_model, st.sim.snapshot(), CameraConfig("head", 320, 240)))
+        own = "bottle" if task.startswith("Bottle") else "box"
+        assert px[own] >= 1000, (task, px)
+        if not task.startswith("Bottle"):
+            assert px["bottle"] < 30, (task, px)  # the bottle is parked out of sight
+        if task == "BottleTable":
+            assert px["box"] < 30, (task, px)

@@ -34,7 +34,7 @@ from lab.experiments.session import Session
 from lab.experiments.simulated_link import SimulatedRun
 from shared.errors import PrescientError, TransportError
 
-__all__ = ["SessionSource", "ReceivedCommands", "OnlineRun", "read_robot_recording", "run_online"]
+__all__ = ["SessionSource", "ReceivedCommands", "OnlineRun", "read_robot_recording", "run_online", "write_session_plan"]
 
 
 class SessionSource:
@@ -172,6 +172,7 @@ def run_online(
     robot_id: str = "cmpexp",
     tail_s: float = 4.0,
     record: bool = True,
+    session_plan: Path | None = None,
 ) -> OnlineRun:
     """Run robot + emulator processes and the operator in this process over ``session``.
 
@@ -187,6 +188,7 @@ def run_online(
         robot_id: the key namespace of this run.
         tail_s: time after the session ends to collect the last telemetry [s].
         record: record the robot's session (every tick and every received command) and score from it.
+        session_plan: the robot's session plan file (:func:`write_session_plan`): its scene follows the session.
     """
     from operator_station.station import OperatorStationConfig, run as run_operator
     from lab.process_group import ProcessGroup
@@ -206,6 +208,8 @@ def run_online(
         robot_args += ["--record-session", str(rec_path)]
     if library_path is not None:
         robot_args += ["--library", str(library_path)]
+    if session_plan is not None:
+        robot_args += ["--session-plan", str(session_plan)]
     telemetry: list[tuple[int, np.ndarray, dict[str, Any]]] = []
     lock = threading.Lock()
 
@@ -266,3 +270,14 @@ def run_online(
     )
     return OnlineRun(run=run, n_telemetry=n_tel, operator_stats=stats, theta_est_ns=theta_est, logs=logs,
                      commands=commands, robot_stats=robot_stats, ticks_source=ticks_source)
+
+
+def write_session_plan(session: Session, goals: dict[str, Any], path: Path) -> Path:
+    """Write the robot's session plan (:mod:`robot_station.session_plan`) of ``session`` to ``path``: its
+    segments' times and each motion's goal by name (a trajectory's ``meta["goal_m"]``; None: the task's nominal
+    one)."""
+    from robot_station.session_plan import plan_from_segments
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    plan_from_segments(session.segments, goals).write(path)
+    return path
