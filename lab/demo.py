@@ -205,7 +205,7 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
     ep_op = f"{scheme}/127.0.0.1:{free_tcp_port()}"
     rec = run_dir / "operator.mcap"
     t0 = time.monotonic()
-    scene = scene_of_motions(dataset_dir, motions, out_dir=run_dir, log=log)
+    scene = scene_of_motions(dataset_dir, motions, out_dir=run_dir)  # the session plan below overrides it
     robot_args = ["--listen", ep_robot, "--policy", policy, "--watchdog-ms", f"{cfg.watchdog_ms:g}",
                   "--scene", scene, "--stats-json", str(run_dir / "robot.json"),
                   "--record-session", str(run_dir / "robot.mcap"),  # the robot side's recording (robot_station/recorder.py)
@@ -228,7 +228,7 @@ def run_once(cfg: DemoConfig, name: str, policy: str, *, out: Path, dataset_dir:
         op_args += ["--secure", str(sec / "operator")]
     codes: dict[str, int | None] = {}
     with ProcessGroup(run_dir / "logs") as group:
-        log(f"{name} run: starting the robot station (--policy {policy}, --scene {scene})")
+        log(f"{name} run: starting the robot station (--policy {policy}, the scene following the session plan)")
         robot = group.start("robot", "robot_station", robot_args)
         _wait_line(robot, "running: scene", cfg.startup_timeout_s)
         netem = group.start("netem", "netem", netem_args)

@@ -469,8 +469,10 @@ class OperatorVideoPipeline:
             lat = self._buffer.latency_ns(self.cfg.reference_camera)
             counts = self._buffer.counters(self.cfg.reference_camera)
         rtt = info.get("round_trip_s")
-        if rtt is None and "tau_f_s" in info:
-            tau_b = info.get("tau_b_hat_s", None if lat is None else lat / 1e9)
+        if rtt is None and isinstance(info.get("tau_f_s"), (int, float)):
+            # telemetry carries an unknown value as "" (the robot's tau_b_hat_s before L is announced)
+            tau_b = info.get("tau_b_hat_s")
+            tau_b = tau_b if isinstance(tau_b, (int, float)) else (None if lat is None else lat / 1e9)
             rtt = None if tau_b is None else float(info["tau_f_s"]) + float(tau_b)
         base: dict[str, Any] = dict(
             round_trip_s=None if rtt is None else float(rtt),

@@ -45,3 +45,17 @@ def test_display_listeners_see_every_frame_shown_at_capture_time_plus_L():
     # shown within 15 ms of capture + L (a loaded 2-core machine's scheduling)
     errors_ms = [(t - (tc + L_ns)) / MS for _, tc, t in shown]
     assert float(np.median(np.abs(errors_ms))) < 15.0, errors_ms
+
+
+def test_the_overlay_takes_an_unknown_telemetry_value_for_unknown():
+    """The robot sends ``tau_b_hat_s`` = "" until L is announced (telemetry carries None as ""); the overlay then
+    shows no round trip instead of failing to compose every frame (the demo's video stopped so under load)."""
+    from types import SimpleNamespace
+
+
+    p = OperatorVideoPipeline(MonotonicClock(), VideoPipelineConfig(cameras=("head",), reference_camera="head", compose=False,
+                                                                    live_view="none"))  # fmt: skip
+    p.on_telemetry(SimpleNamespace(info={"tau_f_s": 0.75, "tau_b_hat_s": "", "blend_weight": 0.0}))
+    assert p.overlay().round_trip_s is None
+    p.on_telemetry(SimpleNamespace(info={"tau_f_s": 0.75, "tau_b_hat_s": 0.75}))
+    assert p.overlay().round_trip_s == pytest.approx(1.5)

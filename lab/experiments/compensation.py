@@ -575,7 +575,7 @@ def _figures(summary: Mapping[str, Any]) -> dict[str, Any]:
 
 def run_online_experiment(
     cfg: CompensationExperimentConfig, out_dir: Path, *, n_motions: int = 18, seed: int | None = None,
-    lead_in_s: float = 10.0, tolerance_rel: float = 0.20,
+    lead_in_s: float = 10.0, tolerance_rel: float = 0.20, no_delay_run: bool = True,
 ) -> dict[str, Any]:
     """The online mode and its agreement with the fast mode.
 
@@ -591,6 +591,11 @@ def run_online_experiment(
     - the fast mode **replayed on the online inputs** (:func:`replay_online_inputs`: the commands and forward
       delays the online robot actually received): a diagnostic separating the delay draws from the processes'
       timing, reported per figure and per motion.
+
+    The robot is given the session plan (its scene follows the session) and ``results["tasks"]`` holds the task
+    success figures (:mod:`lab.experiments.online_tasks`) of the compensated and uncompensated runs and of the
+    same motions with no delay: one more online run with the ``none`` profile (``no_delay_run``) and the session
+    played straight in this process.
 
     Writes ``out_dir/results.json`` and returns it.
     """
@@ -609,11 +614,18 @@ def run_online_experiment(
     profile = fig7_profile(cfg.table_rtt_s)
     latency_ms = profile.backward.delay.mean_ms
     lat_ns = int(round(latency_ms * 1e6))
+    from lab.experiments.online import write_session_plan
+
+    plan_path = write_session_plan(session, {m.name: m.meta.get("goal_m") for m in motions}, out_dir / "session_plan.json")
     runs = {}
     for policy, lib_arg, em_seed in tqdm((("prescient", lib_path, seed), ("delayed", None, seed + 1)),
                                          desc="online runs", unit="run"):  # fmt: skip
         runs[policy] = run_online(session, out_dir, policy=policy, library_path=lib_arg, profile=profile.name, seed=em_seed,
-                                  theta_true_s=cfg.theta_true_s, playout_latency_ms=latency_ms)  # fmt: skip
+                                  theta_true_s=cfg.theta_true_s, playout_latency_ms=latency_ms,
+                                  session_plan=plan_path)  # fmt: skip
+    if no_delay_run:  # the same motions through the emulator with no delay (--profile none): the tasks' reference
+        run_online(session, out_dir / "no_delay", policy="delayed", library_path=None, profile="none", seed=seed + 2,
+                   theta_true_s=cfg.theta_true_s, playout_latency_ms=latency_ms, session_plan=plan_path)  # fmt: skip
     comp, uncomp = runs["prescient"], runs["delayed"]
     scores_online = score_motions(session, comp.run, uncomp.run, playout_latency_ns=lat_ns)
     f_comp, f_uncomp, f_fwd, _, _ = run_condition(lib, session, cfg.table_rtt_s, _rng(seed, "multiple-tasks", cfg.table_rtt_s), cfg)
@@ -677,10 +689,20 @@ def run_online_experiment(
         "ticks_source": {"compensated": comp.ticks_source, "uncompensated": uncomp.ticks_source},
         "telemetry_ticks": {"compensated": comp.n_telemetry, "uncompensated": uncomp.n_telemetry},
         "logs": {**comp.logs, **uncomp.logs},
+        "tasks": _online_tasks(plan_path, session, out_dir, no_delay_run),
         "wall_time_s": time.perf_counter() - t_start,
     }
     (out_dir / "results.json").write_text(json.dumps(results, indent=2, default=_json_default) + "\n")
     return results
+
+
+def _online_tasks(plan_path: Path, session: Session, out_dir: Path, no_delay_run: bool) -> dict[str, Any]:
+    from lab.experiments.online_tasks import online_task_section
+    from robot_station.session_plan import load_session_plan
+
+    return online_task_section(load_session_plan(plan_path), session,
+                               {"compensated": out_dir / "robot_prescient.mcap", "uncompensated": out_dir / "robot_delayed.mcap"},
+                               out_dir / "no_delay" / "robot_delayed.mcap" if no_delay_run else None)  # fmt: skip
 
 
 def _json_default(o: Any) -> Any:
@@ -723,6 +745,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
                    help="test motions played in the online mode, taken round-robin over the tasks (default 18: two of "
                    "every Multiple Tasks task, so that no single motion decides the comparison; about 290 s of "
                    "session per run, two runs, about 13 min in all)")
+    p.add_argument("--no-delay-run", action=argparse.BooleanOptionalAction, default=True,
+                   help="online mode: also play the motions through the emulator with no delay (profile none), the "
+                   "reference of the task success figures (default on; --no-no-delay-run: the in-process playback only)")
     p.add_argument("--tolerance", type=float, default=0.20,
                    help="online mode: agreement tolerance, a fraction of the fast mode's figure (default 0.20 = 20 %%)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="dataset seeds (default: 0 1 2)")
@@ -764,7 +789,8 @@ def main(argv: list[str] | None = None) -> int:
         theta_error_s=a.theta_error, rest_s=a.rest, max_motions=a.max_motions, policy=pol,
     )
     if a.mode == "online":
-        res = run_online_experiment(cfg, a.out, n_motions=a.online_motions, tolerance_rel=a.tolerance)
+        res = run_online_experiment(cfg, a.out, n_motions=a.online_motions, tolerance_rel=a.tolerance,
+                                    no_delay_run=a.no_delay_run)  # fmt: skip
         f = lambda x: "n/a" if x is None else f"{x:.2f}"  # noqa: E731
         print(f"online vs fast mode, {len(res['motions'])} motions, round trip {cfg.table_rtt_s:g} s, tolerance "
               f"{100 * a.tolerance:g} % (compensation error, cm)")
@@ -776,6 +802,11 @@ def main(argv: list[str] | None = None) -> int:
                   f" -> {'agree' if v['agree'] else 'DISAGREE'}; fast replayed on the online inputs {f(r)}")
         if res["unscored_motions"]["online"]:
             print(f"  NOT a valid comparison: motions without any scored tick online: {res['unscored_motions']['online']}")
+        for run in ("no_delay", "no_delay_online", "compensated", "uncompensated"):
+            t = (res["tasks"].get(run) or {}).get("summary")
+            if t:
+                print(f"  task success {run}: {t['task_success']}/{t['n_motions']} (object in place at onset "
+                      f"{t['object_in_place_at_onset']}/{t['n_motions']})")  # fmt: skip
         print(f"  results in {a.out / 'results.json'}")
         return 0 if res["agree"] else 1
     res = run_experiment(cfg, a.out, sweep=not a.no_sweep)
