@@ -95,7 +95,9 @@ def test_an_object_off_its_start_pose_at_onset_is_not_in_place():
     assert not r.object_in_place_at_onset and r.onset_error_cm == pytest.approx(2.0, abs=1e-6)
     assert r.task_success and r.failure == ""  # put down where the reference leaves it all the same
     r = score_tasks(PLAN, _track(bottle_onset_dx=0.02, bottle_end_tilt=80.0), REF)[0]
-    assert r.failure == "object_not_in_place_at_onset" and r.t_failure_s == pytest.approx(2.0, abs=DT)
+    assert r.failure == "not_upright_at_end" and r.t_failure_s == pytest.approx(7.0, abs=DT)
+    assert [name for name, _ in r.failed_rules] == ["object_not_in_place_at_onset", "not_upright_at_end"]
+    assert r.failed_rules[0][1] == pytest.approx(2.0, abs=DT)
     assert score_tasks(PLAN, _track(bottle_onset_dx=0.009), REF)[0].object_in_place_at_onset
 
 

@@ -22,9 +22,11 @@ motion's last sample, in the robot's executed session time):
   ``placed_error_cm`` at most :data:`PLACED_CM`. Without a reference, the end position is compared with the
   object's start (bottles) or the motion's goal (placed boxes), and ``reference`` says so.
 
-A failed motion names the first rule it failed (``failure``) and the tick where that shows (``t_failure_s``,
-session time, and ``t_failure_robot_ns``): the onset for an object out of place, the closest approach for a
-reach or grasp missed, the highest point for a lift too low, the end otherwise.
+A failed motion names the first of its task's rules it failed (``failure``) and the tick where that shows
+(``t_failure_s``, session time, and ``t_failure_robot_ns``): the highest point for a lift too low, the end for a
+bottle left lying or too far, a box dropped or put down too far. ``failed_rules`` lists every rule not met, the
+descriptive ones too, each with its tick's session time: an object out of place at the onset (the onset), a
+reach or grasp missed (the closest approach).
 """
 
 from __future__ import annotations
@@ -97,6 +99,7 @@ class MotionTaskResult:
     failure: str
     t_failure_s: float | None
     t_failure_robot_ns: int | None
+    failed_rules: tuple[tuple[str, float], ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -137,7 +140,7 @@ def _reach_cm(task: str, pos: np.ndarray, lh: np.ndarray, rh: np.ndarray) -> np.
 
 def _unscored(m, obj: str, why: str) -> MotionTaskResult:
     return MotionTaskResult(m.name, m.task, obj, False, False, None, None, False, None, False, None, False, None, None,
-                            None, None, "none", False, why, None, None)  # fmt: skip
+                            None, None, "none", False, why, None, None, ((why, float("nan")),))  # fmt: skip
 
 
 def score_tasks(plan: SessionPlan, track: ObjectTrack,
@@ -207,14 +210,15 @@ def _score_motion(m, obj: str, start, track: ObjectTrack, w: np.ndarray, ref) ->
     else:
         fails += [("placed_too_far", final_err > PLACED_CM, len(w) - 1)]
         decisive = ("placed_too_far",)
-    success = not any(bad for name, bad, _ in fails if name in decisive)
-    first = next(((name, i) for name, bad, i in fails if bad), None)
-    failure, i_fail = ("", None) if success else (first if first is not None else ("", None))
+    failed = [(name, i) for name, bad, i in fails if bad]
+    first = next(((name, i) for name, i in failed if name in decisive), None)
+    failure, i_fail = ("", None) if first is None else first
     return MotionTaskResult(
         m.name, m.task, obj, True, bool(in_place), onset_err, float(tilt[i0]), reached, float(reach[i_reach]), grasped,
         float(rise[i_top]), bool(held[-1]), tuple(float(v) for v in final), float(tilt[-1]), final_err, placed,
-        ref_name, bool(success), failure, None if i_fail is None else float(track.session_t_s[w[i_fail]]),
+        ref_name, first is None, failure, None if i_fail is None else float(track.session_t_s[w[i_fail]]),
         None if i_fail is None else int(track.t_robot_ns[w[i_fail]]),
+        tuple((name, float(track.session_t_s[w[i]])) for name, i in failed),
     )  # fmt: skip
 
 
