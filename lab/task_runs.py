@@ -46,7 +46,7 @@ def track_of_recording(path: str | Path) -> ObjectTrack:
     return track_from_ticks(read_session(path, with_frames=False).topic("/telemetry"))
 
 
-def _reference_ends(results: Sequence[MotionTaskResult]) -> dict[str, tuple[float, float, float]]:
+def _reference_ends(results: Sequence[MotionTaskResult]) -> dict[str, tuple[float, ...]]:
     return {r.motion: r.final_position_m for r in results if r.scored and r.final_position_m is not None}
 
 

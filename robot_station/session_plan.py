@@ -45,7 +45,7 @@ class PlannedMotion:
 
     name: str
     task: str
-    goal_m: tuple[float, float, float]
+    goal_m: tuple[float, ...]
     t_start_s: float
     t_motion_start_s: float
     t_motion_end_s: float

@@ -83,7 +83,7 @@ def _layout(task: str, goal_m) -> MotionLayout:
         z0 = v.support_height(v.box_xy_m, v.box_support_height_m)
         box = ObjectStart((v.box_xy_m[0], v.box_xy_m[1], z0 + BOX_SIZE_M[2] / 2))
     if v.bottle_xy_m is not None:
-        z0 = (v.support_height(v.box_xy_m, v.box_support_height_m) + BOX_SIZE_M[2]) if v.bottle_on_box else v.table_height_m
+        z0 = (v.support_height(v.bottle_xy_m, v.box_support_height_m) + BOX_SIZE_M[2]) if v.bottle_on_box else v.table_height_m
         bottle = ObjectStart((v.bottle_xy_m[0], v.bottle_xy_m[1], z0 + BOTTLE_HEIGHT_M / 2))
     if v.place_xy_m is not None:
         z0 = v.support_height(v.place_xy_m, v.place_height_m)

@@ -90,7 +90,7 @@ class MotionTaskResult:
     grasped: bool
     lifted_cm: float | None
     held_at_end: bool
-    final_position_m: tuple[float, float, float] | None
+    final_position_m: tuple[float, ...] | None
     final_tilt_deg: float | None
     final_error_cm: float | None
     placed_error_cm: float | None
@@ -203,7 +203,7 @@ def _score_motion(m, obj: str, start, track: ObjectTrack, w: np.ndarray, ref) ->
     if obj == "bottle":
         fails += [("not_lifted", rise[i_top] < BOTTLE_LIFT_CM, i_top), ("not_upright_at_end", tilt[-1] > IN_PLACE_DEG, len(w) - 1),
                   ("not_where_the_reference_leaves_it", final_err > BOTTLE_FINAL_CM, len(w) - 1)]  # fmt: skip
-        decisive = ("not_lifted", "not_upright_at_end", "not_where_the_reference_leaves_it")
+        decisive: tuple[str, ...] = ("not_lifted", "not_upright_at_end", "not_where_the_reference_leaves_it")
     elif m.kind == "pick":
         fails += [("not_lifted", rise[i_top] < BOX_LIFT_CM, i_top), ("dropped_before_the_end", not held[-1], len(w) - 1)]
         decisive = ("not_lifted", "dropped_before_the_end")
