@@ -145,6 +145,19 @@ class TickResult:
     info: dict[str, float | int | str]
 
 
+def _scalar_info(policy_info: Mapping[str, Any]) -> dict[str, float | int | str]:
+    """Telemetry carries scalars only: bools as 0/1, None as "", numbers and strings as they are, others dropped."""
+    info: dict[str, float | int | str] = {}
+    for k, v in policy_info.items():
+        if isinstance(v, (bool, np.bool_)):
+            info[k] = int(v)
+        elif isinstance(v, (int, float, str, np.integer, np.floating)):
+            info[k] = v.item() if isinstance(v, np.generic) else v
+        elif v is None:
+            info[k] = ""
+    return info
+
+
 class RobotStation:
     """The station's tick logic (no I/O): see the module docstring.
 
@@ -243,10 +256,41 @@ class RobotStation:
         n_rej0 = sum(self.rejected.values())
         valid, fresh = self._accept(commands)
         overdue = self.watchdog.check(now_ns)
-        info: dict[str, float | int | str] = {}
+        stopped_now = self._on_estops(estops, now_ns)  # the emergency stop comes first, whatever the mode
+        self._update_mode(now_ns, overdue, fresh)
+        out = self.policy.step(now_ns, valid, theta_ns=theta_ns, theta_converged=theta_converged,
+                               playout_latency_ns=playout_latency_ns)  # fmt: skip
+        live = self._checked_output(out.values)
+        info = _scalar_info(out.info)
+        seq = self._newest_seq
+        ref, source = self._reference(now_ns, live, out.info, info)
+        if self.plan_follower is not None:
+            self._follow_plan(now_ns, valid, out.info, info)
+        control = self.controller.step(ref)
+        executed = control.reference
+        self._last_ref_velocity = (executed - self._last_ref) / self._dt_s
+        self._last_ref = executed
+        self.sim.step(control.q, control.qd if self.estop.actuators_enabled else np.zeros_like(control.qd),
+                      control.T_world_base)  # fmt: skip
+        l_hand, r_hand = self.sim.hand_positions()
+        com = self.sim.com()
+        t_state_ns = clock() if clock is not None else now_ns
+        for run, seq_e, t_arrival in stopped_now:  # this tick's output is the stop reference
+            self.estop_events.append({"run": run, "seq": seq_e, "t_arrival_ns": t_arrival, "t_tick_ns": now_ns,
+                                      "t_output_ns": t_state_ns})  # fmt: skip
+        with self._capture_lock:
+            self._latest_capture = CaptureState(t_state_ns, self.sim.snapshot(), l_hand, r_hand, com,
+                                                executed[_LH].copy(), executed[_RH].copy(), seq, self.mode)  # fmt: skip
+        info.update(self._state_info(now_ns, control))
+        return TickResult(now_ns, self.mode, executed, source, seq, control, self.sim.joint_positions(), l_hand,
+                          r_hand, com, sum(self.rejected.values()) - n_rej0, info)  # fmt: skip
 
+    def _on_estops(self, estops: Sequence[tuple], now_ns: int) -> list[tuple[str, int, int | None]]:
+        """Emergency stops and resets received since the previous tick (category 1: a stop ramps the reference
+        down, then disables the actuators; a reset powers them and holds until fresh commands); returns the
+        engaging ones of this tick as (run, seq, arrival)."""
         stopped_now: list[tuple[str, int, int | None]] = []
-        for e in estops:  # the emergency stop comes first (category 1), whatever the mode and the run
+        for e in estops:
             seq, engage, run, current, t_arrival = EStopInput(*e)
             if not self.estop.on_message(seq, engage, now_ns, run=run, from_current_run=current):
                 continue
@@ -263,9 +307,14 @@ class RobotStation:
                 self.mode = "stopped"  # held, actuators powered; resumes on fresh commands
                 self.deadman.rearm()
                 log.warning("emergency stop reset (seq %d): actuators on, holding until fresh commands", seq)
+        return stopped_now
+
+    def _update_mode(self, now_ns: int, overdue: bool, fresh: int) -> None:
+        """The link-loss state machine (no e-stop engaged): running -> continuing (the dead man's predicted
+        continuation) -> stopping -> stopped, and back through resuming on fresh commands."""
         if self.estop.engaged:
-            pass
-        elif self.mode in ("running", "resuming", "continuing"):
+            return
+        if self.mode in ("running", "resuming", "continuing"):
             dm = self.deadman.update(now_ns, overdue)
             if dm == "continuing" and self.mode != "continuing":
                 self._resume_before_continue = self._resume if self.mode == "resuming" else None
@@ -291,24 +340,21 @@ class RobotStation:
             self.deadman.rearm()
             log.info("fresh commands: resuming")
 
-        out = self.policy.step(now_ns, valid, theta_ns=theta_ns, theta_converged=theta_converged,
-                               playout_latency_ns=playout_latency_ns)  # fmt: skip
-        live = None
-        if out.values is not None:
-            try:
-                live = validate_command_vector(out.values)
-            except ValidationError as e:
-                self.policy_rejected += 1
-                self.rejected[f"policy_{e.reason}"] += 1
-        for k, v in out.info.items():  # telemetry carries scalars only: bools as 0/1, None as "", others dropped
-            if isinstance(v, (bool, np.bool_)):
-                info[k] = int(v)
-            elif isinstance(v, (int, float, str, np.integer, np.floating)):
-                info[k] = v.item() if isinstance(v, np.generic) else v
-            elif v is None:
-                info[k] = ""
-        seq = self._newest_seq
+    def _checked_output(self, values: np.ndarray | None) -> np.ndarray | None:
+        """The policy's reference if it passes the command checks (else counted and dropped)."""
+        if values is None:
+            return None
+        try:
+            return validate_command_vector(values)
+        except ValidationError as e:
+            self.policy_rejected += 1
+            self.rejected[f"policy_{e.reason}"] += 1
+            return None
 
+    def _reference(self, now_ns: int, live: np.ndarray | None, policy_info: Mapping[str, Any],
+                   info: dict[str, float | int | str]) -> tuple[np.ndarray, str]:  # fmt: skip
+        """The reference this tick executes and where it comes from, by mode (the stop ramp, the dead man's
+        continuation, the resume blend, the policy's output, or the last reference held)."""
         if self.mode == "idle" and live is not None:
             self.mode = "resuming"  # blend from the initial posture to the first command
             self._resume = ResumeBlend(self._hold, now_ns, self.config.watchdog.resume_s)
@@ -321,56 +367,37 @@ class RobotStation:
                 self._set_actuators(False)
                 self.mode = "disabled"
                 log.warning("emergency stop complete: actuators disabled until reset")
-            source = "estop" if self.estop.engaged else "stop"
-        elif self.mode == "continuing" and live is not None:
+            return ref, "estop" if self.estop.engaged else "stop"
+        if self.mode == "continuing" and live is not None:
             r = self._resume_before_continue
-            ref = r.apply(live, now_ns) if r is not None else live
-            source = "continue"
-        elif self.mode == "resuming" and live is not None:
+            return (r.apply(live, now_ns) if r is not None else live), "continue"
+        if self.mode == "resuming" and live is not None:
             assert self._resume is not None
             ref = self._resume.apply(live, now_ns)
             info["resume_weight"] = self._resume.weight(now_ns)
             if self._resume.done(now_ns):
                 self.mode, self._resume = "running", None
-            source = "resume"
-        elif self.mode == "running" and live is not None:
-            ref, source = live, source_label(self.policy.name, out.info)
-        else:
-            ref, source = self._last_ref, "hold"
+            return ref, "resume"
+        if self.mode == "running" and live is not None:
+            return live, source_label(self.policy.name, policy_info)
+        return self._last_ref, "hold"
 
-        if self.plan_follower is not None:
-            self._follow_plan(now_ns, valid, out.info, info)
-        control = self.controller.step(ref)
-        executed = control.reference
-        self._last_ref_velocity = (executed - self._last_ref) / self._dt_s
-        self._last_ref = executed
-        self.sim.step(control.q, control.qd if self.estop.actuators_enabled else np.zeros_like(control.qd),
-                      control.T_world_base)  # fmt: skip
-        l_hand, r_hand = self.sim.hand_positions()
-        com = self.sim.com()
-        t_state_ns = clock() if clock is not None else now_ns
-        for run, seq_e, t_arrival in stopped_now:  # this tick's output is the stop reference
-            self.estop_events.append({"run": run, "seq": seq_e, "t_arrival_ns": t_arrival, "t_tick_ns": now_ns,
-                                      "t_output_ns": t_state_ns})  # fmt: skip
-        with self._capture_lock:
-            self._latest_capture = CaptureState(t_state_ns, self.sim.snapshot(), l_hand, r_hand, com,
-                                                executed[_LH].copy(), executed[_RH].copy(), seq, self.mode)  # fmt: skip
-        info.update(
-            mode=self.mode,
-            solve_ms=control.solve_ms,
-            overdue_ms=self.watchdog.overdue_ms(now_ns),
-            com_margin_mm=1e3 * control.com_margin_m,
-            l_hand_ik_error_mm=control.error("l_hand").value,
-            r_hand_ik_error_mm=control.error("r_hand").value,
-            grasped=int(self.sim.grasped),
-            bottle_grasped=int(bool(self.sim.bottle_grasped_by)),
-            deadman=self.deadman.state,
-            estop=self.estop.state,
-            estop_ack_seq=self.estop.ack_seq,
-            estop_ack_run=self.estop.ack_run,
-        )
-        return TickResult(now_ns, self.mode, executed, source, seq, control, self.sim.joint_positions(), l_hand,
-                          r_hand, com, sum(self.rejected.values()) - n_rej0, info)  # fmt: skip
+    def _state_info(self, now_ns: int, control: Any) -> dict[str, float | int | str]:
+        """The tick's state for telemetry: mode, solver, watchdog, grasps, dead man, e-stop and its ack."""
+        return {
+            "mode": self.mode,
+            "solve_ms": control.solve_ms,
+            "overdue_ms": self.watchdog.overdue_ms(now_ns),
+            "com_margin_mm": 1e3 * control.com_margin_m,
+            "l_hand_ik_error_mm": control.error("l_hand").value,
+            "r_hand_ik_error_mm": control.error("r_hand").value,
+            "grasped": int(self.sim.grasped),
+            "bottle_grasped": int(bool(self.sim.bottle_grasped_by)),
+            "deadman": self.deadman.state,
+            "estop": self.estop.state,
+            "estop_ack_seq": self.estop.ack_seq,
+            "estop_ack_run": self.estop.ack_run,
+        }
 
     def _follow_plan(self, now_ns: int, valid: Sequence[IncomingCommand], policy_info: Mapping[str, Any],
                      info: dict[str, float | int | str]) -> None:  # fmt: skip
