@@ -516,19 +516,8 @@ def run_station(
         realtime_priority: if given (1 to 99), run the loop's thread with SCHED_FIFO at this priority (Linux,
             needs root or CAP_SYS_NICE; not inherited by threads or processes started before it). Off by default.
     """
-    from robot_station.camera_process import CameraProcess
-    from robot_station.cameras import CameraThread
-
     cfg = station.config
-    cams: CameraProcess | CameraThread | None = None
-    if publish_frame is not None and cfg.cameras:
-        if cfg.camera_mode == "process":
-            m = station.sim.model
-            cams = CameraProcess(station.variant, cfg.simulation.mesh_reduction, m.nq, m.nmocap, cfg.cameras,
-                                 publish_frame, nice=cfg.render_nice, plan=cfg.session_plan)  # fmt: skip
-        else:
-            cams = CameraThread(station.sim.model, cfg.cameras, station.latest_capture, publish_frame)
-    feed = cams.publish_state if isinstance(cams, CameraProcess) else None
+    cams, feed = _cameras(station, publish_frame)
     pacer = Pacer(cfg.period_ns)
     n_ticks = None if duration_s is None else int(round(duration_s * cfg.rate_hz))
     solve_ms = SampleRing(WINDOW)
@@ -551,13 +540,8 @@ def run_station(
         while not stop_event.is_set() and (n_ticks is None or k < n_ticks):
             pacer.wait()
             now = clock()
-            commands = source.poll() if source is not None else []
-            incoming = [IncomingCommand(c.seq, c.t_operator_ns, c.values, c.t_arrival_ns, getattr(c, "run", ""))
-                        for c in commands]  # fmt: skip
-            poll_estops = getattr(source, "poll_estops", None)
-            estops = [_estop_input(m) for m in poll_estops()] if poll_estops is not None else []
-            res = station.tick(now, incoming, clock=clock, estops=estops,
-                               **(context(now) if context is not None else {}))  # fmt: skip
+            incoming, estops = _received(source)
+            res = station.tick(now, incoming, clock=clock, estops=estops, **(context(now) if context is not None else {}))
             if feed is not None:
                 feed(station.latest_capture())
             solve_ms.append(res.control.solve_ms)
@@ -578,21 +562,54 @@ def run_station(
             cams.stop()
         if bar is not None:
             bar.close()
-    cam_report = {}
-    if cams is not None:
-        for c in cfg.cameras:
-            r = cams.render_ms[c.name].values()
-            cam_report[c.name] = {
-                "frames": cams.frames[c.name],
-                "frames_per_s": cams.frames_per_s(c.name),
-                "render_ms_p50": float(np.median(r)) if r.size else 0.0,
-                "encode_ms_p50": float(np.median(cams.encode_ms[c.name].values())) if r.size else 0.0,
-                "jpeg_bytes_mean": float(np.mean(cams.jpeg_bytes[c.name].values())) if r.size else 0.0,
-                "skipped_periods": cams.skipped[c.name],
-                "width": c.width,
-                "height": c.height,
-            }
-    return LoopReport(pacer.stats.summary(), station.counters(), solve_ms, cam_report, {})
+    return LoopReport(pacer.stats.summary(), station.counters(), solve_ms, _camera_report(cams, cfg.cameras), {})
+
+
+def _cameras(station: RobotStation, publish_frame: Callable[[Frame], None] | None) -> tuple[Any, Any]:
+    """The station's renderer (a process of its own, or a thread; None with cameras off) and what hands it each
+    tick's state (the process reads a shared buffer; the thread reads the station itself: None)."""
+    from robot_station.camera_process import CameraProcess
+    from robot_station.cameras import CameraThread
+
+    cfg = station.config
+    if publish_frame is None or not cfg.cameras:
+        return None, None
+    if cfg.camera_mode == "process":
+        m = station.sim.model
+        proc = CameraProcess(station.variant, cfg.simulation.mesh_reduction, m.nq, m.nmocap, cfg.cameras,
+                             publish_frame, nice=cfg.render_nice, plan=cfg.session_plan)  # fmt: skip
+        return proc, proc.publish_state
+    return CameraThread(station.sim.model, cfg.cameras, station.latest_capture, publish_frame), None
+
+
+def _received(source: CommandSource | None) -> tuple[list[IncomingCommand], list[EStopInput]]:
+    """What arrived since the previous tick: (commands, e-stops)."""
+    if source is None:
+        return [], []
+    incoming = [IncomingCommand(c.seq, c.t_operator_ns, c.values, c.t_arrival_ns, getattr(c, "run", ""))
+                for c in source.poll()]  # fmt: skip
+    poll_estops = getattr(source, "poll_estops", None)
+    return incoming, [_estop_input(m) for m in poll_estops()] if poll_estops is not None else []
+
+
+def _camera_report(cams: Any, cameras: Sequence[CameraConfig]) -> dict[str, dict[str, Any]]:
+    """Per camera: frames, rate, render and encode medians, JPEG size, skipped periods, resolution."""
+    report: dict[str, dict[str, Any]] = {}
+    if cams is None:
+        return report
+    for c in cameras:
+        r = cams.render_ms[c.name].values()
+        report[c.name] = {
+            "frames": cams.frames[c.name],
+            "frames_per_s": cams.frames_per_s(c.name),
+            "render_ms_p50": float(np.median(r)) if r.size else 0.0,
+            "encode_ms_p50": float(np.median(cams.encode_ms[c.name].values())) if r.size else 0.0,
+            "jpeg_bytes_mean": float(np.mean(cams.jpeg_bytes[c.name].values())) if r.size else 0.0,
+            "skipped_periods": cams.skipped[c.name],
+            "width": c.width,
+            "height": c.height,
+        }
+    return report
 
 
 def _estop_input(item: Any) -> EStopInput:
