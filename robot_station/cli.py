@@ -1,8 +1,8 @@
 """``teleop robot``: run the robot station on Zenoh, or write camera snapshots of the scene variants.
 
-The station receives commands on ``prescient/<robot_id>/teleop/command``, executes them at 100 Hz (delayed mode
-until the predictor exists), and publishes video (``.../video/head``, ``.../video/external``) and telemetry.
-:func:`run` is the plain function behind the command; the CLI only parses.
+The station receives commands on ``prescient/<robot_id>/teleop/command``, executes them at 100 Hz, and publishes
+video (``.../video/head``, ``.../video/external``) and telemetry. :func:`robot_station.app.run` is the plain
+function behind the command (the station's composition); this CLI only parses.
 """
 
 from __future__ import annotations
@@ -13,22 +13,11 @@ import logging
 import signal
 import sys
 import threading
-from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
-
-from robot_station.cameras import select_gl_backend
-
-if TYPE_CHECKING:
-    from robot_station.command_link import ReceivedCommand, RobotLink
-    from robot_station.recorder import RobotRecorder
-    from shared.foxglove_live import FoxgloveLiveConfig
+from robot_station.app import run, write_snapshots
 
 __all__ = ["run", "write_snapshots", "main"]
 
 log = logging.getLogger("robot_station")
-
-#: the interpreter's thread switch interval in the robot station [s]
-SWITCH_INTERVAL_S = 0.0002
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -37,213 +26,6 @@ def _size(text: str) -> tuple[int, int]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"size must look like 320x240 (pixels), got {text!r}") from None
     return w, h
-
-
-def write_snapshots(directory: str | Path, scenes: Sequence[str] | None = None,
-                    head_size: tuple[int, int] = (320, 240), external_size: tuple[int, int] = (320, 240)) -> list[Path]:  # fmt: skip
-    """Render both camera views of each scene variant (rest posture) to ``<dir>/<scene>_<camera>.png``.
-
-    Returns:
-        The written paths.
-    """
-    select_gl_backend()
-    import cv2
-    from tqdm import tqdm
-
-    from robot_station.cameras import CameraConfig, render_once
-    from robot_station.controller import WholeBodyController
-    from robot_station.scene import SCENE_VARIANTS, load_scene_variant
-    from robot_station.simulation import Simulation
-
-    out_dir = Path(directory)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    controller = WholeBodyController()
-    written = []
-    for name in tqdm(list(scenes or SCENE_VARIANTS), desc="snapshots", unit="scene"):
-        variant = load_scene_variant(name)
-        sim = Simulation(variant, q0=controller.joint_positions(), T_world_base0=controller.robot.get_T_world_fbase())
-        for cam, size in (("head", head_size), ("external", external_size)):
-            rgb = render_once(sim.model, sim.snapshot(), CameraConfig(cam, *size))
-            path = out_dir / f"{variant.name}_{cam}.png"
-            if not cv2.imwrite(str(path), rgb[:, :, ::-1]):
-                raise OSError(f"could not write {path}")
-            written.append(path)
-    return written
-
-
-class _RecordedLink:
-    """The link as the loop's command source, recording what it hands over."""
-
-    def __init__(self, link: "RobotLink", recorder: "RobotRecorder") -> None:
-        self._link, self._recorder = link, recorder
-
-    def poll(self) -> "list[ReceivedCommand]":
-        cmds = self._link.poll()
-        self._recorder.on_commands(cmds)
-        return cmds
-
-    def poll_estops(self) -> list:
-        return self._link.poll_estops()
-
-
-def _open_recorder(record_session: str | Path | None, foxglove_live: "FoxgloveLiveConfig | None",
-                   meta: dict) -> "RobotRecorder | None":
-    """The session's :class:`robot_station.recorder.RobotRecorder` to a file and/or a Foxglove live server
-    (``foxglove_live``: :class:`shared.foxglove_live.FoxgloveLiveConfig`), or None for neither."""
-    if record_session is None and foxglove_live is None:
-        return None
-    import platform
-
-    from robot_station.recorder import RobotRecorder
-
-    live = None
-    if foxglove_live is not None:
-        from shared.foxglove_live import FoxgloveLive
-
-        live = FoxgloveLive(foxglove_live)
-    meta = {**meta, "python": platform.python_version(), "argv": sys.argv[1:]}
-    return RobotRecorder(None if record_session is None else str(record_session), meta, live=live)
-
-
-def run(station_config, transport, *, robot_id: str = "icub", duration_s: float | None = None,
-        clock_offset_ns: int = 0, clock_drift_ppm: float = 0.0, stats_json: str | None = None,
-        stop_event: threading.Event | None = None, realtime_priority: int | None = None,
-        secure_dir: str | Path | None = None, record_session: str | Path | None = None,
-        meta: dict | None = None, clock_steps: Sequence[tuple[float, float]] = (), link_config=None,
-        foxglove_live: "FoxgloveLiveConfig | None" = None) -> dict:  # fmt: skip
-    """Run the robot station on Zenoh until ``duration_s`` passes, ``stop_event`` is set, or Ctrl-C/SIGTERM.
-
-    Args:
-        station_config: :class:`robot_station.station.StationConfig`.
-        transport: :class:`shared.transport.TransportConfig`.
-        robot_id: namespace of the keys.
-        duration_s: run time [s] (None: until stopped).
-        clock_offset_ns, clock_drift_ppm: artificial robot clock offset [ns] and drift [ppm] (tests of clock sync).
-        stats_json: write the loop report here at the end.
-        realtime_priority: SCHED_FIFO priority of the control loop (None: normal scheduling).
-        secure_dir: the robot's folder of a secure deployment (``teleop certs``): TLS with mutual authentication,
-            deny-by-default access control on the listening session, and only commands signed by a trusted
-            operator key and never seen before are executed (docs/security.md). None: plain transport.
-        record_session: record the session to this MCAP file (:mod:`robot_station.recorder`); None: no recording.
-        meta: extra metadata of the recording (profile, seed, ...).
-        clock_steps: (at_s, delta_s) pairs: step the robot's clock by delta_s seconds at_s seconds after the loop
-            starts (what an NTP step on a real host looks like; fault tests).
-        link_config: :class:`robot_station.command_link.RobotLinkConfig` (None: the defaults).
-        foxglove_live: :class:`shared.foxglove_live.FoxgloveLiveConfig`: serve the session live to the Foxglove
-            app (what the recording holds; with or without ``record_session``); None: no live server.
-
-    Returns:
-        The loop report (:meth:`robot_station.station.LoopReport.as_dict`) with the link's statistics.
-    """
-    select_gl_backend()
-    from robot_station.command_link import RobotLink
-    from robot_station.station import RobotStation, run_station, telemetry_message, video_message
-    from shared.clock import MonotonicClock
-    from shared.keys import Keys
-    from shared.transport import open_session
-
-    station = RobotStation(station_config)
-    # the control loop shares the interpreter lock with the link's callback threads: a thread that waits for it
-    # forces a switch after this interval (Python's default 5 ms, even 1 ms, let a flood of callbacks delay a tick)
-    sys.setswitchinterval(SWITCH_INTERVAL_S)
-    clock = MonotonicClock(offset_ns=clock_offset_ns, drift_ppm=clock_drift_ppm)
-    keys = Keys(robot_id)
-    stop_event = stop_event or threading.Event()
-    verify = verify_estop = None
-    if secure_dir is not None:
-        from shared.secure_transport import SecureDeployment, open_secure_session, secure_transport
-
-        dep = SecureDeployment.load(secure_dir)
-        if dep.robot_id != robot_id:
-            from shared.errors import ConfigError
-
-            raise ConfigError(f"the secure deployment in {secure_dir} is for robot id {dep.robot_id!r}, not {robot_id!r}: "
-                              f"pass --robot-id {dep.robot_id} or create certificates with --robot-id {robot_id}")  # fmt: skip
-        transport = secure_transport(dep, transport, side="robot")
-        verify = verify_estop = dep.verifier()
-        session_cm = open_secure_session(dep, transport)
-    else:
-        session_cm = open_session(transport)
-    from shared.presence import Presence
-
-    with session_cm as session, RobotLink(session, keys, clock, config=link_config, verify=verify, verify_estop=verify_estop) as link, \
-            Presence(session, keys, "robot", clock.now_ns) as presence:  # fmt: skip
-        base_info = {"scene": station.variant.name, "policy": station_config.policy}
-        lib = dict(station_config.policy_options).get("library_path")
-        recorder = _open_recorder(record_session, foxglove_live, {**base_info, "robot_id": robot_id,
-                                                                  "library": str(lib or ""), **(meta or {})})  # fmt: skip
-        source = link if recorder is None else _RecordedLink(link, recorder)
-        if recorder is not None:
-            # the link's running counters every second: a killed station still leaves its rejections on record
-            recorder.watch_link(link.stats, clock.now_ns)
-        shown = {"estop": "clear", "ack": ("", -1), "operator_t": -1}
-
-        def context(now_ns: int) -> dict:
-            c = link.clock_estimate()
-            if recorder is not None:
-                recorder.on_clock(now_ns, c.theta_ns, c.theta_std_ns, c.converged)
-            return {"theta_ns": c.theta_ns, "theta_converged": c.converged, "playout_latency_ns": link.playout_latency_ns()}
-
-        def publish_telemetry(res, k: int) -> None:
-            # what the link refused and the station accepted, every tick (benches watch them for a flood's effect)
-            res.info["link_rejected_total"] = link.rejected_total()
-            res.info["commands_accepted"] = station.accepted
-            lat = link.playout_latency_ns()
-            res.info["playout_latency_ms"] = -1.0 if lat is None else lat * 1e-6
-            if station_config.telemetry:
-                link.publish_telemetry(telemetry_message(res, k))
-            # the e-stop is acknowledged at once (announcement with its state and the seq acted upon)
-            e = str(res.info.get("estop", "clear"))
-            ack = (str(res.info.get("estop_ack_run", "")), int(res.info.get("estop_ack_seq", -1)))
-            if e != shown["estop"] or ack != shown["ack"]:
-                shown["estop"], shown["ack"] = e, ack
-                link.publish_announcement(status="running" if e == "clear" else f"estop_{e}",
-                                          info={**base_info, "estop_ack_run": ack[0], "estop_ack_seq": ack[1]})  # fmt: skip
-            oa = link.operator_announcement()
-            if oa is not None and oa[1] != shown["operator_t"]:
-                shown["operator_t"] = oa[1]
-                presence.on_announcement(oa[0].status, oa[1])
-            if k % 10 == 0:
-                presence.poll()
-
-        def publish_frame(frame) -> None:
-            link.publish_frame(video_message(frame))
-            if recorder is not None:
-                recorder.on_frame(frame)
-
-        link.publish_announcement(status="running", info=base_info)
-        log.info("robot station %r running: scene %s, %d cameras", robot_id, station.variant.name, len(station_config.cameras))
-        def step_clock(delta_s: float) -> None:
-            clock.step(int(round(delta_s * 1e9)))
-            log.warning("robot clock stepped by %+.3f s", delta_s)
-
-        timers = [threading.Timer(at_s, step_clock, args=(delta_s,)) for at_s, delta_s in clock_steps]
-        for t in timers:
-            t.daemon = True
-            t.start()
-        try:
-            report = run_station(station, duration_s=duration_s, source=source, clock=clock.now_ns,
-                                 publish_telemetry=publish_telemetry,
-                                 publish_frame=publish_frame if station_config.cameras else None,
-                                 context=context, stop_event=stop_event, realtime_priority=realtime_priority,
-                                 on_tick=recorder.on_tick if recorder is not None else None)  # fmt: skip
-        except BaseException:
-            if recorder is not None:  # what was recorded up to the failure gets its summary
-                recorder.close()
-            raise
-        link.publish_announcement(status="stopped")
-        out = report.as_dict()
-        out["operator_presence"] = [{"t_robot_ns": t, "state": st} for t, st in presence.view.events]
-        out["link"] = link.stats()
-        if verify is not None:
-            out["link"]["command_auth"] = verify.stats()
-        if recorder is not None:
-            recorder.on_stats(clock.now_ns(), out)
-            recorder.close()
-            out["recording_dropped"] = recorder.dropped
-    if stats_json:
-        Path(stats_json).write_text(json.dumps(out, indent=2, default=str) + "\n")
-    return out
 
 
 def _meta(text: str | None) -> dict | None:
