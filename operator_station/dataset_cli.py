@@ -5,6 +5,8 @@
 * ``stats DIR [--json PATH]``: per-task counts, durations, peak hand speeds, spread between demonstrations,
   and the calibration figures against the paper.
 * ``plot DIR --out FILE.png``: hand paths and speed profiles of every demonstration.
+* ``realism DIR... [--json PATH] [--plot FILE.png]``: the realism statistics of the datasets (pooled per
+  preset) beside those of real recorded human motion (:mod:`operator_station.realism`), with the ranges.
 
 ``DIR`` may also be a published-layout folder (``datasetMultipleTasks/<Task>/p*.csv``) with ``--published``.
 """
@@ -54,6 +56,42 @@ def stats(path: Path, *, published: bool = False, delay_s: float = 0.75) -> dict
     return dataset_stats(_load(path, published), delay_s=delay_s)
 
 
+def realism(dirs: list[Path], *, published: bool = False, real_data: Path | None = None) -> dict:
+    """The realism report of ``dirs`` (grouped by preset) against the real sets (see :mod:`operator_station.realism`)."""
+    from operator_station.realism.compare import realism_report
+    from operator_station.realism.real_data import REAL_SETS, default_real_data_dir
+
+    groups: dict[str, list[Dataset]] = {}
+    for d in dirs:
+        ds = _load(d, published)
+        groups.setdefault(str(ds.manifest.get("preset") or d.name), []).append(ds)
+    root = real_data or default_real_data_dir()
+    real = {name: load(root / archive) for name, (load, archive) in REAL_SETS.items()}
+    return realism_report(groups, real)
+
+
+def _fmt(v: float | None) -> str:
+    return f"{v:8.3f}" if v is not None else "       -"
+
+
+def _print_realism(r: dict) -> None:
+    from operator_station.realism.statistics import STATISTICS
+
+    groups, reals = list(r["datasets"]), list(r["real"])
+    print(f"{'statistic':<32}" + "".join(f"{g[:14]:>16}" for g in groups) + "".join(f"{'real ' + n:>16}" for n in reals))
+    for s in STATISTICS:
+        row = f"{s:<32}"
+        for g in groups:
+            e = r["datasets"][g]
+            row += f"{_fmt(e['statistics'][s]['value'])} {'ok  ' if e['checks'].get(s) else 'FAIL':>7}"
+        for n in reals:
+            ok = r["real"][n]["checks"].get(s)
+            row += f"{_fmt(r['real'][n]['median'].get(s))} {'' if ok is None else ('ok  ' if ok else 'out '):>7}"
+        print(row)
+    for g in groups:
+        print(f"{g}: all ranges hold: {r['datasets'][g]['all_hold']}")
+
+
 def _print_stats(s: dict) -> None:
     print(f"dataset: {s['dataset']}  train {s['n_train']}  test {s['n_test']}")
     print(f"{'task':<14} {'train':>5} {'test':>5} {'dur mean [s]':>12} {'sd':>5} {'peak v human [m/s]':>19} "
@@ -98,6 +136,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("dir", type=Path)
     p.add_argument("--out", type=Path, required=True, help="image file (.png or .pdf)")
     p.add_argument("--published", action="store_true", help="DIR is in the published layout (<Task>/p*.csv)")
+    r = sub.add_parser("realism", help="realism statistics beside real human motion", description=_UNITS)
+    r.add_argument("dirs", type=Path, nargs="+", help="dataset directories (pooled per preset)")
+    r.add_argument("--json", type=Path, help="write the report as JSON to this file")
+    r.add_argument("--plot", type=Path, help="write the side-by-side figure (.png) to this file")
+    r.add_argument("--published", action="store_true", help="the DIRs are in the published layout")
+    r.add_argument("--real-data", type=Path, default=None,
+                   help="folder of the real-data archives (default $PRESCIENT_REAL_DATA or <prefix>/share/prescient/real-data)")
     args = parser.parse_args(argv)
     try:
         if args.command == "generate":
@@ -110,6 +155,21 @@ def main(argv: list[str] | None = None) -> int:
                 args.json.parent.mkdir(parents=True, exist_ok=True)
                 args.json.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
                 print(f"wrote {args.json}")
+        elif args.command == "realism":
+            result = realism(args.dirs, published=args.published, real_data=args.real_data)
+            _print_realism(result)
+            for path, write in ((args.json, lambda p: p.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")),
+                                (args.plot, None)):  # fmt: skip
+                if path is None:
+                    continue
+                path.parent.mkdir(parents=True, exist_ok=True)
+                if write is not None:
+                    write(path)
+                else:
+                    from operator_station.realism.plot import plot_realism
+
+                    plot_realism(result, path)
+                print(f"wrote {path}")
         else:
             from operator_station.dataset_plot import plot_dataset
 
