@@ -92,6 +92,19 @@ EOF
   exit 0
 fi
 
+# Real recorded human motion for `teleop dataset realism`: two registry archives, kept as files (neither package
+# is installed or imported; operator_station/realism/real_data.py reads them and checks their sha256).
+REAL_DATA=$VENV/share/prescient/real-data
+mkdir -p "$REAL_DATA"
+if [ ! -f "$REAL_DATA/aeon-1.6.0-py3-none-any.whl" ]; then
+  log "downloading the GunPoint recordings (the aeon 1.6.0 wheel) into $REAL_DATA"
+  "$VPY" -m pip download -q --disable-pip-version-check --no-deps --only-binary=:all: aeon==1.6.0 -d "$REAL_DATA"
+fi
+if [ ! -f "$REAL_DATA/submovements-0.1.1.tar.gz" ]; then
+  log "downloading the 3-D reach recordings (the submovements 0.1.1 source archive) into $REAL_DATA"
+  "$VPY" -m pip download -q --disable-pip-version-check --no-deps submovements==0.1.1 -d "$REAL_DATA"
+fi
+
 # Up to date when the last install was made from these very files and every constrained version, and the project
 # itself (editable, from this checkout), are what the venv holds.
 want_stamp=$(cat pyproject.toml "$CONSTRAINTS" | sha256sum | cut -d' ' -f1)

@@ -66,6 +66,7 @@ class DemoConfig:
         secure: run every hop on TLS with mutual authentication and access control, and sign every command
             (certificates and keys made once in ``<out>/secure`` with ``teleop certs``' functions;
             docs/security.md).
+        generator: version of the operator model that generates the dataset.
     """
 
     seed: int = 0
@@ -80,6 +81,7 @@ class DemoConfig:
     startup_timeout_s: float = 90.0
     watchdog_ms: float = 200.0
     secure: bool = False
+    generator: str = "2.0.0"
 
     def __post_init__(self) -> None:
         if not self.tasks or self.motions_per_task < 1:
@@ -101,20 +103,23 @@ class _Progress:
         print(f"[demo {time.monotonic() - self.t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
 
-def prepare_dataset(out: Path, seed: int, log: Callable[[str], None]) -> Path:
-    """``out/dataset`` with the Multiple Tasks dataset of ``seed`` (generated unless already there)."""
+def prepare_dataset(out: Path, seed: int, log: Callable[[str], None], generator: str | None = None) -> Path:
+    """``out/dataset`` with the Multiple Tasks dataset of ``seed`` by operator model ``generator`` (default the
+    newest; generated unless already there)."""
     from operator_station.humans.presets import GENERATOR_VERSION, generate_dataset
+
+    version = generator or GENERATOR_VERSION
     from shared.dataset import save_dataset
 
     d = out / "dataset"
     m = d / "manifest.json"
     if m.exists():
         man = json.loads(m.read_text())
-        if man.get("preset") == "multiple-tasks" and man.get("seed") == seed and man.get("generator_version") == GENERATOR_VERSION:
+        if man.get("preset") == "multiple-tasks" and man.get("seed") == seed and man.get("generator_version") == version:
             log(f"dataset: reusing {d.name}/ (multiple-tasks, seed {seed})")
             return d
     log(f"dataset: generating multiple-tasks, seed {seed}")
-    save_dataset(generate_dataset("multiple-tasks", seed), d)
+    save_dataset(generate_dataset("multiple-tasks", seed, generator=version), d)
     return d
 
 
@@ -383,7 +388,7 @@ def run_demo(out: Path, cfg: DemoConfig = DemoConfig(), *, model: Path | None = 
 
     log = _Progress()
     out.mkdir(parents=True, exist_ok=True)
-    ds = prepare_dataset(out, cfg.seed, log)
+    ds = prepare_dataset(out, cfg.seed, log, cfg.generator)
     lib = model if model is not None else prepare_model(out, ds, log)
     motions = pick_motions(ds, cfg.tasks, cfg.motions_per_task)
     processes: dict[str, Any] = {}
@@ -432,9 +437,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--secure", action="store_true",
                    help="every hop on TLS with mutual authentication and access control, every command signed "
                    "(certificates made in DIR/secure; default: plain)")
+    p.add_argument("--generator", choices=("1.0.0", "2.0.0"), default="2.0.0",
+                   help="operator model version of the dataset (default 2.0.0; 1.0.0 reproduces earlier demos)")
     a = p.parse_args(argv)
     try:
-        cfg = DemoConfig(seed=a.seed, tasks=tuple(t for t in a.tasks.split(",") if t), motions_per_task=a.motions_per_task,
+        cfg = DemoConfig(seed=a.seed, generator=a.generator, tasks=tuple(t for t in a.tasks.split(",") if t), motions_per_task=a.motions_per_task,
                          theta_true_s=a.theta_true_s, profile=a.profile, live_view=a.live_view, secure=a.secure)  # fmt: skip
         report = run_demo(a.out, cfg, model=a.model, cross_check=a.cross_check)
     except PrescientError as e:

@@ -29,11 +29,12 @@ _UNITS = (
 )
 
 
-def generate(preset: str, seed: int, out: Path, *, quiet: bool = False) -> Path:
-    """Generate ``preset`` with ``seed`` into ``out``; returns the manifest path."""
+def generate(preset: str, seed: int, out: Path, *, quiet: bool = False, generator: str | None = None) -> Path:
+    """Generate ``preset`` with ``seed`` (operator model version ``generator``, default the newest) into ``out``;
+    returns the manifest path."""
     from tqdm import tqdm
 
-    from operator_station.humans.presets import generate_dataset
+    from operator_station.humans.presets import GENERATOR_VERSION, generate_dataset
 
     with tqdm(total=None, desc=f"{preset} seed {seed}", unit="traj", disable=quiet) as bar:
 
@@ -41,7 +42,7 @@ def generate(preset: str, seed: int, out: Path, *, quiet: bool = False) -> Path:
             bar.total = total
             bar.update(done - bar.n)
 
-        ds = generate_dataset(preset, seed, progress=progress)
+        ds = generate_dataset(preset, seed, generator=generator or GENERATOR_VERSION, progress=progress)
     return save_dataset(ds, out)
 
 
@@ -127,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--seed", type=int, default=0, help="dataset seed (integer >= 0; default 0)")
     g.add_argument("--out", type=Path, required=True, help="output directory (created)")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.add_argument("--generator", choices=("1.0.0", "2.0.0"), default=None,
+                   help="operator model version (default 2.0.0, the newest; 1.0.0 reproduces earlier datasets)")
     s = sub.add_parser("stats", help="statistics and calibration figures", description=_UNITS)
     s.add_argument("dir", type=Path, help="dataset directory (manifest.json) or published folder with --published")
     s.add_argument("--json", type=Path, help="also write the statistics as JSON to this file")
@@ -146,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if args.command == "generate":
-            m = generate(args.preset, args.seed, args.out, quiet=args.quiet)
+            m = generate(args.preset, args.seed, args.out, quiet=args.quiet, generator=args.generator)
             print(f"wrote {m}")
         elif args.command == "stats":
             result = stats(args.dir, published=args.published, delay_s=args.delay_s)

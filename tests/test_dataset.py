@@ -16,7 +16,7 @@ from operator_station.dataset_stats import (
     peak_hand_speed,
     time_normalise,
 )
-from operator_station.humans import generate_dataset
+from operator_station.humans import GENERATOR_VERSION, generate_dataset
 from shared.channels import CHANNEL_INDEX, CHANNEL_NAMES
 from shared.dataset import (
     ICUB_32_JOINTS,
@@ -49,7 +49,7 @@ def test_save_load_round_trip(tmp_path: Path, goals: Dataset):
             assert b.meta[k] == pytest.approx(a.meta[k]) if isinstance(a.meta[k], float) else b.meta[k] == a.meta[k]
         np.testing.assert_allclose(back.human[a.name].values, goals.human[a.name].values, rtol=1e-6, atol=1e-7)
     m = json.loads((tmp_path / "ds" / "manifest.json").read_text())
-    assert m["format"] == "prescient-dataset" and m["generator_version"] == "1.0.0" and m["rate_hz"] == 100.0
+    assert m["format"] == "prescient-dataset" and m["generator_version"] == GENERATOR_VERSION and m["rate_hz"] == 100.0
     assert [c["name"] for c in m["channels"]] == list(CHANNEL_NAMES)
     assert {c["unit"] for c in m["channels"]} == {"m", "rad"}
     header = (tmp_path / "ds" / m["trajectories"][0]["file"]).read_text().splitlines()[0]
@@ -138,7 +138,7 @@ def test_cli_generate_stats_plot(tmp_path: Path):
     assert dataset_main(["stats", str(out), "--json", str(tmp_path / "s.json")]) == 0
     s = json.loads((tmp_path / "s.json").read_text())
     assert s["tasks"]["BottleTable"]["n_train"] == 6 and s["tasks"]["BottleTable"]["n_test"] == 9
-    assert s["dataset"]["generator_version"] == "1.0.0"
+    assert s["dataset"]["generator_version"] == GENERATOR_VERSION == "2.0.0"
     assert "spread_train_rms_hand_m" in s["tasks"]["BottleTable"]
     assert dataset_main(["plot", str(out), "--out", str(tmp_path / "p.png")]) == 0
     assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from operator_station.dataset_stats import peak_hand_speed
-from operator_station.humans import GENERATOR_VERSION, MULTIPLE_TASKS, OperatorConfig, TABLE_I, build_task, generate_dataset, generate_motion
+from operator_station.humans import GENERATOR_VERSION, GENERATOR_VERSIONS, MULTIPLE_TASKS, OperatorConfig, TABLE_I, build_task, generate_dataset, generate_motion
 from shared.min_jerk import Submovement, min_jerk_profile, min_jerk_speed, superpose
 from operator_station.humans.presets import GOAL_MIN_SEPARATION_M, SPEED_EXTRAPOLATION
 from operator_station.humans.tasks import OBSTACLE_STYLES_TEST, OBSTACLE_STYLES_TRAIN
@@ -21,6 +21,8 @@ QUIET = OperatorConfig(
     duration_sd_log=0.0, hold_sd_log=0.0, overlap_max=0.0, endpoint_sd_m=0.0, curvature_mean=0.0, curvature_sd=0.0,
     hesitation_prob=0.0, correction_prob=0.0, posture_sd_rad=0.0, drop_sd_m=0.0, posture_lag_sd_s=0.0,
     tremor_rms_m=0.0, sensor_noise_m=0.0, sensor_drift_m=0.0, joint_noise_rad=0.0, sway_m=0.0,
+    tempo_sd_log=0.0, rate_sd_log=0.0, style_curvature_sd=0.0, style_bias_sd_m=0.0, style_rest_sd_m=0.0,
+    overlap_min=0.0,
 )  # fmt: skip
 
 
@@ -100,8 +102,9 @@ def test_speed_factors_training_range_and_test_extrapolation(multiple_tasks):
     assert np.all((train >= lo) & (train <= hi))
     assert np.all((test >= lo * (1 - SPEED_EXTRAPOLATION)) & (test <= hi * (1 + SPEED_EXTRAPOLATION)))
     assert np.sum(test < lo) >= 3 and np.sum(test > hi) >= 3
-    # training speeds cover most of the +-25 % range
-    assert train.min() < 0.8 and train.max() > 1.2
+    # training speeds cover most of the range (2.0.0: about +-15 %)
+    assert train.min() < lo + 0.2 * (hi - lo) and train.max() > hi - 0.2 * (hi - lo)
+    assert 0.12 <= hi - 1.0 <= 0.15 and 0.12 <= 1.0 - lo <= 0.15
 
 
 def test_duration_scales_inversely_with_speed():
@@ -164,7 +167,9 @@ def test_tremor_is_physiological_8_to_12_hz():
     assert 9.0 <= f[np.argmax(spec)] <= 11.0
     band = (f >= 8.0) & (f <= 12.0)
     assert np.sum(spec[band] ** 2) > 0.8 * np.sum(spec**2)
-    assert float(np.std(x)) == pytest.approx(0.0005, rel=0.05)
+    # the tremor is scaled to its RMS over the three axes together (each axis alone scatters around it)
+    xyz = motions[1].select(("l_hand_x", "l_hand_y", "l_hand_z")) - motions[0].select(("l_hand_x", "l_hand_y", "l_hand_z"))
+    assert float(np.std(xyz)) == pytest.approx(0.0005, rel=0.01)
 
 
 def test_low_box_strategies_back_or_legs():
@@ -213,18 +218,50 @@ def test_unknown_names_are_refused_with_the_valid_ones():
     assert set(MULTIPLE_TASKS) == set(TABLE_I["multiple-tasks"])
 
 
-def test_generator_output_is_frozen_at_its_version():
-    """Any change of the generated values must come with a new GENERATOR_VERSION (the predictor is tuned on
-    1.0.0): this fingerprint of two Goals trajectories (length; mean waist_z, l_hand_z, r_hand_z, torso_pitch)
-    was recorded with 1.0.0. If it fails after an intended change, bump the version and record the new one."""
-    frozen = {
-        "1.0.0": [
-            [912.0, 0.604007797, 0.539432307, 0.599288185, 0.218202614],
-            [1106.0, 0.603511, 0.558997105, 0.604845863, 0.192355956],
-        ]
-    }
-    ds = generate_dataset("goals", 0)
+#: fingerprints of two Goals trajectories of seed 0 (length; mean waist_z, l_hand_z, r_hand_z, torso_pitch) and
+#: the sha256 of every value (rounded to 1e-9) of the whole Goals dataset of seed 0, recorded with each version
+FROZEN = {
+    "1.0.0": (
+        [[912.0, 0.604007797, 0.539432307, 0.599288185, 0.218202614],
+         [1106.0, 0.603511, 0.558997105, 0.604845863, 0.192355956]],
+        "9ff21b392b42320278651a3d844715f9b398007cfd9a8513bb18a016c91d8bdc",
+    ),
+    "2.0.0": (
+        [[924.0, 0.606031803, 0.560564502, 0.614218002, 0.141651508],
+         [962.0, 0.605946396, 0.524201014, 0.579994662, 0.129725781]],
+        "ff4d7a548c96dd6546dbbddae0769144a996515e9a193a38d5d7da41341d5684",
+    ),
+}  # fmt: skip
+
+
+def _values_sha256(ds) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for t in ds.train + ds.test:
+        h.update(t.name.encode())
+        # rounded to 1e-9 (nm, nrad): the checksum does not hang on the last bit of a BLAS build
+        h.update(np.round(t.values, 9).tobytes())
+        h.update(np.round(ds.human[t.name].values, 9).tobytes())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("version", GENERATOR_VERSIONS)
+def test_generator_output_is_frozen_at_its_version(version):
+    """Any change of the generated values must come with a new GENERATOR_VERSION, and every older version
+    stays selectable bit for bit (earlier figures are reproduced with ``generator="1.0.0"``). If this fails
+    after an intended change, bump the version and record the new fingerprint and checksum."""
+    ds = generate_dataset("goals", 0, generator=version)
+    assert ds.manifest["generator_version"] == version
+    assert {t.meta["generator_version"] for t in ds.train + ds.test} == {version}
     cols = [CHANNEL_NAMES.index(c) for c in ("waist_z", "l_hand_z", "r_hand_z", "torso_pitch")]
     got = [[t.n_samples, *t.values.mean(axis=0)[cols]] for t in (ds.train[0], ds.test[-1])]
-    assert GENERATOR_VERSION in frozen, "record the fingerprint of the new generator version here"
-    np.testing.assert_allclose(got, frozen[GENERATOR_VERSION], rtol=0, atol=2e-9)
+    assert version in FROZEN, "record the fingerprint of the new generator version here"
+    np.testing.assert_allclose(got, FROZEN[version][0], rtol=0, atol=2e-9)
+    assert _values_sha256(ds) == FROZEN[version][1]
+
+
+def test_default_generator_is_the_newest():
+    assert GENERATOR_VERSION == GENERATOR_VERSIONS[-1] == "2.0.0"
+    with pytest.raises(ConfigError, match="1.0.0"):
+        generate_dataset("goals", 0, generator="3.0.0")

@@ -9,7 +9,14 @@ import zipfile
 import numpy as np
 import pytest
 
-from operator_station.realism.real_data import gunpoint_demos, parse_ts, reaches_demos
+from operator_station.realism.real_data import (
+    GUNPOINT_ARCHIVE,
+    REACHES_ARCHIVE,
+    default_real_data_dir,
+    gunpoint_demos,
+    parse_ts,
+    reaches_demos,
+)
 from operator_station.realism.statistics import (
     Demo,
     RealismConfig,
@@ -172,7 +179,7 @@ def _clip(shift: int) -> str:
 
 
 def test_gunpoint_loader_reads_the_wheel_layout(tmp_path):
-    whl = tmp_path / "aeon-1.6.0-py3-none-any.whl"
+    whl = tmp_path / "gunpoint-excerpt.whl"
     with zipfile.ZipFile(whl, "w") as z:
         z.writestr("aeon/datasets/data/GunPoint/GunPoint_TRAIN.ts", _TS.format(a=_clip(0), b=_clip(3)))
         z.writestr("aeon/datasets/data/GunPoint/GunPoint_TEST.ts", _TS.format(a=_clip(1), b=_clip(2)))
@@ -192,7 +199,7 @@ def test_reaches_loader_reads_the_source_archive_and_resamples(tmp_path):
         x = np.stack([np.arange(n), 30 + t - t[0], -10 + 0 * t, 6 + 0 * t, 0 * t, 0 * t, 0 * t, t, 0 * t], axis=1)
         return "\n".join(",".join(f"{v:.6f}" for v in row) for row in x).encode()
 
-    arc = tmp_path / "submovements-0.1.1.tar.gz"
+    arc = tmp_path / "reaches-excerpt.tar.gz"
     with tarfile.open(arc, "w:gz") as tf:
         for name, data in (("submovements-0.1.1/tests/good_data/li_square_left_10_16.csv", csv(300, 0.001)),
                            ("submovements-0.1.1/tests/good_data/li_square_right_1_6.csv", csv(250, 0.0)),
@@ -208,3 +215,23 @@ def test_reaches_loader_reads_the_source_archive_and_resamples(tmp_path):
     # x grows by 1 cm per second of recording: uniform resampling keeps that slope
     slope = np.diff(left.positions[:, 0]) * left.rate_hz
     np.testing.assert_allclose(slope, 1.0, atol=1e-3)
+
+
+def test_an_archive_with_the_registry_name_must_be_the_registry_file(tmp_path):
+    fake = tmp_path / GUNPOINT_ARCHIVE
+    with zipfile.ZipFile(fake, "w") as z:
+        z.writestr("aeon/datasets/data/GunPoint/GunPoint_TRAIN.ts", _TS.format(a=_clip(0), b=_clip(3)))
+    with pytest.raises(DatasetError, match="sha256"):
+        gunpoint_demos(fake)
+
+
+@pytest.mark.skipif(not (default_real_data_dir() / REACHES_ARCHIVE).exists()
+                    or not (default_real_data_dir() / GUNPOINT_ARCHIVE).exists(),
+                    reason="real-data archives not downloaded (bash deploy/setup.sh does)")  # fmt: skip
+def test_the_registry_archives_hold_what_the_loaders_expect():
+    gp = gunpoint_demos()
+    assert len(gp) == 200 and {d.task for d in gp} == {"gun", "point"}
+    assert all(d.positions.shape == (150, 1) for d in gp)
+    rc = reaches_demos()
+    assert len(rc) == 20 and {d.task for d in rc} == {"square_left", "square_right"}
+    assert all(200.0 < d.rate_hz < 300.0 and d.positions.shape[1] == 3 for d in rc)

@@ -93,6 +93,7 @@ class CompensationExperimentConfig:
         max_motions: keep only the first motions of each test split (None: all), for a quick run.
         fig6_task: the task of the Fig. 6 example (its first test motion, seed of ``seeds[0]``).
         policy: the policy's settings (recognition inline: the fast mode is deterministic).
+        generator: version of the operator model that generates the datasets (default: the newest).
     """
 
     seeds: tuple[int, ...] = (0, 1, 2)
@@ -107,6 +108,7 @@ class CompensationExperimentConfig:
     max_motions: int | None = None
     fig6_task: str = "PickBoxMid"
     policy: PrescientPolicyConfig = field(default_factory=lambda: PrescientPolicyConfig(recognition="inline"))
+    generator: str = "2.0.0"
 
     def __post_init__(self) -> None:
         if not self.seeds:
@@ -360,7 +362,7 @@ def run_experiment(cfg: CompensationExperimentConfig, out_dir: Path, *, sweep: b
 
     def setup(preset: str, seed: int, tasks: tuple[str, ...] | None = None) -> tuple[TaskLibrary, Session]:
         if (preset, seed) not in libs:
-            ds = generate_dataset(preset, seed)
+            ds = generate_dataset(preset, seed, generator=cfg.generator)
             libs[(preset, seed)] = (train_library(ds.train, cfg.policy), list(ds.test))
         lib, test_all = libs[(preset, seed)]
         if (preset, seed, tasks) not in sessions:
@@ -600,7 +602,7 @@ def run_online_experiment(
     seed = cfg.seeds[0] if seed is None else seed
     out_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    ds = generate_dataset("multiple-tasks", seed)
+    ds = generate_dataset("multiple-tasks", seed, generator=cfg.generator)
     lib = train_library(ds.train, cfg.policy)
     lib_path = out_dir / "library.npz"
     lib.save(str(lib_path))
@@ -726,6 +728,8 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--tolerance", type=float, default=0.20,
                    help="online mode: agreement tolerance, a fraction of the fast mode's figure (default 0.20 = 20 %%)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="dataset seeds (default: 0 1 2)")
+    p.add_argument("--generator", choices=("1.0.0", "2.0.0"), default="2.0.0",
+                   help="operator model version of the generated datasets (default 2.0.0; 1.0.0 reproduces earlier figures)")
     p.add_argument("--rtt", type=float, default=1.5, help="mean round trip tau of the main figures and Table S2 [s] (default 1.5)")
     p.add_argument("--sweep-rtts", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0],
                    help="mean round trips of Fig. 7 [s]")
@@ -761,7 +765,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = CompensationExperimentConfig(
         seeds=tuple(a.seeds), table_rtt_s=a.rtt, sweep_rtts_s=tuple(a.sweep_rtts), sweep_presets=tuple(a.sweep_presets),
         sweep_seeds=None if a.sweep_seeds is None else tuple(a.sweep_seeds), sweep_tasks=tuple(a.sweep_tasks), theta_true_s=a.theta,
-        theta_error_s=a.theta_error, rest_s=a.rest, max_motions=a.max_motions, policy=pol,
+        theta_error_s=a.theta_error, rest_s=a.rest, max_motions=a.max_motions, policy=pol, generator=a.generator,
     )
     if a.mode == "online":
         res = run_online_experiment(cfg, a.out, n_motions=a.online_motions, tolerance_rel=a.tolerance)

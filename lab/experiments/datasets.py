@@ -21,8 +21,10 @@ def find_dataset_dirs(root: str | Path) -> list[Path]:
     return found
 
 
-def iter_datasets(root: str | Path | None, presets: tuple[str, ...], seeds: tuple[int, ...]) -> Iterator[tuple[str, int, object]]:
-    """Yield (preset, seed, Dataset): loaded from ``root`` when given, else generated for presets x seeds."""
+def iter_datasets(root: str | Path | None, presets: tuple[str, ...], seeds: tuple[int, ...],
+                  generator: str | None = None) -> Iterator[tuple[str, int, object]]:  # fmt: skip
+    """Yield (preset, seed, Dataset): loaded from ``root`` when given, else generated for presets x seeds by the
+    operator model version ``generator`` (default: the newest)."""
     if root is not None:
         from shared.dataset import load_dataset
 
@@ -32,8 +34,8 @@ def iter_datasets(root: str | Path | None, presets: tuple[str, ...], seeds: tupl
             if preset in presets:
                 yield preset, int(ds.manifest.get("seed", 0)), ds
         return
-    from operator_station.humans import generate_dataset
+    from operator_station.humans import GENERATOR_VERSION, generate_dataset
 
     for preset in presets:
         for seed in seeds:
-            yield preset, seed, generate_dataset(preset, seed)
+            yield preset, seed, generate_dataset(preset, seed, generator=generator or GENERATOR_VERSION)

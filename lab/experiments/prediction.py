@@ -57,6 +57,7 @@ class ExperimentConfig:
     out_dir: where results.json and the PNG figures go.
     dataset_dir: dataset directory (or a directory of datasets); None generates presets x seeds.
     presets, seeds: which datasets.
+    generator: operator model version of generated datasets (default: the newest).
     recognition_fraction: fraction of each test motion's duration observed before recognition (0.1).
     horizons_s: Fig. 5 horizons [s].
     eval_rate_hz: rate of the Fig. 5 evaluation points [Hz].
@@ -71,6 +72,7 @@ class ExperimentConfig:
     dataset_dir: str | None = None
     presets: tuple[str, ...] = ("multiple-tasks", "obstacles", "goals")
     seeds: tuple[int, ...] = (0, 1, 2)
+    generator: str = "2.0.0"
     recognition_fraction: float = 0.1
     horizons_s: tuple[float, ...] = (1.0, 2.0)
     eval_rate_hz: float = 10.0
@@ -242,7 +244,7 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
     timing: dict[str, float] = {"fit_s": 0.0, "fig4_s": 0.0, "fig5_promp_s": 0.0, "lstm_train_s": 0.0}
     paper_online = OnlineConfig(correlated=False, rerecognize_every_s=0.0, speed_spread=0.0, future_sd=0.0)
     single_online = replace(cfg.online, speed_spread=0.0)
-    for preset, seed, ds in iter_datasets(cfg.dataset_dir, cfg.presets, cfg.seeds):
+    for preset, seed, ds in iter_datasets(cfg.dataset_dir, cfg.presets, cfg.seeds, cfg.generator):
         seeds_seen[preset].append(seed)
         train = [motion_segment(t) for t in ds.train]
         tests = [motion_segment(t) for t in ds.test]
@@ -471,6 +473,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--presets", default="multiple-tasks,obstacles,goals", help="comma-separated presets")
     ap.add_argument("--seeds", default="0,1,2", help="comma-separated dataset seeds (when generating)")
+    ap.add_argument("--generator", choices=("1.0.0", "2.0.0"), default="2.0.0",
+                    help="operator model version when generating (default 2.0.0; 1.0.0 reproduces earlier figures)")
     ap.add_argument("--fast", action="store_true", help="3 LSTM seeds and 10 epochs instead of 10 seeds and 20 epochs")
     ap.add_argument("--no-lstm", action="store_true", help="skip the LSTM baseline")
     ap.add_argument("--cov-reg", type=float, default=PrompConfig().cov_reg, help="weight covariance regularisation [unit^2]")
@@ -496,7 +500,8 @@ def main(argv: list[str] | None = None) -> int:
         from lab.experiments.predictability import BoundConfig, run_bound
 
         bcfg = BoundConfig(n_replays=args.replays, noise=args.bound_noise, started_margin_s=args.started_margin_s)
-        res_b = run_bound([p for p in args.presets.split(",") if p], [int(s) for s in args.seeds.split(",") if s], bcfg)
+        res_b = run_bound([p for p in args.presets.split(",") if p], [int(s) for s in args.seeds.split(",") if s], bcfg,
+                          generator=args.generator)
         os.makedirs(args.out, exist_ok=True)
         with open(os.path.join(args.out, "bound.json"), "w", encoding="utf-8") as fh:
             json.dump(res_b, fh, indent=1)
@@ -510,6 +515,7 @@ def main(argv: list[str] | None = None) -> int:
         dataset_dir=args.dataset,
         presets=tuple(p for p in args.presets.split(",") if p),
         seeds=tuple(int(s) for s in args.seeds.split(",") if s),
+        generator=args.generator,
         lstm_seeds=(0, 1, 2) if args.fast else tuple(range(10)),
         lstm_epochs=10 if args.fast else 20,
         with_lstm=not args.no_lstm,

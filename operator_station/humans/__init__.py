@@ -8,9 +8,9 @@ and the lab's experiments use it to make datasets.
 
 from __future__ import annotations
 
-from operator_station.humans.operator_model import OperatorConfig, generate_motion
-from operator_station.humans.presets import GENERATOR_VERSION, PRESETS, TABLE_I, generate_dataset
+from operator_station.humans.operator_model import OperatorConfig, generate_motion, operator_config
+from operator_station.humans.presets import GENERATOR_VERSION, GENERATOR_VERSIONS, PRESETS, TABLE_I, generate_dataset
 from operator_station.humans.tasks import MULTIPLE_TASKS, TASKS, TaskOptions, build_task
 
-__all__ = ["OperatorConfig", "generate_motion", "GENERATOR_VERSION", "PRESETS", "TABLE_I", "generate_dataset",
+__all__ = ["OperatorConfig", "generate_motion", "GENERATOR_VERSION", "GENERATOR_VERSIONS", "operator_config", "PRESETS", "TABLE_I", "generate_dataset",
            "MULTIPLE_TASKS", "TASKS", "TaskOptions", "build_task"]  # fmt: skip

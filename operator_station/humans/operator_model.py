@@ -45,7 +45,10 @@ from shared.channels import channel
 from shared.errors import ConfigError
 from shared.trajectory import Trajectory
 
-__all__ = ["OperatorConfig", "generate_motion"]
+__all__ = ["MODELS", "OperatorConfig", "generate_motion", "operator_config"]
+
+#: versions of the operator model (the dataset generator's ``generator_version``), oldest first
+MODELS: tuple[str, ...] = ("1.0.0", "2.0.0")
 
 
 def _check_range(name: str, r: tuple[float, float], lo: float, hi: float) -> None:
@@ -57,18 +60,21 @@ def _check_range(name: str, r: tuple[float, float], lo: float, hi: float) -> Non
 class OperatorConfig:
     """Variability of the human operator (see the module docstring for sources). Seconds, metres, radians."""
 
+    model: str = "2.0.0"
     rate_hz: float = 100.0
-    speed_range: tuple[float, float] = (0.75, 1.25)
-    duration_sd_log: float = 0.12
-    hold_sd_log: float = 0.30
+    speed_range: tuple[float, float] = (0.87, 1.13)
+    duration_sd_log: float = 0.09
+    hold_sd_log: float = 0.05
+    overlap_min: float = 0.08
     overlap_max: float = 0.20
-    endpoint_sd_m: float = 0.010
+    endpoint_sd_m: float = 0.004
     curvature_mean: float = 0.06
-    curvature_sd: float = 0.04
-    hesitation_prob: float = 0.15
-    hesitation_pause_s: tuple[float, float] = (0.15, 0.45)
-    correction_prob: float = 0.35
+    curvature_sd: float = 0.015
+    hesitation_prob: float = 0.2
+    hesitation_pause_s: tuple[float, float] = (0.02, 0.12)
+    correction_prob: float = 0.3
     correction_error_frac: float = 0.06
+    correction_s: tuple[float, float] = (0.2, 0.35)
     posture_sd_rad: float = 0.05
     drop_sd_m: float = 0.02
     posture_lag_sd_s: float = 0.10
@@ -76,8 +82,17 @@ class OperatorConfig:
     gaze_head_share: float = 0.7
     tremor_rms_m: float = 0.0004
     tremor_hz: tuple[float, float] = (8.0, 12.0)
-    sensor_noise_m: float = 0.0010
+    sensor_noise_m: float = 0.00015
     sensor_drift_m: float = 0.0020
+    tempo_sd_log: float = 0.03
+    rate_sd_log: float = 0.08
+    rate_tau_s: float = 0.8
+    style_curvature_sd: float = 0.04
+    style_bias_sd_m: float = 0.02
+    style_rest_sd_m: float = 0.02
+    amplitude_exponent: float = 0.55
+    amplitude_ref_m: float = 0.3
+    posture_phase_share: float = 0.4
     joint_noise_rad: float = 0.005
     sway_m: float = 0.003
     rest_start_s: tuple[float, float] = (0.6, 1.2)
@@ -86,26 +101,59 @@ class OperatorConfig:
     body: HumanBody = field(default_factory=HumanBody)
 
     def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise ConfigError(f"OperatorConfig.model = {self.model!r}; valid generator versions: {', '.join(MODELS)}")
         if not (10.0 <= self.rate_hz <= 1000.0):
             raise ConfigError(f"OperatorConfig.rate_hz = {self.rate_hz!r} outside [10, 1000] Hz")
         _check_range("speed_range", self.speed_range, 0.2, 5.0)
         _check_range("hesitation_pause_s", self.hesitation_pause_s, 0.0, 5.0)
         _check_range("gaze_lead_s", self.gaze_lead_s, 0.0, 2.0)
+        _check_range("correction_s", self.correction_s, 0.05, 2.0)
         _check_range("tremor_hz", self.tremor_hz, 1.0, 40.0)
         _check_range("rest_start_s", self.rest_start_s, 0.0, 10.0)
         _check_range("rest_end_s", self.rest_end_s, 0.0, 10.0)
+        if not (0.0 <= self.overlap_min <= self.overlap_max):
+            raise ConfigError(f"OperatorConfig.overlap_min = {self.overlap_min!r} must lie in [0, overlap_max]")
         for name in ("hesitation_prob", "correction_prob", "overlap_max", "gaze_head_share"):
             v = getattr(self, name)
             if not (0.0 <= v <= 1.0):
                 raise ConfigError(f"OperatorConfig.{name} = {v!r} outside [0, 1]")
         for name in ("duration_sd_log", "hold_sd_log", "endpoint_sd_m", "curvature_sd", "correction_error_frac",
                      "posture_sd_rad", "drop_sd_m", "posture_lag_sd_s", "tremor_rms_m", "sensor_noise_m",
-                     "sensor_drift_m", "joint_noise_rad", "sway_m"):
+                     "sensor_drift_m", "joint_noise_rad", "sway_m", "tempo_sd_log", "rate_sd_log", "style_curvature_sd",
+                     "style_bias_sd_m", "style_rest_sd_m", "amplitude_exponent", "posture_phase_share"):
             v = getattr(self, name)
             if not (v >= 0.0 and np.isfinite(v)):
                 raise ConfigError(f"OperatorConfig.{name} = {v!r} must be finite and >= 0")
+        if not (0.05 <= self.rate_tau_s <= 100.0) or not (0.01 <= self.amplitude_ref_m <= 2.0):
+            raise ConfigError(f"OperatorConfig.rate_tau_s = {self.rate_tau_s!r} must lie in [0.05, 100] s and "
+                              f"amplitude_ref_m = {self.amplitude_ref_m!r} in [0.01, 2] m")  # fmt: skip
         if not (0.05 <= self.comfortable_reach_m <= 1.0):
             raise ConfigError(f"OperatorConfig.comfortable_reach_m = {self.comfortable_reach_m!r} outside [0.05, 1] m")
+
+
+def operator_config(version: str) -> OperatorConfig:
+    """The operator of generator ``version``: "1.0.0" (every draw per phase, +-25 % speed, 1 mm sensor noise;
+    kept so that earlier figures can be reproduced bit for bit) or "2.0.0" (the default: a per-trial style)."""
+    if version == "1.0.0":
+        return OperatorConfig(model="1.0.0", speed_range=(0.75, 1.25), duration_sd_log=0.12, hold_sd_log=0.30,
+                              overlap_max=0.20, endpoint_sd_m=0.010, curvature_sd=0.04, sensor_noise_m=0.0010,
+                              hesitation_prob=0.15, hesitation_pause_s=(0.15, 0.45), correction_prob=0.35,
+                              correction_s=(0.25, 0.4))  # fmt: skip
+    if version == "2.0.0":
+        return OperatorConfig()
+    raise ConfigError(f"unknown generator version {version!r}; valid: {', '.join(MODELS)}")
+
+
+@dataclass(frozen=True)
+class _Style:
+    """What a person keeps through one trial (generator 2.0.0): tempo, path curvature, end-point bias, rest."""
+
+    curvature_up: float
+    curvature_lat: float
+    bias_m: np.ndarray
+    rest_offset_m: np.ndarray
+    posture_offset: np.ndarray
 
 
 def _lowpass_noise(rng: np.random.Generator, n: int, dims: int, sd: float, tau_s: float, rate_hz: float) -> np.ndarray:
@@ -115,6 +163,16 @@ def _lowpass_noise(rng: np.random.Generator, n: int, dims: int, sd: float, tau_s
     x0 = rng.normal(0.0, sd, (1, dims))
     y, _ = lfilter([1.0], [1.0, -a], e, axis=0, zi=a * x0)
     return y
+
+
+def _smooth_drift(drift: np.ndarray, rate_hz: float, tau_s: float = 0.5) -> np.ndarray:
+    """Generator 2.0.0: the drift once more low-passed (time constant ``tau_s``, started at its first value),
+    so that it wanders smoothly instead of stepping at every sample (a suit's drift has no velocity noise),
+    rescaled to its sd before."""
+    a = float(np.exp(-1.0 / (tau_s * rate_hz)))
+    y, _ = lfilter([1.0 - a], [1.0, -a], drift, axis=0, zi=a * drift[:1])
+    sd_in, sd_out = float(np.std(drift)), float(np.std(y))
+    return y * (sd_in / sd_out) if sd_out > 0.0 else y
 
 
 def _tremor(rng: np.random.Generator, n: int, rms: float, f_hz: float, rate_hz: float) -> np.ndarray:
@@ -134,14 +192,57 @@ class _Builder:
     def __init__(self, plan: TaskPlan, rng: np.random.Generator, speed: float, cfg: OperatorConfig, rt: Retargeting):
         self.plan, self.rng, self.speed, self.cfg, self.rt = plan, rng, speed, cfg, rt
         self.body = cfg.body
+        self.style: _Style | None = None
+        self.log_rate = 0.0
+        self.tempo_log = 0.0
+        self.wander_log = 0.0
+        self.wander_t_s = 0.0
+
+    def _draw_style(self) -> None:
+        """Generator 2.0.0: the trial's style, drawn before anything else of the trial."""
+        c, rng = self.cfg, self.rng
+        self.style = _Style(
+            curvature_up=float(rng.normal(0.0, c.style_curvature_sd)),
+            curvature_lat=float(rng.normal(0.0, c.style_curvature_sd)),
+            bias_m=rng.normal(0.0, c.style_bias_sd_m, 3),
+            rest_offset_m=rng.normal(0.0, c.style_rest_sd_m, 3),
+            posture_offset=rng.normal(0.0, 1.0, 4) * self._posture_sd(),
+        )
+        self.tempo_log = float(rng.normal(0.0, c.tempo_sd_log))
+        self.wander_log = float(rng.normal(0.0, c.rate_sd_log))
+        self.log_rate = self.tempo_log + self.wander_log
+
+    def _timing(self, ph: Phase, goals_h: dict, hands_h: dict, t0_s: float) -> tuple[float, float]:
+        """Generator 2.0.0: (movement, hold) durations [s] of ``ph`` starting at ``t0_s``: the trial's tempo
+        (persistent) times a slowly wandering rate (an Ornstein-Uhlenbeck log rate in time, sd
+        ``rate_sd_log``, time constant ``rate_tau_s``), a small per-phase scatter, and a movement duration
+        growing with its amplitude (``(amplitude / amplitude_ref_m) ** amplitude_exponent``)."""
+        c, rng = self.cfg, self.rng
+        rho = float(np.exp(-max(t0_s - self.wander_t_s, 0.0) / c.rate_tau_s))
+        self.wander_log = rho * self.wander_log + float(np.sqrt(1.0 - rho * rho)) * float(rng.normal(0.0, c.rate_sd_log))
+        self.wander_t_s = t0_s
+        self.log_rate = self.tempo_log + self.wander_log
+        amp = max([float(np.linalg.norm(p - hands_h[s])) for s, p in goals_h.items()], default=0.0)
+        grow = float(np.clip((amp / c.amplitude_ref_m) ** c.amplitude_exponent, 0.6, 1.6)) if amp > 1e-3 else 1.0
+        tempo = float(np.exp(self.log_rate)) / self.speed
+        D = ph.duration_s * grow * tempo * float(np.exp(rng.normal(0.0, c.duration_sd_log)))
+        hold = ph.hold_s * tempo * float(np.exp(rng.normal(0.0, c.hold_sd_log))) if ph.hold_s > 0 else 0.0
+        return D, hold
 
     # ---- geometry helpers ----
+    def _posture_sd(self) -> np.ndarray:
+        """Posture scatter sd of (pitch, yaw, roll) [rad] and drop [m]."""
+        c = self.cfg
+        return np.array([c.posture_sd_rad, 0.5 * c.posture_sd_rad, 0.3 * c.posture_sd_rad, c.drop_sd_m])
+
     def _posture_vec(self, p: Posture, scatter: bool) -> np.ndarray:
         v = np.array([p.torso_pitch, p.torso_yaw, p.torso_roll, p.drop_m], dtype=np.float64)
-        if scatter:
-            v += self.rng.normal(0.0, 1.0, 4) * np.array(
-                [self.cfg.posture_sd_rad, 0.5 * self.cfg.posture_sd_rad, 0.3 * self.cfg.posture_sd_rad, self.cfg.drop_sd_m]
-            )
+        if scatter and self.style is None:
+            v += self.rng.normal(0.0, 1.0, 4) * self._posture_sd()
+        elif scatter:
+            # 2.0.0: the trial's own posture (how far this person bends today) and a smaller per-phase part
+            share = self.cfg.posture_phase_share
+            v += self.style.posture_offset * np.sqrt(1.0 - share**2) + share * self.rng.normal(0.0, 1.0, 4) * self._posture_sd()
         v[3] = max(v[3], 0.0)
         return v
 
@@ -160,6 +261,8 @@ class _Builder:
                 raise ConfigError(f"unknown hand target {target!r}")
             ls, rs = self._robot_shoulders(post)
             ox, oy, oz = REST_OFFSET_FROM_SHOULDER_M
+            if self.style is not None:
+                ox, oy, oz = np.array([ox, oy, oz]) + self.style.rest_offset_m
             return ls + np.array([ox, oy, oz]) if side == "l" else rs + np.array([ox, -oy, oz])
         return np.asarray(target, dtype=np.float64)
 
@@ -203,15 +306,20 @@ class _Builder:
         n_up = up - d * float(d @ up)
         n_lat = np.cross(d, up)
         out = np.zeros(3)
+        st = self.style
+        up0, lat0 = (0.0, 0.0) if st is None else (st.curvature_up, st.curvature_lat)
         if np.linalg.norm(n_up) > 1e-3:
-            out += self.rng.normal(self.cfg.curvature_mean, self.cfg.curvature_sd) * amp * n_up / np.linalg.norm(n_up)
+            k = self.rng.normal(self.cfg.curvature_mean, self.cfg.curvature_sd) + up0
+            out += k * amp * n_up / np.linalg.norm(n_up)
         if np.linalg.norm(n_lat) > 1e-3:
-            out += self.rng.normal(0.0, self.cfg.curvature_sd) * amp * n_lat / np.linalg.norm(n_lat)
+            out += (self.rng.normal(0.0, self.cfg.curvature_sd) + lat0) * amp * n_lat / np.linalg.norm(n_lat)
         return out
 
     # ---- the plan ----
     def build(self) -> dict:
         cfg, rng, plan = self.cfg, self.rng, self.plan
+        if cfg.model != "1.0.0":
+            self._draw_style()
         post = self._posture_vec(plan.start_posture, scatter=True)
         hands_r = {s: self._robot_target(t, s, post) for s, t in (("l", plan.start_l), ("r", plan.start_r))}
         post = self._lean_for_reach(post, [(s, p) for s, p in hands_r.items() if not isinstance((plan.start_l if s == "l" else plan.start_r), str)])
@@ -227,8 +335,9 @@ class _Builder:
         end = t
         motion_end = t
         for ph in plan.phases:
-            D = self._dur(ph.duration_s, cfg.duration_sd_log)
-            hold = self._dur(ph.hold_s, cfg.hold_sd_log)
+            if self.style is None:
+                D = self._dur(ph.duration_s, cfg.duration_sd_log)
+                hold = self._dur(ph.hold_s, cfg.hold_sd_log)
             t0 = t
             # posture first: hand targets are reached in the posture of this phase
             new_post = post if ph.posture is None else self._posture_vec(ph.posture, scatter=True)
@@ -238,6 +347,14 @@ class _Builder:
                     targets_r[s] = self._robot_target(tgt, s, new_post)
             fixed = [(s, p) for s, p in targets_r.items() if not isinstance(ph.l_hand if s == "l" else ph.r_hand, str)]
             new_post = self._lean_for_reach(new_post, fixed)
+            goals_h = None
+            if self.style is not None:
+                # 2.0.0: the hand goals first, so that the movement's duration can grow with its amplitude
+                goals_h = {s: self._to_human(p_r, s, new_post) + rng.normal(0.0, cfg.endpoint_sd_m, 3) + self.style.bias_m
+                           for s, p_r in targets_r.items()}  # fmt: skip
+                D, hold = self._timing(ph, goals_h, hands_h, t0)
+            # hesitations and corrections take the trial's tempo (2.0.0); 1.0.0 kept them fixed
+            tempo = 1.0 if self.style is None else float(np.exp(self.log_rate)) / self.speed
             if ph.posture is not None or fixed:
                 lag = float(rng.normal(0.0, cfg.posture_lag_sd_s))
                 moves["posture"].append(
@@ -247,14 +364,17 @@ class _Builder:
             pause = 0.0
             split = None
             if targets_r and rng.random() < cfg.hesitation_prob:
-                pause = float(rng.uniform(*cfg.hesitation_pause_s))
+                pause = float(rng.uniform(*cfg.hesitation_pause_s)) * tempo
                 split = float(rng.uniform(0.4, 0.7))
             corrected = ph.aimed and rng.random() < cfg.correction_prob
             t_corr = t0 + D * float(rng.uniform(0.75, 0.9)) + pause
-            d_corr = float(rng.uniform(0.25, 0.4)) / self.speed
+            d_corr = float(rng.uniform(*cfg.correction_s)) / self.speed * (1.0 if self.style is None else float(np.exp(self.log_rate)))
             corr_err = None
             for s, p_r in targets_r.items():
-                goal_h = self._to_human(p_r, s, new_post) + rng.normal(0.0, cfg.endpoint_sd_m, 3)
+                if goals_h is None:
+                    goal_h = self._to_human(p_r, s, new_post) + rng.normal(0.0, cfg.endpoint_sd_m, 3)
+                else:
+                    goal_h = goals_h[s]
                 delta = goal_h - hands_h[s]
                 if corrected:
                     if corr_err is None:
@@ -297,8 +417,13 @@ class _Builder:
             post = new_post
             phase_end = t0 + D + pause + (d_corr if corrected else 0.0)
             events.append({"phase": ph.name, "t_start_s": t0, "t_end_s": phase_end, "hold_s": hold})
-            overlap = float(rng.uniform(0.0, cfg.overlap_max)) * D if ph.hold_s == 0.0 else 0.0
-            t = t0 + D + pause + hold - overlap
+            overlap = float(rng.uniform(cfg.overlap_min if self.style else 0.0, cfg.overlap_max)) * D if ph.hold_s == 0.0 else 0.0
+            if self.style is None:
+                t = t0 + D + pause + hold - overlap
+            else:
+                # 2.0.0: the hold begins once the hand has landed, after its corrective submovement
+                landed = max(t0 + D + pause, t_corr + d_corr) if corrected else t0 + D + pause
+                t = landed + hold - overlap
             end = max(end, phase_end, t)
             motion_end = max(motion_end, phase_end)
         t_total = end + float(rng.uniform(*cfg.rest_end_s))
@@ -391,11 +516,11 @@ def generate_motion(
     }
     # measurement: the suit's noise and drift on top of the motion
     def meas_pos(x: np.ndarray) -> np.ndarray:
-        return (
-            x
-            + rng.normal(0.0, cfg.sensor_noise_m, x.shape)
-            + _lowpass_noise(rng, x.shape[0], x.shape[1], cfg.sensor_drift_m, 3.0, cfg.rate_hz)
-        )
+        white = rng.normal(0.0, cfg.sensor_noise_m, x.shape)
+        drift = _lowpass_noise(rng, x.shape[0], x.shape[1], cfg.sensor_drift_m, 3.0, cfg.rate_hz)
+        if cfg.model != "1.0.0":
+            drift = _smooth_drift(drift, cfg.rate_hz)
+        return x + white + drift
 
     cols = {}
     for k, v in zip(("pelvis_x", "pelvis_y", "pelvis_z"), meas_pos(pelvis).T):

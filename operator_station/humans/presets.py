@@ -5,7 +5,7 @@
 added, and the same seed gives the same dataset bit for bit.
 
 Speeds: training motions draw the overall speed factor in the operator's range (``OperatorConfig.speed_range``,
-[0.75, 1.25]); in every test set, one motion in five is up to 10 % slower than the slowest training speed and
+[0.85, 1.15] for generator 2.0.0, [0.75, 1.25] for 1.0.0); in every test set, one motion in five is up to 10 % slower than the slowest training speed and
 one in five up to 10 % faster than the fastest, so that a predictor must extrapolate in speed.
 """
 
@@ -16,7 +16,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from operator_station.humans.operator_model import OperatorConfig, generate_motion
+from operator_station.humans.operator_model import MODELS, OperatorConfig, generate_motion, operator_config
 from operator_station.humans.tasks import (
     BOTTLE_TABLE_M,
     MULTIPLE_TASKS,
@@ -33,6 +33,7 @@ from shared.trajectory import Trajectory
 
 __all__ = [
     "GENERATOR_VERSION",
+    "GENERATOR_VERSIONS",
     "PRESETS",
     "TABLE_I",
     "SPEED_EXTRAPOLATION",
@@ -41,8 +42,11 @@ __all__ = [
     "goal_positions",
 ]
 
-#: version of the operator model + presets; goes into every manifest. Bump on any change of the output.
-GENERATOR_VERSION = "1.0.0"
+#: the default version of the operator model + presets; goes into every manifest. Bump on any change of the
+#: output (and keep the older versions selectable, ``generate_dataset(..., generator="1.0.0")``).
+GENERATOR_VERSION = "2.0.0"
+#: every version that can still be generated, oldest first
+GENERATOR_VERSIONS: tuple[str, ...] = MODELS
 
 #: test speeds may lie this far outside the training range, relatively [-]
 SPEED_EXTRAPOLATION = 0.10
@@ -122,6 +126,7 @@ def generate_dataset(
     preset: str,
     seed: int,
     *,
+    generator: str = GENERATOR_VERSION,
     config: OperatorConfig | None = None,
     retargeting: RetargetingConfig | None = None,
     tasks: tuple[str, ...] | None = None,
@@ -132,7 +137,8 @@ def generate_dataset(
     Args:
         preset: ``"multiple-tasks"``, ``"obstacles"`` or ``"goals"``.
         seed: dataset seed (>= 0).
-        config: operator variability (default :class:`OperatorConfig`).
+        generator: version of the operator model (:data:`GENERATOR_VERSIONS`), used when ``config`` is None.
+        config: operator variability (default: the one of ``generator``); its ``model`` is the version written.
         retargeting: retargeting parameters (default :class:`RetargetingConfig`; its ``human`` is replaced by
             ``config.body``).
         tasks: optional subset of the preset's tasks (e.g. for a quick demo).
@@ -145,7 +151,8 @@ def generate_dataset(
         raise ConfigError(f"unknown preset {preset!r}; valid presets: {', '.join(PRESETS)}")
     if not (isinstance(seed, (int, np.integer)) and seed >= 0):
         raise ConfigError(f"seed = {seed!r} must be an integer >= 0")
-    cfg = config or OperatorConfig()
+    cfg = config or operator_config(generator)
+    version = cfg.model
     rt = Retargeting(replace(retargeting or RetargetingConfig(), human=cfg.body))
     sizes = TABLE_I[preset]
     if tasks is not None:
@@ -185,7 +192,7 @@ def generate_dataset(
                 meta = {
                     "split": split,
                     "seed": int(seed),
-                    "generator_version": GENERATOR_VERSION,
+                    "generator_version": version,
                     "speed_factor": speed,
                     "preset": preset,
                     "strategy": plan.strategy,
@@ -197,14 +204,14 @@ def generate_dataset(
                 }
                 out[split].append(Trajectory(r.t_s, r.values, r.channels, task=task, name=name, meta=meta))
                 hmeta = dict(h.meta)
-                hmeta.update({"split": split, "seed": int(seed), "generator_version": GENERATOR_VERSION, "preset": preset})
+                hmeta.update({"split": split, "seed": int(seed), "generator_version": version, "preset": preset})
                 human[name] = Trajectory(h.t_s, h.values, h.channels, task=task, name=name, meta=hmeta)
                 done += 1
                 if progress is not None:
                     progress(done, total)
     manifest = {
         "generator": "operator_station.inputs",
-        "generator_version": GENERATOR_VERSION,
+        "generator_version": version,
         "preset": preset,
         "seed": int(seed),
         "rate_hz": RATE_HZ,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from operator_station.humans.operator_model import OperatorConfig, generate_motion
+from operator_station.humans.operator_model import generate_motion, operator_config
 from operator_station.humans.tasks import build_task
 from operator_station.inputs.base import InputSource, register_source
 from operator_station.inputs.replay import ReplaySource, build_session
@@ -16,9 +16,10 @@ __all__ = ["synthetic_source"]
 
 @register_source("synthetic")
 def synthetic_source(*, task: str = "BottleTable", seed: int = 0, n_motions: int = 4, rest_s: float = 5.0,
-                     loop: bool = True) -> InputSource:  # fmt: skip
-    """``n_motions`` trials of ``task`` (seeded by ``seed``), with ``rest_s`` [s] of rest between them."""
-    cfg = OperatorConfig()
+                     loop: bool = True, generator: str = "2.0.0") -> InputSource:  # fmt: skip
+    """``n_motions`` trials of ``task`` (seeded by ``seed``, operator model version ``generator``), with
+    ``rest_s`` [s] of rest between them."""
+    cfg = operator_config(generator)
     rt = Retargeting(RetargetingConfig(human=cfg.body))
     rng = np.random.default_rng(seed)
     motions = []

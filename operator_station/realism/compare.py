@@ -2,7 +2,10 @@
 
 A dataset becomes demos through :func:`dataset_demos`: per trajectory, both hands' x y z (6 coordinates) of the
 human-space motion when the dataset has it (``human/``), else of the robot-space commands, with the trajectory's
-split and speed factor. Datasets of one preset (several seeds) are pooled (:mod:`.statistics`).
+split and speed factor. Datasets of one preset (several seeds) are pooled: the demos of a task from every seed
+form one task group (seeds differ only in their random draws), then the median over tasks is taken. (With the
+6 training demos of one seed, the leave-one-out conditioning has 5 demos to learn from and is biased toward 0:
+on the same 24 PickBoxMid motions, 0.50 pooled against a median of 0.01 over groups of 6.)
 """
 
 from __future__ import annotations
@@ -108,7 +111,7 @@ def realism_report(datasets: Mapping[str, Sequence[Dataset]], real: Mapping[str,
         pooled: dict[str, list[Demo]] = {}
         for i, ds in enumerate(dss):
             for d in dataset_demos(ds):
-                pooled.setdefault(f"{ds.manifest.get('seed', i)}/{d.task}", []).append(d)
+                pooled.setdefault(d.task, []).append(d)
         st = demo_set_statistics([], cfg, groups=pooled)
         preset = str(dss[0].manifest.get("preset", group))
         checks = _generated_checks(preset, st["median"])

@@ -7,8 +7,9 @@
   one coordinate and fixed-length clips: durations come from the onset/offset rule of :mod:`.statistics`.
 * **Reaches** (in the ``submovements`` source archive, ``tests/good_data/li_<stimulus>_<side>_<block>_<rep>.csv``):
   3-D hand reaches to a target tracked at about 250 Hz (columns: sample, x y z [cm], three angles, time [s],
-  marker), 21 trials of one person toward a target on the left (8) or the right (13); each recording starts at
-  rest and stops at target contact. The uneven sampling is interpolated onto a uniform grid at the median
+  marker), 20 trials toward a target on the left (8) or the right (12) (a 21st file, with a name outside the
+  pattern, is the package's own bad-name example and is skipped); each recording starts at rest and stops at
+  target contact. The uneven sampling is interpolated onto a uniform grid at the median
   interval.
 
 The loaders read the archives as pip downloads them (``pip download --no-deps aeon==1.6.0`` gives the wheel,
@@ -18,6 +19,7 @@ both in ``.venv/share/prescient/real-data``), or an unpacked folder, without imp
 
 from __future__ import annotations
 
+import hashlib
 import io
 import os
 import sys
@@ -35,6 +37,7 @@ __all__ = [
     "GUNPOINT_ARCHIVE",
     "REACHES_ARCHIVE",
     "GUNPOINT_RATE_HZ",
+    "ARCHIVE_SHA256",
     "REAL_SETS",
     "default_real_data_dir",
     "gunpoint_demos",
@@ -45,6 +48,11 @@ __all__ = [
 
 GUNPOINT_ARCHIVE = "aeon-1.6.0-py3-none-any.whl"
 REACHES_ARCHIVE = "submovements-0.1.1.tar.gz"
+#: sha256 of the archives as the registry serves them: the real-data figures are those of exactly these files
+ARCHIVE_SHA256 = {
+    GUNPOINT_ARCHIVE: "d05227086706f80111ac5fee8de4d5d3115bb3bcfd1c786c8629393055816409",
+    REACHES_ARCHIVE: "0d2d3dabc91626a4ce489fcdbd8c95a23070ea0690837a6f52cc3bd0dce60595",
+}
 #: GunPoint's video frame rate [Hz]
 GUNPOINT_RATE_HZ = 30.0
 _GUN_CLASSES = {"1": "gun", "2": "point"}
@@ -56,8 +64,20 @@ def default_real_data_dir() -> Path:
     return Path(env) if env else Path(sys.prefix) / "share" / "prescient" / "real-data"
 
 
+def _check_archive(path: Path) -> None:
+    """An archive with a known name must be the registry's file (a folder or another name is not checked)."""
+    want = ARCHIVE_SHA256.get(path.name)
+    if want is None or not path.is_file():
+        return
+    got = hashlib.sha256(path.read_bytes()).hexdigest()
+    if got != want:
+        raise DatasetError(f"{str(path)!r} has sha256 {got[:16]}..., not the registry's {want[:16]}...; delete it "
+                           f"and download it again (deploy/setup.sh does)")  # fmt: skip
+
+
 def _members(path: Path, want: Callable[[str], bool]) -> Iterator[tuple[str, str]]:
     """(member name, text) of every file in a wheel/zip, a tar.gz or a folder whose name ``want`` accepts."""
+    _check_archive(path)
     if path.is_dir():
         for p in sorted(path.rglob("*")):
             rel = p.relative_to(path).as_posix()

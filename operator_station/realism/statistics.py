@@ -3,7 +3,8 @@
 A **demo** is the position track of the tracked points of one repetition (shape (n, d): both hands' x y z for
 an operator dataset, one coordinate for GunPoint, the hand's x y z for the reaches), sampled at ``rate_hz``.
 Every statistic is computed per task (the demos of one task), then the median over tasks is taken; several
-datasets of one kind (seeds) are pooled by taking the median over all their (dataset, task) values.
+datasets of one kind (seeds) are pooled: a task's demos from every seed form one group
+(:mod:`operator_station.realism.compare`).
 
 The method, with the parameters of :class:`RealismConfig` (fixed before the generator was tuned against it):
 
