@@ -235,3 +235,47 @@ def test_the_registry_archives_hold_what_the_loaders_expect():
     rc = reaches_demos()
     assert len(rc) == 20 and {d.task for d in rc} == {"square_left", "square_right"}
     assert all(200.0 < d.rate_hz < 300.0 and d.positions.shape[1] == 3 for d in rc)
+
+
+# ---- the report on a generated dataset ----
+
+@pytest.fixture(scope="module")
+def small_dataset():
+    from operator_station.humans import generate_dataset
+
+    return generate_dataset("multiple-tasks", 0, tasks=("PickBoxMid", "BottleTable"))
+
+
+def test_report_puts_each_statistic_beside_the_real_value(small_dataset):
+    from operator_station.realism.compare import GENERATED_RANGES, realism_report
+    from operator_station.realism.statistics import STATISTICS
+
+    holds = [_demo([(0.5, 0.8, X), (1.3 + h, 0.8, -X)], 4.0, name=str(k)) for k, h in enumerate((0.5, 0.6, 0.7, 0.8))]
+    r = realism_report({"multiple-tasks": [small_dataset]}, {"hand-made": holds})
+    g = r["datasets"]["multiple-tasks"]
+    assert g["generator_version"] == ["2.0.0"] and g["seeds"] == [0]
+    assert set(g["statistics"]) == set(STATISTICS) and set(g["checks"]) == set(GENERATED_RANGES)
+    for s, e in g["statistics"].items():
+        assert "hand-made" in e["real"] and e["range"] == list(GENERATED_RANGES[s])
+    assert g["all_hold"] == all(g["checks"].values()) and r["all_hold"] == g["all_hold"]
+    assert set(g["tasks"]) == {"PickBoxMid", "BottleTable"}
+    assert r["real"]["hand-made"]["median"]["movement_cv"] < 0.02
+
+
+@pytest.mark.skipif(not (default_real_data_dir() / REACHES_ARCHIVE).exists()
+                    or not (default_real_data_dir() / GUNPOINT_ARCHIVE).exists(),
+                    reason="real-data archives not downloaded (bash deploy/setup.sh does)")  # fmt: skip
+def test_cli_realism_writes_json_and_plot(small_dataset, tmp_path):
+    import json
+
+    from operator_station.dataset_cli import main as dataset_main
+    from shared.dataset import save_dataset
+
+    d = tmp_path / "mt"
+    save_dataset(small_dataset, d)
+    assert dataset_main(["realism", str(d), "--json", str(tmp_path / "r.json"), "--plot", str(tmp_path / "r.png")]) == 0
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert set(r["real"]) == {"gunpoint", "reaches"} and "checks" in r["real"]["reaches"]
+    assert r["datasets"]["multiple-tasks"]["statistics"]["spread_over_path"]["real"]["reaches"] is not None
+    assert (tmp_path / "r.png").read_bytes()[:4] == b"\x89PNG"
+    assert dataset_main(["realism", str(tmp_path / "missing")]) == 1

@@ -21,21 +21,23 @@ def plot_realism(report: Mapping[str, Any], out: Path) -> Path:
     reals = list(report["real"])
     fig, axes = plt.subplots(3, 4, figsize=(15, 9))
     for ax, s in zip(axes.flat, STATISTICS):
-        labels, values, colours = [], [], []
+        labels, values, colours, ranges = [], [], [], []
         for g in groups:
             e = report["datasets"][g]["statistics"][s]
             labels.append(g)
             values.append(e["value"])
             colours.append("tab:blue")
-            lo, hi = e["range"]
-            ax.axhspan(lo if lo is not None else 0.0, hi if hi is not None else ax.get_ylim()[1] or 1.0,
-                       color="tab:green", alpha=0.08)  # fmt: skip
+            ranges.append(e["range"])
         for r in reals:
             labels.append(f"real: {r}")
             values.append(report["real"][r]["median"].get(s))
             colours.append("tab:orange")
         xs = [i for i, v in enumerate(values) if v is not None]
         ax.scatter(xs, [values[i] for i in xs], c=[colours[i] for i in xs])
+        y0, y1 = ax.get_ylim()
+        for lo, hi in ranges:  # open ends shaded to the plot's edge
+            ax.axhspan(lo if lo is not None else y0, hi if hi is not None else y1, color="tab:green", alpha=0.08)
+        ax.set_ylim(y0, y1)
         ax.set_xticks(range(len(labels)), labels, rotation=30, ha="right", fontsize=7)
         ax.set_title(s, fontsize=9)
     for ax in list(axes.flat)[len(STATISTICS):]:
