@@ -6,10 +6,17 @@ Every human feature has a parameter in :class:`OperatorConfig` and a source or r
 * **Overlapping submovements**: without a hold, the next movement starts before the previous one ends
   (``overlap_max``), as in natural sequences (Flash & Henis 1991).
 * **Overall speed** varies from trial to trial by a factor ``speed_factor`` (durations divided by it); the
-  dataset presets draw it in ``speed_range`` = [0.75, 1.25] (+-25 %, the issue's figure; self-paced
-  movement times of a repeated task vary by tens of percent).
+  dataset presets draw it in ``speed_range`` ([0.87, 1.13] in 2.0.0, [0.75, 1.25] in 1.0.0).
 * **Timing scatter** of each phase (log-normal, ``duration_sd_log``, ``hold_sd_log``), since a person never
   repeats the same rhythm.
+* **Per-trial style** (generator 2.0.0, ``model="2.0.0"``, the default; see docs/operator_model.md for the
+  comparison with real recordings that asked for it): a persistent tempo (``tempo_sd_log``) times a slowly
+  varying rate (an Ornstein-Uhlenbeck log rate in time, ``rate_sd_log``, ``rate_tau_s``) shared by every
+  movement, hold, hesitation and correction of the trial; a shared curvature (``style_curvature_sd``), end-point
+  bias (``style_bias_sd_m``), rest pose (``style_rest_sd_m``) and trunk posture (``posture_phase_share`` of the
+  posture scatter stays per phase); movement durations growing with amplitude (``amplitude_exponent``). A slow
+  or wide start predicts a slow or wide finish, as in real repeated motion. 1.0.0 (``operator_config("1.0.0")``)
+  draws all of this per phase, as before, bit for bit.
 * **Goal scatter**: object placement scatter (in :mod:`.tasks`) plus a human end-point scatter
   ``endpoint_sd_m`` per axis (end-point variability of reaching, van Beers, Haggard & Wolpert 2004: about 1 cm).
 * **Curved paths**: a mid-course deviation of ``curvature_mean`` +- ``curvature_sd`` of the amplitude, upward
@@ -24,6 +31,7 @@ Every human feature has a parameter in :class:`OperatorConfig` and a source or r
   Johansson et al. 2001), covering ``gaze_head_share`` of the gaze angle (the eyes do the rest).
 * **Tremor**: physiological tremor, 8-12 Hz, ``tremor_rms_m`` at the hand (Elble & Koller 1990).
 * **Sensor noise**: white noise ``sensor_noise_m`` / ``joint_noise_rad`` and slow drift ``sensor_drift_m``
+  (2.0.0: 0.15 mm white and a drift smoothed once more, for a resting-speed floor below 1 % of the peak speed)
   (inertial motion-capture suits such as Xsens MVN: millimetres of noise, drifting positions),
   postural sway ``sway_m`` of the pelvis.
 
