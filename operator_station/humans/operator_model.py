@@ -13,7 +13,7 @@ Every human feature has a parameter in :class:`OperatorConfig` and a source or r
   comparison with real recordings that asked for it): a persistent tempo (``tempo_sd_log``) times a slowly
   varying rate (an Ornstein-Uhlenbeck log rate in time, ``rate_sd_log``, ``rate_tau_s``) shared by every
   movement, hold, hesitation and correction of the trial; a shared curvature (``style_curvature_sd``), end-point
-  bias (``style_bias_sd_m``), rest pose (``style_rest_sd_m``) and trunk posture (``posture_phase_share`` of the
+  bias (``style_bias_sd_m``; not on where an aimed movement lands), rest pose (``style_rest_sd_m``) and trunk posture (``posture_phase_share`` of the
   posture scatter stays per phase); movement durations growing with amplitude (``amplitude_exponent``). A slow
   or wide start predicts a slow or wide finish, as in real repeated motion. 1.0.0 (``operator_config("1.0.0")``)
   draws all of this per phase, as before, bit for bit.
@@ -361,6 +361,10 @@ class _Builder:
                 goals_h = {s: self._to_human(p_r, s, new_post) + rng.normal(0.0, cfg.endpoint_sd_m, 3) + self.style.bias_m
                            for s, p_r in targets_r.items()}  # fmt: skip
                 D, hold = self._timing(ph, goals_h, hands_h, t0)
+                if ph.aimed:
+                    # the bias shifts where the hands travel, not where an aimed movement lands: the operator aims
+                    # at what the robot's camera shows at contact (the duration was planned for the biased path)
+                    goals_h = {s: g - self.style.bias_m for s, g in goals_h.items()}
             # hesitations and corrections take the trial's tempo (2.0.0); 1.0.0 kept them fixed
             tempo = 1.0 if self.style is None else float(np.exp(self.log_rate)) / self.speed
             if ph.posture is not None or fixed:
