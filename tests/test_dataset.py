@@ -145,6 +145,17 @@ def test_cli_generate_stats_plot(tmp_path: Path):
     assert dataset_main(["stats", str(tmp_path / "missing")]) == 1
 
 
+def test_cli_generate_selects_the_generator_version(tmp_path: Path):
+    from shared.dataset import load_dataset
+
+    old = tmp_path / "goals-v1"
+    assert dataset_main(["generate", "--preset", "goals", "--seed", "0", "--out", str(old), "--quiet", "--generator", "1.0.0"]) == 0
+    ds = load_dataset(old)
+    assert ds.manifest["generator_version"] == "1.0.0"
+    assert {t.meta["generator_version"] for t in ds.train + ds.test} == {"1.0.0"}
+    assert ds.manifest["speed_range_train"] == [0.75, 1.25]
+
+
 # ------------------------------------------------------------------------------------------ published layout
 def _write(path: Path, rows: np.ndarray) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -33,13 +33,13 @@ def test_split_stream_switches_after_n_kept():
         s.bit_generator  # noqa: B018
 
 
-@pytest.mark.parametrize("preset", ["goals", "obstacles"])
-def test_own_stream_reproduces_the_dataset_motion(preset):
+@pytest.mark.parametrize("preset,version", [("goals", "2.0.0"), ("obstacles", "2.0.0"), ("goals", "1.0.0")])
+def test_own_stream_reproduces_the_dataset_motion(preset, version):
     """Driven by the motion's own seed stream alone, the regeneration is the dataset's test motion bit for bit
-    (the generator's output, computed independently by generate_dataset)."""
+    (the generator's output, computed independently by generate_dataset), with the version its meta names."""
     from lab.experiments.predictability import _one_trial
 
-    ds = generate_dataset(preset, 1)
+    ds = generate_dataset(preset, 1, generator=version)
     for i in (0, 2):
         tr = ds.test[i]
         s = SplitStream(np.random.default_rng(np.random.SeedSequence(1, spawn_key=tuple(tr.meta["spawn_key"]))),
