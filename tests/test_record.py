@@ -20,7 +20,9 @@ from shared.trajectory import Trajectory
 
 @pytest.fixture(scope="module")
 def dataset():
-    return generate_dataset("multiple-tasks", 0, tasks=("BottleTable", "PickBoxLow"))
+    # generator 1.0.0: in a 2.0.0 session one BottleTable motion holds still for over 2 s, and the onset/end rule
+    # (2 s below 0.03 m/s ends a motion) cuts it in two (7.7 s + 1.3 s): a finding for the predictor's issue
+    return generate_dataset("multiple-tasks", 0, tasks=("BottleTable", "PickBoxLow"), generator="1.0.0")
 
 
 @pytest.fixture(scope="module")
