@@ -120,8 +120,11 @@ class _LoopHooks:
 
     def __init__(self, station: "RobotStation", link: "RobotLink", presence: Any, recorder: "RobotRecorder | None",
                  base_info: dict[str, Any], telemetry: bool) -> None:  # fmt: skip
+        from robot_station.station import telemetry_message, video_message
+
         self.station, self.link, self.presence, self.recorder = station, link, presence, recorder
         self.base_info, self.telemetry = base_info, telemetry
+        self._telemetry_message, self._video_message = telemetry_message, video_message
         self.shown: dict[str, Any] = {"estop": "clear", "ack": ("", -1), "operator_t": -1}
 
     def context(self, now_ns: int) -> dict[str, Any]:
@@ -131,15 +134,13 @@ class _LoopHooks:
         return {"theta_ns": c.theta_ns, "theta_converged": c.converged, "playout_latency_ns": self.link.playout_latency_ns()}
 
     def publish_telemetry(self, res: "TickResult", k: int) -> None:
-        from robot_station.station import telemetry_message
-
         # what the link refused and the station accepted, every tick (benches watch them for a flood's effect)
         res.info["link_rejected_total"] = self.link.rejected_total()
         res.info["commands_accepted"] = self.station.accepted
         lat = self.link.playout_latency_ns()
         res.info["playout_latency_ms"] = -1.0 if lat is None else lat * 1e-6
         if self.telemetry:
-            self.link.publish_telemetry(telemetry_message(res, k))
+            self.link.publish_telemetry(self._telemetry_message(res, k))
         self._acknowledge_estop(res.info)
         oa = self.link.operator_announcement()
         if oa is not None and oa[1] != self.shown["operator_t"]:
@@ -158,9 +159,7 @@ class _LoopHooks:
                                            info={**self.base_info, "estop_ack_run": ack[0], "estop_ack_seq": ack[1]})  # fmt: skip
 
     def publish_frame(self, frame: Any) -> None:
-        from robot_station.station import video_message
-
-        self.link.publish_frame(video_message(frame))
+        self.link.publish_frame(self._video_message(frame))
         if self.recorder is not None:
             self.recorder.on_frame(frame)
 
