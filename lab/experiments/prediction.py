@@ -40,6 +40,7 @@ from lab.experiments.paper_fig4 import PROTOCOL_TASK, paper_protocol_motion, plo
 from robot_station.prediction.motions import motion_segment
 from robot_station.prediction.online import OnlinePredictor
 from robot_station.prediction.predictor import PrompPredictor
+from robot_station.prediction.recognition import Recognition
 from robot_station.prediction.task_library import TaskLibrary, group_by_task
 from shared.channels import HAND_CHANNELS
 from shared.errors import ConfigError
@@ -98,10 +99,16 @@ def _prefix(tr: Trajectory, frac: float) -> int:
 
 
 # ------------------------------------------------------------------------------------------------ Fig. 4
-def fig4_motion(lib: TaskLibrary, tr: Trajectory, cfg: ExperimentConfig) -> dict[str, Any]:
-    """Errors of one test motion for every variant and fraction, plus the recognition at 10 %."""
+def recognize_early(lib: TaskLibrary, tr: Trajectory, cfg: ExperimentConfig) -> Recognition:
+    """The recognition on the first ``cfg.recognition_fraction`` of a test motion (eq. 8)."""
     n_rec = _prefix(tr, cfg.recognition_fraction)
-    rec = lib.recognize(tr.t_s[:n_rec], tr.values[:n_rec])
+    return lib.recognize(tr.t_s[:n_rec], tr.values[:n_rec])
+
+
+def fig4_motion(lib: TaskLibrary, tr: Trajectory, cfg: ExperimentConfig, rec: Recognition | None = None) -> dict[str, Any]:
+    """Errors of one test motion for every variant and fraction, plus the recognition at 10 % (``rec``, made here
+    when not given)."""
+    rec = rec if rec is not None else recognize_early(lib, tr, cfg)
     out: dict[str, Any] = {
         "task": tr.task,
         "recognised": rec.task,
@@ -255,12 +262,12 @@ def run(cfg: ExperimentConfig, *, progress: bool = True) -> dict[str, Any]:
         timing["fit_s"] += time.perf_counter() - t0
         t0 = time.perf_counter()
         for tr in tqdm(tests, desc=f"{preset} seed {seed}: Fig. 4", disable=not progress, unit="motion"):
-            m = fig4_motion(lib, tr, cfg)
+            rec = recognize_early(lib, tr, cfg)
+            m = fig4_motion(lib, tr, cfg, rec)
             m["seed"] = seed
             per_motion[preset].append(m)
-            if tr.task == PROTOCOL_TASK:  # the paper's Fig. 4 protocol on the same motions
-                n_rec = _prefix(tr, cfg.recognition_fraction)
-                paper_protocol[preset].append(paper_protocol_motion(lib, tr, lib.recognize(tr.t_s[:n_rec], tr.values[:n_rec])))
+            if tr.task == PROTOCOL_TASK:  # the paper's Fig. 4 protocol on the same motions and recognition
+                paper_protocol[preset].append(paper_protocol_motion(lib, tr, rec))
         timing["fig4_s"] += time.perf_counter() - t0
         if cfg.novelty_check:
             nc = novelty_check(train, tests, cfg)
