@@ -8,6 +8,7 @@ covariance keeps the correlation between channels; its diagonal blocks are the p
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Sequence
 
 import numpy as np
@@ -64,6 +65,13 @@ class TaskPromp:
         c, m = self.n_channels, self.n_basis
         idx = np.arange(c)
         return self.sigma_w.reshape(c, m, c, m)[idx, :, idx, :]
+
+    @cached_property
+    def envelope(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) per channel over the whole phase of the prior mean -/+ 4 prior standard deviations, each
+        shape (C,) (the recognition's scale and units guard; computed once, the tables never change)."""
+        sd = np.sqrt(np.maximum(self.var_table, 0.0))
+        return (self.mean_table - 4.0 * sd).min(axis=0), (self.mean_table + 4.0 * sd).max(axis=0)
 
     def mean(self, z: np.ndarray) -> np.ndarray:
         """Prior mean at phases z (q,), shape (q, C)."""

@@ -94,9 +94,8 @@ def range_excess(tasks: Sequence[TaskPromp], values: np.ndarray) -> tuple[float,
     """How far the prefix ``values`` (n, C) lies outside the training range, in units of the range's width,
     and on which channel: (excess, channel index); 0 when inside. The range of a channel is the span of every
     task's prior mean +/- 4 prior standard deviations over the whole phase, at least :data:`MIN_RANGE_WIDTH` wide."""
-    sd = [np.sqrt(np.maximum(tp.var_table, 0.0)) for tp in tasks]
-    lo = np.min([(tp.mean_table - 4.0 * s).min(axis=0) for tp, s in zip(tasks, sd)], axis=0)
-    hi = np.max([(tp.mean_table + 4.0 * s).max(axis=0) for tp, s in zip(tasks, sd)], axis=0)
+    lo = np.min([tp.envelope[0] for tp in tasks], axis=0)
+    hi = np.max([tp.envelope[1] for tp in tasks], axis=0)
     width = np.maximum(hi - lo, MIN_RANGE_WIDTH)
     outside = np.maximum(lo - values.min(axis=0), 0.0) + np.maximum(values.max(axis=0) - hi, 0.0)
     excess = outside / width
