@@ -139,16 +139,6 @@ def latency_figures(latencies_ms: np.ndarray) -> dict[str, float | int | None]:
             "input_to_command_ms_max": round(float(a.max()), 3), "n_samples": int(a.size)}  # fmt: skip
 
 
-#: input kinds measured end to end by a function of their own instead of a registered source: the browser's
-#: input is turned into commands in its WebSocket thread, so its bench drives a real client over loopback
-#: (lab.bench_input_browser)
-WHOLE_BENCH_KINDS = ("browser",)
-
-
-def all_kinds() -> tuple[str, ...]:
-    return (*INPUT_BENCH_KINDS, *WHOLE_BENCH_KINDS)
-
-
 def _browser_kind(duration_s: float) -> dict[str, Any]:
     from lab.bench_input_browser import measure_browser_input
 
@@ -160,13 +150,23 @@ def _browser_kind(duration_s: float) -> dict[str, Any]:
     return fig
 
 
+#: input kinds measured end to end by a function of their own (duration [s] -> figures) instead of a registered
+#: source: the browser's input is turned into commands in its WebSocket thread, so its bench drives a real
+#: client over loopback (lab.bench_input_browser)
+WHOLE_BENCH_KINDS: dict[str, Callable[[float], dict[str, Any]]] = {"browser": _browser_kind}
+
+
+def all_kinds() -> tuple[str, ...]:
+    return (*INPUT_BENCH_KINDS, *WHOLE_BENCH_KINDS)
+
+
 def bench_kind(kind: str, duration_s: float) -> dict[str, Any]:
     """Run the station for ``duration_s`` [s] on the input ``kind``; its figures (without the target verdict)."""
     from operator_station.station import OperatorStationConfig, run
     from shared.transport import TransportConfig
 
-    if kind == "browser":
-        return _browser_kind(duration_s)
+    if kind in WHOLE_BENCH_KINDS:
+        return WHOLE_BENCH_KINDS[kind](duration_s)
     if kind not in INPUT_BENCH_KINDS:
         raise ConfigError(f"unknown input kind {kind!r}; valid: {', '.join(all_kinds())}")
     lat_ms: list[float] = []
