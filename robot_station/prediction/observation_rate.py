@@ -69,7 +69,7 @@ def observation_bin(t_rel_s: float, rate_hz: float) -> int:
 def conditioned_mask(t_rel_s: np.ndarray, rate_hz: float) -> np.ndarray:
     """Which of the sorted sample times ``t_rel_s`` (n,) [s since the onset] are conditioned on: the first of
     each observation period (:func:`observation_bin`). Returns a boolean mask (n,)."""
-    bins = np.floor(np.asarray(t_rel_s, dtype=np.float64) * rate_hz + BIN_LEAD).astype(np.int64)
+    bins = np.array([observation_bin(float(t), rate_hz) for t in np.asarray(t_rel_s, dtype=np.float64)], dtype=np.int64)
     keep = np.ones(bins.shape[0], dtype=bool)
     keep[1:] = bins[1:] != bins[:-1]
     return keep
