@@ -54,11 +54,11 @@ from __future__ import annotations
 
 import math
 import threading
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
+from shared.clock_window import OneWayColumns, SampleColumns
 from shared.errors import ClockError, ConfigError
 
 __all__ = [
@@ -292,13 +292,13 @@ class OffsetEstimator:
 
     def __init__(self, config: ClockSyncConfig | None = None) -> None:
         self.config = config or ClockSyncConfig()
-        self._samples: deque[ClockSample] = deque(maxlen=self.config.max_samples)
+        self._samples = SampleColumns(self.config.max_samples)
         self._fit: tuple[float, float, float, float, np.ndarray] | None = None  # t_ref, a, b, scale, cov
         self._steps = 0
         self._added = 0
         self._gated = np.ones(0, dtype=bool)
         self._drift_cache: tuple[int, tuple[float, float] | None] | None = None
-        self._extra: deque[tuple[int, float]] = deque(maxlen=self.config.max_forward_one_way)
+        self._extra = OneWayColumns(self.config.max_forward_one_way)
         self._extra_lock = threading.Lock()
         self._extra_ignore_before_ns = -(2**62)
 
@@ -322,21 +322,15 @@ class OffsetEstimator:
     def add(self, sample: ClockSample) -> bool:
         """Add one exchange; refits. Returns True when this sample completed a detected clock step."""
         cfg = self.config
-        if self._samples and sample.t_robot_ns < self._samples[-1].t_robot_ns:
-            # out-of-order completion (reordering network): keep the window sorted
-            items = sorted([*self._samples, sample], key=lambda s: s.t_robot_ns)
-            self._samples = deque(items, maxlen=cfg.max_samples)
-        else:
-            self._samples.append(sample)
+        # an out-of-order completion (reordering network) goes to its place: the window stays sorted
+        self._samples.add(int(sample.t_robot_ns), float(sample.offset_ns), float(sample.round_trip_ns),
+                          float(sample.backward_ns), float(sample.forward_ns))  # fmt: skip
         self._added += 1
-        horizon = sample.t_robot_ns - int(cfg.window_s * 1e9)
-        while self._samples and self._samples[0].t_robot_ns < horizon:
-            self._samples.popleft()
+        self._samples.drop_older_than("t_robot_ns", int(sample.t_robot_ns) - int(cfg.window_s * 1e9))
         self._refit()
         if self._detect_step():
             self._steps += 1
-            recent = list(self._samples)[-cfg.step_window :]
-            self._samples = deque(recent, maxlen=cfg.max_samples)
+            self._samples.keep_last(cfg.step_window)
             self._drift_cache = None
             with self._extra_lock:  # sent before the step: on the old clock (and some still in flight)
                 self._extra.clear()
@@ -347,17 +341,17 @@ class OffsetEstimator:
 
     # ------------------------------------------------------------------ fit
     def _arrays(self) -> tuple[np.ndarray, np.ndarray, int, float]:
-        t_ref = self._samples[-1].t_robot_ns
-        n = len(self._samples)
-        t_s = np.fromiter((s.t_robot_ns - t_ref for s in self._samples), dtype=np.float64, count=n) * 1e-9
-        y0 = self._samples[-1].offset_ns
-        y = np.fromiter((s.offset_ns for s in self._samples), dtype=np.float64, count=n) - y0
+        t_ref = self._samples.newest_t_ns
+        t_s = (self._samples.col("t_robot_ns") - t_ref).astype(np.float64) * 1e-9
+        off = self._samples.col("offset_ns")
+        y0 = float(off[-1])
+        y = off - y0
         return t_s, y, t_ref, y0
 
     def _gate(self) -> np.ndarray:
         """Which samples of the window take part in the fit (round-trip spike suppression), shape (n,) bool."""
         cfg = self.config
-        rtt = np.fromiter((s.round_trip_ns for s in self._samples), dtype=np.float64, count=len(self._samples))
+        rtt = self._samples.col("round_trip_ns")
         med = float(np.median(rtt))
         sd = max(1.4826 * float(np.median(np.abs(rtt - med))), cfg.rtt_gate_floor_ns)
         keep = rtt <= med + cfg.rtt_gate_mads * sd
@@ -436,21 +430,18 @@ class OffsetEstimator:
         """
         with self._extra_lock:
             if t_robot_ns >= self._extra_ignore_before_ns:
-                self._extra.append((int(t_robot_ns), float(forward_ns)))
+                self._extra.add(int(t_robot_ns), float(forward_ns))
 
     def _forward_extra_arrays(self, t_ref: int) -> tuple[np.ndarray, np.ndarray] | None:
         cfg = self.config
         if not cfg.use_forward_one_way:
             return None
         with self._extra_lock:
-            horizon = t_ref - int(cfg.window_s * 1e9)
-            while self._extra and self._extra[0][0] < horizon:
-                self._extra.popleft()
-            items = list(self._extra)
-        if len(items) < cfg.min_forward_one_way:
-            return None
-        a = np.array(items, dtype=np.float64)
-        return (a[:, 0] - t_ref) * 1e-9, a[:, 1]
+            self._extra.drop_older_than("t_robot_ns", t_ref - int(cfg.window_s * 1e9))
+            if len(self._extra) < cfg.min_forward_one_way:
+                return None
+            t_s = (self._extra.col("t_robot_ns") - t_ref).astype(np.float64) * 1e-9
+            return t_s, self._extra.col("forward_ns").copy()
 
     def _fit_one_way_means(
         self, t_s: np.ndarray, gate: np.ndarray, t_ref: int, b: float, var_b: float,
@@ -458,9 +449,8 @@ class OffsetEstimator:
     ) -> tuple[float, float, float, float, np.ndarray]:
         """theta(t_ref) = (location of drift-corrected t2 - t1 - location of drift-corrected forward values) / 2."""
         cfg = self.config
-        n = len(self._samples)
-        back = np.fromiter((s.backward_ns for s in self._samples), dtype=np.float64, count=n)
-        fwd = np.fromiter((s.forward_ns for s in self._samples), dtype=np.float64, count=n)
+        back = self._samples.col("backward_ns")
+        fwd = self._samples.col("forward_ns")
         g = gate.astype(np.float64)
         ref = float(back[-1])  # keep the numbers small
         zb = back - ref - b * t_s
@@ -492,8 +482,8 @@ class OffsetEstimator:
         n = len(self._samples)
         if n < 8 or float(t_s[-1] - t_s[0]) < cfg.drift_min_span_s:
             return None
-        back = np.fromiter((s.backward_ns for s in self._samples), dtype=np.float64, count=n)
-        fwd = np.fromiter((s.forward_ns for s in self._samples), dtype=np.float64, count=n)
+        back = self._samples.col("backward_ns")
+        fwd = self._samples.col("forward_ns")
         if not (np.all(np.isfinite(back[gate])) and np.all(np.isfinite(fwd[gate]))):
             return None
         g = gate.astype(np.float64)
@@ -510,9 +500,10 @@ class OffsetEstimator:
         """Residuals of the newest ``step_window`` samples that pass the round-trip gate."""
         assert self._fit is not None
         t_ref, a, b, _, _ = self._fit
-        kept = [s for s, ok in zip(self._samples, self._gated) if ok]
-        recent = kept[-self.config.step_window :]
-        return np.array([s.offset_ns - (a + b * (s.t_robot_ns - t_ref) * 1e-9) for s in recent])
+        n = self.config.step_window
+        t = self._samples.col("t_robot_ns")[self._gated][-n:]
+        off = self._samples.col("offset_ns")[self._gated][-n:]
+        return off - (a + b * (t - int(t_ref)).astype(np.float64) * 1e-9)
 
     def _detect_step(self) -> bool:
         cfg = self.config
@@ -546,7 +537,7 @@ class OffsetEstimator:
             scale_ns=scale,
             cov=cov,
             n_samples=len(self._samples),
-            round_trip_ns_median=float(np.median([s.round_trip_ns for s in self._samples])),
+            round_trip_ns_median=float(np.median(self._samples.col("round_trip_ns"))),
             steps_detected=self._steps,
             converged_std_ns=self.config.converged_std_ns,
             converged_min_samples=self.config.converged_min_samples,
