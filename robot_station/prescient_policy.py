@@ -261,12 +261,13 @@ class PrescientPolicy:
                 self._recognition_changed()
         if not self._in_motion or self._onset_ns is None:
             return
+        t_latest_ns = self.history.latest_time_ns  # checked first: the window below copies the whole motion
+        if t_latest_ns is None or (t_latest_ns - self._onset_ns) * 1e-9 < self._next_recognition_s:
+            return
         t, v = self.history.window(self._onset_ns, None)
         if t.shape[0] < 2:
             return
         t_rel = (t - self._onset_ns) * 1e-9
-        if t_rel[-1] < self._next_recognition_s:
-            return
         every = self.config.online.rerecognize_every_s
         self._next_recognition_s = float(t_rel[-1]) + (every if every > 0 else float("inf"))
         lib = self.library
