@@ -121,6 +121,11 @@ class RobotLinkConfig:
             :meth:`RobotLink.tick` yourself).
         ping_timeout_s: a ping unanswered this long is forgotten (counted as lost) [s].
         announce_period_s: the robot announcement is re-published this often [s] (0: only on request).
+        startup_announce_s: the same interval during the link's first ``startup_s`` (the first announcements
+            of a new process leave before the routes to the operator exist and are lost; an operator executes
+            nothing on a restarted robot until it has heard of it: every period waited is a second of a robot
+            holding still) [s].
+        startup_s: see ``startup_announce_s`` [s].
         queue_len: most commands held between two polls (the oldest are dropped beyond).
         dedup_window: sequence numbers remembered for duplicate detection.
         log_period_s: shortest interval between two log lines of one rejection reason [s].
@@ -134,6 +139,8 @@ class RobotLinkConfig:
     ping_rate_hz: float = 20.0
     ping_timeout_s: float = 10.0
     announce_period_s: float = 1.0
+    startup_announce_s: float = 0.2
+    startup_s: float = 5.0
     queue_len: int = 4096
     dedup_window: int = 8192
     log_period_s: float = 5.0
@@ -155,6 +162,8 @@ class RobotLinkConfig:
             raise ConfigError(f"ping_timeout_s = {self.ping_timeout_s!r} must be > 0 s")
         if self.announce_period_s < 0:
             raise ConfigError(f"announce_period_s = {self.announce_period_s!r} must be >= 0 s")
+        if not self.startup_announce_s > 0 or self.startup_s < 0:
+            raise ConfigError("startup_announce_s must be > 0 s and startup_s >= 0 s")
         if self.queue_len < 1 or self.dedup_window < 16:
             raise ConfigError("queue_len must be >= 1 and dedup_window >= 16")
 
@@ -769,6 +778,7 @@ class RobotLink:
         ping_period_ns = int(1e9 / cfg.ping_rate_hz) if cfg.ping_rate_hz > 0 else None
         ann_period_ns = int(cfg.announce_period_s * 1e9) if cfg.announce_period_s > 0 else None
         now = time.monotonic_ns()
+        t_startup_end = now + int(cfg.startup_s * 1e9)
         next_ping = now
         next_ann = now
         while not self._closed.is_set():
@@ -780,7 +790,7 @@ class RobotLink:
                     next_ping = now + ping_period_ns
             if ann_period_ns is not None and now >= next_ann:
                 self.publish_announcement()
-                next_ann = now + ann_period_ns
+                next_ann = now + (ann_period_ns if now >= t_startup_end else min(ann_period_ns, int(cfg.startup_announce_s * 1e9)))
             wake = min(
                 next_ping if ping_period_ns is not None else now + 10**9,
                 next_ann if ann_period_ns is not None else now + 10**9,

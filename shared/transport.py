@@ -39,6 +39,12 @@ log = logging.getLogger("shared.transport")
 Mode = Literal["peer", "client", "router"]
 
 
+#: How often a lost link to a connect endpoint is tried again: from 0.2 s, growing by 1.5 to at most 1 s.
+#: Zenoh's default (1 s, doubling to 4 s) let a restarted robot station wait up to 4 s for the emulator to come
+#: back to it (a restart's recovery measured 3.9 to 6.0 s on 2-core VMs, of which 1.5 s is the round trip).
+CONNECT_RETRY_JSON5 = "{period_init_ms: 200, period_max_ms: 1000, period_increase_factor: 1.5}"
+
+
 @dataclass(frozen=True)
 class TransportConfig:
     """How a station joins the Zenoh network.
@@ -100,6 +106,8 @@ class TransportConfig:
             settings.append(("listen/endpoints", json.dumps(list(listen))))
         if self.connect:
             settings.append(("connect/endpoints", json.dumps(list(self.connect))))
+            if not self.config_file:
+                settings.append(("connect/retry", CONNECT_RETRY_JSON5))
         settings.extend(self.extra_json5)
         for key, value in settings:
             try:
