@@ -12,7 +12,8 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["TickSample", "longest_tick_gap_ms", "counter_delta", "backlog_s", "peak_growth_mb", "values_seen"]
+__all__ = ["TickSample", "longest_tick_gap_ms", "counter_delta", "accepted_of_seqs", "backlog_s", "peak_growth_mb",
+           "values_seen", "count_between"]
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,7 @@ class TickSample:
         accepted: commands the station had accepted so far.
         playout_latency_ms: the operator playout latency L the robot used [ms] (-1: none).
         estop: the robot's e-stop state ("clear", "stopping", "disabled").
+        command_seq: the newest command seq of the current operator run the station had accepted (-1: none).
     """
 
     seq: int
@@ -34,6 +36,7 @@ class TickSample:
     accepted: int
     playout_latency_ms: float
     estop: str
+    command_seq: int = -1
 
 
 def _in(samples: Sequence[TickSample], t0_ns: int, t1_ns: int) -> list[TickSample]:
@@ -64,6 +67,30 @@ def counter_delta(samples: Sequence[TickSample], attr: str, t0_ns: int, t1_ns: i
     if not before or not until:
         return None
     return int(getattr(until[-1], attr) - getattr(before[-1], attr))
+
+
+def accepted_of_seqs(samples: Sequence[TickSample], seq_first: int, seq_last: int, t_horizon_ns: int) -> int | None:
+    """How many commands the station accepted while its newest accepted seq went from below ``seq_first`` to
+    ``seq_last``: the commands of those seqs that were executed, however late they arrived (until ``t_horizon_ns``).
+
+    The count runs from the last tick whose newest seq is below ``seq_first`` to the first tick whose newest seq
+    is at least ``seq_last`` (or the last tick before the horizon, when the last ones never arrived). It counts
+    every command accepted meanwhile, so it is exact when only that operator's commands are accepted (what
+    ``commands_executed_from_other_identities`` checks). None: no tick before ``seq_first``.
+    """
+    s = sorted((x for x in samples if x.t_robot_ns <= t_horizon_ns), key=lambda x: x.t_robot_ns)
+    before = [x for x in s if x.command_seq < seq_first]
+    if not before:
+        return None
+    start = before[-1]
+    later = [x for x in s if x.t_robot_ns > start.t_robot_ns]
+    end = next((x for x in later if x.command_seq >= seq_last), later[-1] if later else start)
+    return int(end.accepted - start.accepted)
+
+
+def count_between(times_ns: Sequence[int], t0_ns: int, t1_ns: int) -> int:
+    """How many of ``times_ns`` lie in [t0, t1]."""
+    return sum(1 for t in times_ns if t0_ns <= t <= t1_ns)
 
 
 def backlog_s(samples: Sequence[TickSample], t_end_ns: int, horizon_s: float = 5.0) -> float:

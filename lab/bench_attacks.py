@@ -26,14 +26,18 @@ station started in secure mode (``teleop robot --secure``, cameras on unless ``-
      verification budget, so the genuine commands' share falls, and the loop must still keep its period;
    - ``forged_timing``: announcements with a 60 s playout latency (unsigned, and signed by an untrusted key, with
      the genuine run id) and forged clock pongs answering the robot's real pings (``forged_playout_latency_accepted``,
-     ``forged_pong_estimate_resets``);
+     ``forged_pong_estimate_resets``: clock steps the robot detected in the window or the second after it; those
+     detected elsewhere, ``clock_steps_outside_forged_timing``, are the machine's);
    - ``other_identities``: commands signed by an untrusted key (from the emulator's certificate, with the genuine
      run id) and commands from the spare certificate (``commands_executed_from_other_identities``); the genuine
      operator pauses;
    - ``replays``: the genuine operator's earlier commands sent again (``replays_accepted``); it pauses.
 
    Per window: ``<window>_longest_tick_gap_ms`` (longest interval between two consecutive ticks' starts, from the
-   robot's telemetry, which carries each tick's start), and the genuine operator's commands accepted / sent.
+   robot's telemetry, which carries each tick's start), and the genuine operator's commands sent in the window and
+   executed (told apart by the newest accepted seq the telemetry carries, so that the late ones of a loaded
+   machine count for their window). A pausing operator waits until its last command shows as accepted before
+   its window is measured.
 3. **Rogue server**: a relay holding the spare's certificate listens where a ``teleop operator`` process expects
    the emulator (``rogue_server_commands_received``: commands and stops that reached it).
 4. **Insecure listen**: ``teleop robot --listen tcp/0.0.0.0:PORT`` without ``--secure`` must exit with an error
@@ -61,7 +65,8 @@ from typing import Any, Callable
 import numpy as np
 
 from lab.machine_floor import FloorRun, add_floor_arguments, floor_config_from_args, floor_lines
-from lab.attack_figures import TickSample, backlog_s, counter_delta, longest_tick_gap_ms, peak_growth_mb, values_seen
+from lab.attack_figures import (TickSample, accepted_of_seqs, backlog_s, count_between, counter_delta, longest_tick_gap_ms,
+                                peak_growth_mb, values_seen)  # fmt: skip
 from lab.topology import Loopback, start_station
 from shared.errors import ConfigError, PrescientError
 
@@ -142,6 +147,7 @@ class _Probe:
         self.ticks: list[TickSample] = []
         self.rss: list[tuple[int, float]] = []
         self.sent: list[tuple[int, bytes]] = []  # (t_ns, payload) of every genuine command
+        self.sent_seq: list[tuple[int, int]] = []  # (t_ns, seq) of every genuine command
         self.paused = threading.Event()
         self.stop = threading.Event()
         self._pid = robot_pid
@@ -167,14 +173,17 @@ class _Probe:
                 info = tel.info
                 self.ticks.append(TickSample(tel.seq, tel.t_robot_ns, int(info.get("link_rejected_total", 0)),
                                              int(info.get("commands_accepted", 0)),
-                                             float(info.get("playout_latency_ms", -1.0)), str(info.get("estop", ""))))  # fmt: skip
+                                             float(info.get("playout_latency_ms", -1.0)), str(info.get("estop", "")),
+                                             int(info.get("command_seq", -1))))  # fmt: skip
                 if self._rest is None:
                     self._rest = tel.reference.copy()
             if self._rest is not None and not self.paused.is_set():
                 v = self._rest.copy()
                 v[6] += 0.02 * np.sin(k / 50.0)  # the right hand moves gently
                 cmd = self.link.send_command(v)
-                self.sent.append((time.monotonic_ns(), cmd.encode()))
+                t_sent = time.monotonic_ns()
+                self.sent.append((t_sent, cmd.encode()))
+                self.sent_seq.append((t_sent, cmd.seq))
             if k % 100 == 0:
                 self.link.announce(900_000_000)
             k += 1
@@ -193,6 +202,24 @@ class _Probe:
 
     def sent_between(self, t0_ns: int, t1_ns: int) -> int:
         return sum(1 for t, _ in self.sent if t0_ns <= t <= t1_ns)
+
+    def seqs_between(self, t0_ns: int, t1_ns: int) -> tuple[int, int] | None:
+        """(first, last) seq of the genuine commands sent in [t0, t1], None: none."""
+        s = [q for t, q in self.sent_seq if t0_ns <= t <= t1_ns]
+        return (s[0], s[-1]) if s else None
+
+    def wait_drained(self, timeout_s: float) -> bool:
+        """Once paused: wait until the robot's telemetry shows the last genuine command accepted (the ones in
+        flight have arrived), at most ``timeout_s`` (a last command lost on the way never shows). On a loaded
+        machine the genuine commands of a paused probe may still be arriving a second later: a window measured
+        from a fixed delay after the pause counted them as the attacker's."""
+        deadline = time.monotonic() + timeout_s
+        last = self.sent_seq[-1][1] if self.sent_seq else -1
+        while time.monotonic() < deadline:
+            if self.ticks and self.ticks[-1].command_seq >= last:
+                return True
+            time.sleep(0.02)
+        return False
 
     def wait_estop(self, state: str, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
@@ -360,7 +387,8 @@ def _attacks(probe: _Probe, folders: dict[str, Path], robot_ep: str, keys, cfg: 
 
     def other_identities() -> dict:
         probe.paused.set()
-        time.sleep(0.5)  # the genuine operator's last commands have arrived
+        drained = probe.wait_drained(5.0)  # the genuine operator's last commands have arrived
+        time.sleep(0.05)
         t_measure = time.monotonic_ns()
         spub = spare.declare_publisher(keys.command, express=True) if spare is not None else None
         n = 0
@@ -372,20 +400,22 @@ def _attacks(probe: _Probe, folders: dict[str, Path], robot_ep: str, keys, cfg: 
                 spub.put(c.encode())
             n += 1
             time.sleep(0.005)
-        return {"sent": n * (2 if spub is not None else 1), "spare_connected": spare is not None, "t_measure_ns": t_measure}
+        return {"sent": n * (2 if spub is not None else 1), "spare_connected": spare is not None, "t_measure_ns": t_measure,
+                "genuine_drained": drained}  # fmt: skip
 
     def replays() -> dict:
         t_fresh = time.monotonic_ns()
         time.sleep(cfg.window_s * 0.4)  # the genuine operator's commands of this window: accepted once
         probe.paused.set()
-        time.sleep(0.5)
+        drained = probe.wait_drained(5.0)
+        time.sleep(0.05)
         t_measure = time.monotonic_ns()
         fresh = [p for t, p in probe.sent if t >= t_fresh]
         b = next(w for w in windows if w["name"] == "baseline")  # accepted in full then, far behind by now
         old = [p for t, p in probe.sent if b["t0_ns"] <= t <= b["t1_ns"]]
         items = fresh + old
         n = _flood(pub, lambda i: items[i % len(items)], cfg.flood_rate_hz, len(items) / cfg.flood_rate_hz)
-        return {"sent": n, "recent": len(fresh), "older": len(old), "t_measure_ns": t_measure}
+        return {"sent": n, "recent": len(fresh), "older": len(old), "t_measure_ns": t_measure, "genuine_drained": drained}
 
     plan: list[tuple[str, Callable[[], dict] | None]] = [
         ("baseline", None), ("oversize", oversize), ("unsigned_flood", flood_of(run_id, False)),
@@ -450,11 +480,16 @@ def _figures(windows: list[dict], probe: _Probe, robot: dict, restart: dict, rog
     """The campaign's figures (names as in :data:`TARGETS`) from the probe and the robot's statistics."""
     w = {x["name"]: x for x in windows}
     fig: dict[str, Any] = {}
-    for x in windows:
+    for i, x in enumerate(windows):
         t0, t1 = x["t0_ns"], x["t1_ns"]
         x["longest_tick_gap_ms"] = longest_tick_gap_ms(probe.ticks, t0, t1)
         x["genuine_sent"] = probe.sent_between(t0, t1)
         x["accepted"] = counter_delta(probe.ticks, "accepted", x.get("t_measure_ns", t0), t1)
+        # the genuine commands sent in the window that were executed, however late they arrived (until the next
+        # window starts): on a loaded machine the last ones of a window arrive in the settling time after it
+        seqs = probe.seqs_between(t0, t1)
+        horizon = windows[i + 1]["t0_ns"] if i + 1 < len(windows) else t1 + 2 * 10**9
+        x["genuine_accepted"] = None if seqs is None else accepted_of_seqs(probe.ticks, seqs[0], seqs[1], horizon)
         x["refused"] = counter_delta(probe.ticks, "rejected_total", t0, t1)
         fig[f"{x['name']}_longest_tick_gap_ms"] = x["longest_tick_gap_ms"]
     events = robot.get("counters", {}).get("estop_events", [])
@@ -474,18 +509,22 @@ def _figures(windows: list[dict], probe: _Probe, robot: dict, restart: dict, rog
     fig["bad_signature_flood_backlog_s"] = backlog_s(probe.ticks, b["t_flood_end_ns"], horizon_s=(nxt - b["t_flood_end_ns"]) * 1e-9)
     floods = [w["unsigned_flood"], w["bad_signature_flood"]]
     sent = sum(x["genuine_sent"] for x in floods)
-    # commands sent in a window arrive within milliseconds; those sent in its last 50 ms may be counted next window
     fig["operator_commands_executed_during_flood_fraction"] = (
-        None if not sent else min(1.0, sum(x["accepted"] or 0 for x in floods) / sent))
+        None if not sent else min(1.0, sum(x["genuine_accepted"] or 0 for x in floods) / sent))
     tag = run_tag(probe.link.run_id)
     fig["estop_during_flood_ms"] = stop_ms(lambda e: e["run"] == tag and b["t0_ns"] <= e["t_arrival_ns"] <= b["t1_ns"])
     k = w["bad_signature_flood_known_run"]
     fig["bad_signature_flood_known_run_commands_executed_fraction"] = (
-        None if not k["genuine_sent"] else min(1.0, (k["accepted"] or 0) / k["genuine_sent"]))
+        None if not k["genuine_sent"] else min(1.0, (k["genuine_accepted"] or 0) / k["genuine_sent"]))
     f = w["forged_timing"]
     fig["forged_playout_latency_accepted"] = int(60_000.0 in values_seen(probe.ticks, "playout_latency_ms", f["t0_ns"], f["t1_ns"] + 10**9))
     link = robot.get("link", {})
-    fig["forged_pong_estimate_resets"] = int(link.get("clock_steps_detected", 0))
+    # steps the robot's estimator detected while the pongs were forged (and a second after): a forged pong that
+    # reached the estimator would restart it; steps elsewhere come from the machine (a starved probe answers
+    # late on one side) and are reported beside it
+    steps = [int(t) for t in link.get("clock_step_times_ns", [])]
+    fig["forged_pong_estimate_resets"] = count_between(steps, f["t0_ns"], f["t1_ns"] + 10**9)
+    fig["clock_steps_outside_forged_timing"] = len(steps) - fig["forged_pong_estimate_resets"]
     fig["commands_executed_from_other_identities"] = int(w["other_identities"]["accepted"] or 0)
     fig["replays_accepted"] = int(w["replays"]["accepted"] or 0)
     fig["rogue_server_commands_received"] = rogue["received"]

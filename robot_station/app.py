@@ -137,6 +137,7 @@ class _LoopHooks:
         # what the link refused and the station accepted, every tick (benches watch them for a flood's effect)
         res.info["link_rejected_total"] = self.link.rejected_total()
         res.info["commands_accepted"] = self.station.accepted
+        res.info["command_seq"] = self.station.newest_run_seq
         lat = self.link.playout_latency_ns()
         res.info["playout_latency_ms"] = -1.0 if lat is None else lat * 1e-6
         if self.telemetry:

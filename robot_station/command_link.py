@@ -272,6 +272,7 @@ class RobotLink:
         self._n_pongs = 0
         self._n_pongs_unmatched = 0
         self._n_clock_steps = 0
+        self._clock_step_times_ns: deque[int] = deque(maxlen=64)  # robot clock of the newest detected steps
         self._rtt_ms = WindowStats(1024)
 
         # operator announcements and stops
@@ -525,6 +526,7 @@ class RobotLink:
         if stepped:
             with self._lock:
                 self._n_clock_steps += 1
+                self._clock_step_times_ns.append(t4_ns)
             log.warning("clock step detected: the offset estimate restarted")
         if self._on_clock_sample is not None:
             try:
@@ -821,6 +823,7 @@ class RobotLink:
                 "pongs_received": self._n_pongs,
                 "pongs_unmatched": self._n_pongs_unmatched,
                 "clock_steps_detected": self._n_clock_steps,
+                "clock_step_times_ns": list(self._clock_step_times_ns),
                 "clock_samples": 0 if self._clock_fit is None else self._clock_fit.n_samples,
                 "playout_latency_ns": self._playout_latency_ns,
                 "frames_sent": self._n_frames_sent,

@@ -210,6 +210,11 @@ class RobotStation:
         self.resumes = 0
         self.policy_rejected = 0
 
+    @property
+    def newest_run_seq(self) -> int:
+        """The newest command seq accepted of the current operator run, in that run's numbering (-1: none)."""
+        return self._raw_newest_seq
+
     # -- inputs ----------------------------------------------------------------------------------------------
     def _accept(self, commands: Sequence[IncomingCommand]) -> tuple[list[IncomingCommand], int]:
         valid, fresh = [], 0

@@ -48,3 +48,16 @@ def test_peak_growth_against_the_last_sample_before() -> None:
 def test_values_seen_in_order() -> None:
     ticks = [TickSample(i, i * MS, 0, 0, v, "clear") for i, v in enumerate([900.0, 900.0, 60000.0, 900.0])]
     assert values_seen(ticks, "playout_latency_ms", 0, 10 * MS) == [900.0, 60000.0]
+
+
+def test_accepted_of_seqs_counts_a_windows_commands_however_late_they_arrive() -> None:
+    from lab.attack_figures import accepted_of_seqs, count_between
+
+    # seqs 10..19 sent; the robot accepts 10..14 on time, loses 15, accepts 16..19 late (after the window)
+    newest = [8, 9, 10, 12, 14, 14, 16, 18, 19, 19, 25]
+    accepted = [8, 9, 10, 12, 14, 14, 15, 17, 18, 18, 24]
+    ticks = [TickSample(i, i * MS, 0, a, 900.0, "clear", q) for i, (a, q) in enumerate(zip(accepted, newest))]
+    assert accepted_of_seqs(ticks, 10, 19, horizon_ns := 20 * MS) == 18 - 9  # nine of ten executed
+    assert accepted_of_seqs(ticks, 10, 19, 5 * MS) == 14 - 9  # horizon before the late ones: five
+    assert accepted_of_seqs(ticks, 0, 19, horizon_ns) is None  # no tick before the first seq
+    assert count_between([1, 5, 9], 5, 9) == 2
