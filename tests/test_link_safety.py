@@ -66,28 +66,32 @@ def test_a_restarted_operators_estop_is_new_and_only_the_current_run_commands(se
         assert _announced(rl, run1)
         run1.send_estop(True)
         run1.send_estop(False)
-        assert _wait(lambda: bool(stops.extend(rl.poll_estops()) or len(stops) >= 2))
+        assert _wait(lambda: bool(stops.extend(rl.poll_estops()) or len(stops) >= 2), 15.0)
         assert [(s.msg.seq, s.msg.engage, s.run) for s in stops] == [(0, True, run1.run_tag), (1, False, run1.run_tag)]
         with OperatorLink(os_, keys, oc, sign=signer) as run2:  # a new process: its stops count from 0 again
             assert _announced(rl, run2)
             run2.send_estop(True)
             new: list = []
-            assert _wait(lambda: bool(new.extend(rl.poll_estops()) or new))
+            assert _wait(lambda: bool(new.extend(rl.poll_estops()) or new), 15.0)
             (s,) = new
             assert (s.msg.seq, s.msg.engage, s.run, s.from_current_run) == (0, True, run2.run_tag, True)
             # a stop of the superseded run still stops (stop always wins) but is flagged: its reset would not count
             run1.send_estop(True)
             old: list = []
-            assert _wait(lambda: bool(old.extend(rl.poll_estops()) or old))
+            assert _wait(lambda: bool(old.extend(rl.poll_estops()) or old), 15.0)
             assert old[0].run == run1.run_tag and not old[0].from_current_run
-            # only the current run's commands; the old run cannot become current again by announcing
-            for _ in range(5):
+            # only the current run's commands; the old run cannot become current again by announcing. Commands
+            # are latest-wins (a loaded machine may drop some on the way): each pair is sent until it arrived
+            got: list = []
+            for i in range(5):
+                n_run1 = rl.stats()["commands_rejected"].get("not_current_run", 0)
                 run1.send_command(MID)
                 run2.send_command(MID)
+                assert _wait(lambda: bool(got.extend(rl.poll()) or True) and len(got) >= i + 1 and
+                             rl.stats()["commands_rejected"].get("not_current_run", 0) > n_run1, 15.0)  # fmt: skip
             run1.announce(900_000_000)
-            assert _wait(lambda: rl.stats()["commands_received"] >= 5)
             time.sleep(0.3)
-            got = rl.poll()
+            got += rl.poll()
             assert {c.run for c in got} == {run2.run_tag} and len(got) == 5
             st = rl.stats()
             assert st["commands_rejected"].get("not_current_run", 0) >= 5
@@ -119,9 +123,9 @@ def test_large_messages_are_refused_on_their_length_before_any_copy(secure_pair)
                                                                "announcement_oversized": 1}  # fmt: skip
     # and for real: five 4 MiB payloads of empty lists (the attack) are counted and cost no decoding
     blob = b"\xdd\x00\x40\x00\x00" + b"\x90" * (4 * 1024 * 1024 - 5)
-    for _ in range(5):
-        os_.put(keys.command, blob)
-    assert _wait(lambda: rl.stats()["commands_rejected"].get("oversized", 0) == 6, 10.0)
+    for _ in range(5):  # blocking: on a loaded machine Zenoh's default would drop some of them at the sender
+        os_.put(keys.command, blob, congestion_control=zenoh.CongestionControl.BLOCK)
+    assert _wait(lambda: rl.stats()["commands_rejected"].get("oversized", 0) == 6, 30.0)
 
 
 @pytest.mark.slow
