@@ -445,6 +445,9 @@ def build_scene_spec(variant: SceneVariant, *, mesh_reduction: float = 0.9, max_
     spec.visual.global_.offwidth = max(640, int(max_image_size[0]))
     spec.visual.global_.offheight = max(480, int(max_image_size[1]))
     spec.visual.quality.shadowsize = 0  # shadows off: CPU rendering cost (STACK.md)
+    # no multisampling: Mesa's software rasteriser pays for every sample (320x240, 2-core x86_64 VM: external
+    # camera 18.8 -> 8.2 ms, head 9.5 -> 4.8 ms per frame; at that size the edges look the same once in JPEG)
+    spec.visual.quality.offsamples = 0
     spec.visual.headlight.ambient = [0.45, 0.45, 0.45]
     spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
 
