@@ -198,6 +198,7 @@ class CameraProcess(CameraCounters):
         self._proc: mp.process.BaseProcess | None = None
         self._rx: threading.Thread | None = None
         self._ready = threading.Event()
+        self._t_ready_deadline = float("inf")
         self.error: BaseException | None = None
         CameraCounters.__init__(self, cameras)
         self._done = threading.Event()
@@ -207,7 +208,11 @@ class CameraProcess(CameraCounters):
         if state is not None:
             self.buffer.write(state)
 
-    def start(self, timeout_s: float = 60.0) -> "CameraProcess":
+    def start(self, timeout_s: float = 60.0, *, wait: bool = True) -> "CameraProcess":
+        """Start the render process; with ``wait``, block until its renderers exist (RenderError if they cannot
+        be made within ``timeout_s``); without, return at once and let :meth:`check` tell (the control loop
+        must not wait for a renderer that a loaded machine takes seconds to start)."""
+        self._t_ready_deadline = time.monotonic() + timeout_s
         proc = self._proc = self._ctx.Process(
             target=_child_main, name="prescient-cameras", daemon=True,
             args=(self.variant, self.mesh_reduction, self.cameras, self.buffer.name, self.buffer.nq,
@@ -220,14 +225,28 @@ class CameraProcess(CameraCounters):
             raise RenderError(f"cannot start the render process: {e}") from e
         self._rx = threading.Thread(target=self._receive, name="camera-frames", daemon=True)
         self._rx.start()
-        if not self._ready.wait(timeout_s) or self.error is not None:
+        if wait and (not self._ready.wait(timeout_s) or self.error is not None):
             self.stop()
-            raise RenderError(
-                f"the render process did not start ({self.error or 'timeout'}); with MUJOCO_GL="
-                f"{os.environ.get('MUJOCO_GL')!r} install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 (egl) or "
-                "libosmesa6 and set MUJOCO_GL=osmesa"
-            )
+            raise self._startup_error()
         return self
+
+    def _startup_error(self) -> RenderError:
+        return RenderError(
+            f"the render process did not start ({self.error or 'timeout'}); with MUJOCO_GL="
+            f"{os.environ.get('MUJOCO_GL')!r} install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 (egl) or "
+            "libosmesa6 and set MUJOCO_GL=osmesa"
+        )
+
+    def check(self) -> None:
+        """Raise what went wrong with the renderer (cheap: the control loop calls it every tick): its error, or
+        RenderError when it is not ready by the start's deadline."""
+        if self._ready.is_set():
+            if self.error is not None:
+                raise self.error
+            return
+        if self.error is not None or time.monotonic() > self._t_ready_deadline:
+            self.stop()
+            raise self._startup_error()
 
     def _receive(self) -> None:
         conn = self._parent_conn

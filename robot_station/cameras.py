@@ -222,20 +222,37 @@ class CameraThread(CameraCounters):
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._thread: threading.Thread | None = None
+        self._t_ready_deadline = float("inf")
         self.error: BaseException | None = None
         CameraCounters.__init__(self, cameras)
 
-    def start(self, timeout_s: float = 30.0) -> "CameraThread":
-        """Start the thread and wait until its renderers exist (raises RenderError if they cannot be made)."""
+    def start(self, timeout_s: float = 30.0, *, wait: bool = True) -> "CameraThread":
+        """Start the thread; with ``wait``, wait until its renderers exist (raises RenderError if they cannot be
+        made); without, return at once and let :meth:`check` tell."""
+        self._t_ready_deadline = time.monotonic() + timeout_s
         self._thread = threading.Thread(target=self.run_here, name="cameras", daemon=True)
         self._thread.start()
-        self._ready.wait(timeout_s)
-        if self.error is not None:
-            raise RenderError(
-                f"offscreen rendering failed with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {self.error}; install "
-                "libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 (egl) or libosmesa6 and set MUJOCO_GL=osmesa"
-            ) from self.error
+        if wait:
+            self._ready.wait(timeout_s)
+            if self.error is not None:
+                raise self._startup_error() from self.error
         return self
+
+    def _startup_error(self) -> RenderError:
+        return RenderError(
+            f"offscreen rendering failed with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}: {self.error or 'timeout'}; "
+            "install libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 (egl) or libosmesa6 and set MUJOCO_GL=osmesa"
+        )
+
+    def check(self) -> None:
+        """Raise what went wrong with the renderers (cheap, every tick): their error, or RenderError when they do
+        not exist by the start's deadline."""
+        if self.error is not None:
+            if not self._ready.is_set():
+                raise self._startup_error() from self.error
+            raise self.error
+        if not self._ready.is_set() and time.monotonic() > self._t_ready_deadline:
+            raise self._startup_error()
 
     def request_stop(self) -> None:
         """Ask the render loop to end (returns at once)."""

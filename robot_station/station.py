@@ -533,12 +533,13 @@ def run_station(
 
         bar = tqdm(total=n_ticks, unit="tick", desc="robot station", mininterval=1.0)
     try:
-        # one tick before the cameras start, so they always have a state to render
+        # one tick before the cameras start, so they always have a state to render; the loop does not wait for
+        # them (a loaded machine took 10 s to start the render process: 10 s without a tick, deaf to e-stops)
         station.tick(clock(), (), clock=clock)
         if cams is not None:
             if feed is not None:
                 feed(station.latest_capture())
-            cams.start()
+            cams.start(wait=False)
         if realtime_priority is not None:
             _set_realtime(realtime_priority)
         k = 0
@@ -558,8 +559,8 @@ def run_station(
             k += 1
             if bar is not None:
                 bar.update(1)
-            if cams is not None and cams.error is not None:
-                raise cams.error
+            if cams is not None:
+                cams.check()
     except KeyboardInterrupt:
         log.info("interrupted: stopping the robot station")
     finally:
