@@ -496,14 +496,17 @@ class OffsetEstimator:
             den += 1.0 / var
         return num / den, 1.0 / den
 
-    def _residuals_recent(self) -> np.ndarray:
-        """Residuals of the newest ``step_window`` samples that pass the round-trip gate."""
+    def _residuals_recent(self) -> tuple[np.ndarray, np.ndarray]:
+        """Residuals of the newest ``step_window`` samples that pass the round-trip gate, and their round trips'
+        excess over the window's median [ns] (each shape (<= step_window,))."""
         assert self._fit is not None
         t_ref, a, b, _, _ = self._fit
         n = self.config.step_window
         t = self._samples.col("t_robot_ns")[self._gated][-n:]
         off = self._samples.col("offset_ns")[self._gated][-n:]
-        return off - (a + b * (t - int(t_ref)).astype(np.float64) * 1e-9)
+        rtt = self._samples.col("round_trip_ns")
+        excess = np.maximum(0.0, rtt[self._gated][-n:] - float(np.median(rtt)))
+        return off - (a + b * (t - int(t_ref)).astype(np.float64) * 1e-9), excess
 
     def _detect_step(self) -> bool:
         cfg = self.config
@@ -512,12 +515,16 @@ class OffsetEstimator:
             return False
         # the fit includes the recent samples; after a step they pull it a little, but the older majority
         # dominates, so recent residuals stay consistently on the step's side
-        r = self._residuals_recent()
+        r, excess = self._residuals_recent()
         scale = self._fit[3]
         mean = float(np.mean(r))
         same = float(max(np.mean(r > 0), np.mean(r < 0)))
         threshold = max(cfg.step_sigmas * scale / math.sqrt(len(r)), cfg.step_min_ns)
-        return bool(abs(mean) > threshold and same >= cfg.step_same_sign_fraction)
+        # a sample's offset is off by half its exchange's asymmetry, at most half its round trip: a shift that
+        # half the recent round trips' excess explains is one side held up (a stalled station answering late,
+        # its round trips growing), not a step of a clock, whose round trips stay as they were
+        explained = 0.5 * float(np.mean(excess))
+        return bool(abs(mean) - explained > threshold and same >= cfg.step_same_sign_fraction)
 
     # ------------------------------------------------------------------ queries
     def has_estimate(self) -> bool:

@@ -298,3 +298,26 @@ def test_step_with_commands_in_flight_reconverges() -> None:
     after = t >= 30.0
     assert converged_after(t[after], err[after] / MS, 20.0) - 30.0 < 10.0
     assert np.all(np.abs(err[-100:]) / MS < 10.0)  # commands sent before the step do not linger
+
+
+def _queue_building(base: Draw, start: int, n: int, peak_ms: float) -> Draw:
+    """``base`` plus a queue that builds on one side for ``n`` exchanges from exchange ``start`` (a starved
+    station answering later and later, up to ``peak_ms``), then drains at once: what a loaded operator host did
+    to the robot's pongs for two seconds in the attack campaign."""
+    state = {"k": 0}
+
+    def draw(r: np.random.Generator) -> float:
+        k = state["k"]
+        state["k"] += 1
+        extra = peak_ms * (k - start + 1) / n if start <= k < start + n else 0.0
+        return base(r) + extra * MS
+
+    return draw
+
+
+@pytest.mark.parametrize("profile, n, peak_ms", [(LOOPBACK, 40, 400.0), (LOOPBACK, 80, 100.0), (PAPER, 40, 400.0)])
+def test_a_queue_building_on_one_side_is_no_clock_step(profile: tuple[Draw, Draw], n: int, peak_ms: float) -> None:
+    backward, forward = profile
+    t, err, est = simulate(_queue_building(backward, 600, n, peak_ms), forward, seed=5, duration_s=60.0)
+    assert est.steps_detected == 0
+    assert np.percentile(np.abs(err[t >= 15.0]), 95) / MS < 10.0
