@@ -567,8 +567,8 @@ def run_bench(cfg: AttackBenchConfig, work: Path, *, progress: Callable[[str], N
         robot = start_station(group, "robot", "robot_station", ["--secure", str(folders["robot"]), *topo.robot_args(),
                                                        "--stats-json", str(robot_stats),
                                                        *([] if cfg.cameras else ["--no-cameras"]),
-                                                       *(["--realtime-priority", str(cfg.realtime_priority)]
-                                                         if cfg.realtime_priority and _can_realtime() else [])],
+                                                       "--realtime-priority", str(cfg.realtime_priority)
+                                                       if cfg.realtime_priority and _can_realtime() else "off"],
                               timeout_s=120.0)  # fmt: skip
         restart = _restart_estop(group, folders, topo, work, cfg, progress)
         dep_op, op_session = _secure_session(folders["operator"], robot_ep, "operator")

@@ -132,8 +132,7 @@ def run_soak(cfg: SoakConfig, out_dir: Path, *, log: Callable[[str], None] = pri
     run_s = cfg.minutes * 60.0
     robot_json, op_json = out_dir / "robot.json", out_dir / "operator.json"
     robot_args = [*topo.robot_args(), "--stats-json", str(robot_json)] + ([] if cfg.cameras else ["--no-cameras"])
-    if cfg.realtime_priority is not None:
-        robot_args += ["--realtime-priority", str(cfg.realtime_priority)]
+    robot_args += ["--realtime-priority", "off" if cfg.realtime_priority is None else str(cfg.realtime_priority)]
     series: dict[str, list[tuple[float, float]]] = {"robot": [], "netem": [], "operator": []}
 
     with ProcessGroup(out_dir / "logs") as group:

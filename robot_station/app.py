@@ -181,7 +181,7 @@ def _start_clock_steps(clock: Any, clock_steps: Sequence[tuple[float, float]]) -
 def run(station_config, transport, *, robot_id: str = "icub", duration_s: float | None = None,
         clock_offset_ns: int = 0, clock_drift_ppm: float = 0.0, stats_json: str | None = None,
         stop_event: threading.Event | None = None, realtime_priority: int | None = None,
-        secure_dir: str | Path | None = None, record_session: str | Path | None = None,
+        realtime_required: bool = True, secure_dir: str | Path | None = None, record_session: str | Path | None = None,
         meta: dict | None = None, clock_steps: Sequence[tuple[float, float]] = (), link_config=None,
         foxglove_live: "FoxgloveLiveConfig | None" = None) -> dict:  # fmt: skip
     """Run the robot station on Zenoh until ``duration_s`` passes, ``stop_event`` is set, or Ctrl-C/SIGTERM.
@@ -194,6 +194,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
         clock_offset_ns, clock_drift_ppm: artificial robot clock offset [ns] and drift [ppm] (tests of clock sync).
         stats_json: write the loop report here at the end.
         realtime_priority: SCHED_FIFO priority of the control loop (None: normal scheduling).
+        realtime_required: fail when that priority is refused (True), or log it and go on without (False).
         secure_dir: the robot's folder of a secure deployment (``teleop certs``): TLS with mutual authentication,
             deny-by-default access control on the listening session, and only commands signed by a trusted
             operator key and never seen before are executed (docs/security.md). None: plain transport.
@@ -240,7 +241,7 @@ def run(station_config, transport, *, robot_id: str = "icub", duration_s: float 
                                  clock=clock.now_ns, publish_telemetry=hooks.publish_telemetry,
                                  publish_frame=hooks.publish_frame if station_config.cameras else None,
                                  context=hooks.context, stop_event=stop_event or threading.Event(),
-                                 realtime_priority=realtime_priority,
+                                 realtime_priority=realtime_priority, realtime_required=realtime_required,
                                  on_tick=recorder.on_tick if recorder is not None else None)  # fmt: skip
         except BaseException:
             if recorder is not None:  # what was recorded up to the failure gets its summary

@@ -50,6 +50,27 @@ def _session_plan(path: str | None):
     return load_session_plan(path)
 
 
+#: the control loop's SCHED_FIFO priority when permitted and not asked otherwise (above the emulator's release
+#: thread, 10, and Zenoh's threads, which keep normal scheduling)
+AUTO_REALTIME_PRIORITY = 50
+
+
+def _realtime_arg(text: str) -> tuple[int | None, bool]:
+    """``--realtime-priority``: (priority, required): ``auto`` (50 if permitted), ``off``, or N (required)."""
+    t = text.strip().lower()
+    if t == "auto":
+        return AUTO_REALTIME_PRIORITY, False
+    if t in ("off", "0", "none"):
+        return None, False
+    try:
+        n = int(t)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a priority 1-99, auto or off") from None
+    if not 1 <= n <= 99:
+        raise argparse.ArgumentTypeError(f"{text!r}: the priority must be in 1-99 (or auto, off)")
+    return n, True
+
+
 def _clock_step(text: str) -> tuple[float, float]:
     from shared.errors import ConfigError
 
@@ -101,8 +122,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="render in a child process (default) or a thread of the station")
     p.add_argument("--render-nice", type=int, default=10,
                    help="niceness of the render process, 0-19 (default 10: the control loop comes first)")
-    p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
-                   help="run the control loop with SCHED_FIFO priority N (1-99; needs root or CAP_SYS_NICE; default off)")
+    p.add_argument("--realtime-priority", type=_realtime_arg, default=_realtime_arg("auto"), metavar="N|auto|off",
+                   help="SCHED_FIFO priority of the control loop, 1-99 (needs root or CAP_SYS_NICE; refused: exit). "
+                        "auto (default): priority 50 where permitted, else normal scheduling, said in the log; off: "
+                        "normal scheduling")
     p.add_argument("--no-cameras", action="store_true", help="do not render or publish video")
     p.add_argument("--no-telemetry", action="store_true", help="do not publish telemetry")
     p.add_argument("--clock-offset-ms", type=float, default=0.0, help="artificial robot clock offset [ms] (clock-sync tests)")
@@ -172,7 +195,8 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(sig, lambda *_: stop.set())
         out = run(cfg, transport_from_args(a), robot_id=a.robot_id, duration_s=a.duration_s,
                   clock_offset_ns=int(a.clock_offset_ms * 1e6), clock_drift_ppm=a.clock_drift_ppm,
-                  stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority,
+                  stats_json=a.stats_json, stop_event=stop, realtime_priority=a.realtime_priority[0],
+                  realtime_required=a.realtime_priority[1],
                   secure_dir=a.secure, record_session=a.record_session, meta=_meta(a.meta),
                   clock_steps=[_clock_step(x) for x in a.clock_step],
                   link_config=RobotLinkConfig(max_playout_latency_s=a.max_playout_latency_s,

@@ -503,6 +503,7 @@ def run_station(
     stop_event: threading.Event | None = None,
     progress: bool = False,
     realtime_priority: int | None = None,
+    realtime_required: bool = True,
 ) -> LoopReport:
     """The 100 Hz loop (see the module docstring); returns its report. Ctrl-C stops it cleanly.
 
@@ -520,6 +521,8 @@ def run_station(
         progress: show a progress bar (tqdm) over ``duration_s``.
         realtime_priority: if given (1 to 99), run the loop's thread with SCHED_FIFO at this priority (Linux,
             needs root or CAP_SYS_NICE; not inherited by threads or processes started before it). Off by default.
+        realtime_required: when the priority cannot be had, raise ConfigError (True) or log it and run with
+            normal scheduling (False: the robot CLI's default, which asks for priority 50 when permitted).
     """
     cfg = station.config
     cams, feed = _cameras(station, publish_frame)
@@ -541,7 +544,12 @@ def run_station(
                 feed(station.latest_capture())
             cams.start(wait=False)
         if realtime_priority is not None:
-            _set_realtime(realtime_priority)
+            try:
+                _set_realtime(realtime_priority)
+            except ConfigError as e:
+                if realtime_required:
+                    raise
+                log.warning("control loop runs with normal scheduling: %s", e)
         k = 0
         while not stop_event.is_set() and (n_ticks is None or k < n_ticks):
             pacer.wait()
