@@ -16,9 +16,13 @@ import pytest
 #: are bounded loosely enough for a loaded CI machine and still far below what the attacks did before the fix
 #: (a 2,957 ms freeze, 121 and 170 ms gaps): a regression to those fails, scheduling noise does not
 TIMING = {"oversize_longest_tick_gap_ms", "unsigned_flood_longest_tick_gap_ms", "bad_signature_flood_longest_tick_gap_ms",
-          "estop_after_operator_restart_ms", "estop_during_flood_ms"}  # fmt: skip
+          "estop_after_operator_restart_ms", "estop_during_flood_ms", "bad_signature_flood_backlog_s"}  # fmt: skip
 LOOSE_GAP_MS = 60.0
 LOOSE_ESTOP_MS = 60.0
+#: how long the robot still works through a flood's queue after it ends is the machine's CPU: 0.001 s on an idle
+#: machine, 1.1 s beside the test suite and two CPU burners; a link that no longer refuses before decoding would
+#: take many seconds
+LOOSE_BACKLOG_S = 3.0
 
 
 @pytest.mark.slow
@@ -36,6 +40,7 @@ def test_the_short_attack_campaign_meets_every_target(tmp_path: Path) -> None:
         assert f[k] is not None and f[k] <= base + LOOSE_GAP_MS, (k, f[k], base)
     for k in ("estop_after_operator_restart_ms", "estop_during_flood_ms"):
         assert f[k] is not None and f[k] <= LOOSE_ESTOP_MS, (k, f[k])
+    assert f["bad_signature_flood_backlog_s"] <= LOOSE_BACKLOG_S, f["bad_signature_flood_backlog_s"]
     assert f["estop_after_operator_restart_acknowledged"] is True and f["replays_accepted"] == 0
     # the floods were real: over a thousand messages refused by the robot within each window (a loaded machine
     # sends fewer of them: 1634 bad signatures in one run at load 6, over 2000 on an idle one)
