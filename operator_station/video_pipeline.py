@@ -75,7 +75,8 @@ class VideoPipelineConfig:
         frame_period_ns: nominal capture period for freeze placement [ns] (None: estimated).
         change_lead_frames: a later change of L takes effect this many frames after the newest received one,
             so the announcement reaches the robot before the frames it concerns [frames].
-        compose: decode and compose the view (off: only the jitter buffer and its statistics run).
+        compose: decode and compose the view when something takes it (the recording, a window, a view listener;
+            off, or with none of them: only the jitter buffer and its statistics run).
         view: tile layout of the view (its cameras must equal ``cameras``).
         record_path: MP4 file of the view (None: no recording).
         record_fps: frame rate of the recording [Hz].
@@ -294,8 +295,10 @@ class OperatorVideoPipeline:
                                                    backend=self.cfg.record_backend)  # type: ignore[arg-type]
                 if self.cfg.live_view_mode() == "window":
                     self._window = WindowView()  # (the web view is the operator console: video_session)
-                self._view_thread = threading.Thread(target=self._view_run, name="operator-view", daemon=True)
-                self._view_thread.start()
+                if self._recorder is not None or self._window is not None or self._view_listeners:
+                    # decoding and composing cost a third of the operator's CPU: only for someone who looks
+                    self._view_thread = threading.Thread(target=self._view_run, name="operator-view", daemon=True)
+                    self._view_thread.start()
             self._display.start()
         except BaseException:
             self.stop()
