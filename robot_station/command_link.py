@@ -527,7 +527,7 @@ class RobotLink:
             with self._lock:
                 self._n_clock_steps += 1
                 self._clock_step_times_ns.append(t4_ns)
-            log.warning("clock step detected: the offset estimate restarted")
+            log.warning("clock step detected: the offset estimate restarted (%s)", self._estimator.last_step)
         if self._on_clock_sample is not None:
             try:
                 self._on_clock_sample(s, stepped)

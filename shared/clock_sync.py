@@ -295,6 +295,7 @@ class OffsetEstimator:
         self._samples = SampleColumns(self.config.max_samples)
         self._fit: tuple[float, float, float, float, np.ndarray] | None = None  # t_ref, a, b, scale, cov
         self._steps = 0
+        self.last_step: dict[str, float] | None = None  # what the newest detected step looked like (for the log)
         self._added = 0
         self._gated = np.ones(0, dtype=bool)
         self._drift_cache: tuple[int, tuple[float, float] | None] | None = None
@@ -524,7 +525,12 @@ class OffsetEstimator:
         # half the recent round trips' excess explains is one side held up (a stalled station answering late,
         # its round trips growing), not a step of a clock, whose round trips stay as they were
         explained = 0.5 * float(np.mean(excess))
-        return bool(abs(mean) - explained > threshold and same >= cfg.step_same_sign_fraction)
+        hit = bool(abs(mean) - explained > threshold and same >= cfg.step_same_sign_fraction)
+        if hit:
+            self.last_step = {"mean_residual_ms": mean * 1e-6, "threshold_ms": threshold * 1e-6,
+                              "explained_by_round_trips_ms": explained * 1e-6, "same_sign_fraction": same,
+                              "n": int(len(r))}  # fmt: skip
+        return hit
 
     # ------------------------------------------------------------------ queries
     def has_estimate(self) -> bool:
