@@ -27,7 +27,11 @@ def test_prescient_robot_station_through_the_emulator(tmp_path) -> None:
     r = run_online(session, tmp_path, policy="prescient", library_path=tmp_path / "library.npz", profile="paper", seed=3,
                    theta_true_s=3.2, playout_latency_ms=750.0)  # fmt: skip
     run = r.run
-    assert r.n_telemetry > 0.7 * session.t_s[-1] * 100, "telemetry at 100 Hz (some loss through the emulator is fine)"
+    # telemetry of every tick reached the operator (some loss through the emulator is fine); the robot held at
+    # least half its 100 Hz (late ticks on a loaded machine skip periods: the robot bench judges the rate)
+    ticks = int(r.robot_stats["ticks"])
+    assert ticks > 0.5 * session.t_s[-1] * 100, r.robot_stats
+    assert r.n_telemetry > 0.7 * ticks, (r.n_telemetry, ticks)
     # the robot's own offset estimate: window mean of four-timestamp exchanges, unbiased on this profile
     assert r.theta_est_ns is not None and abs(r.theta_est_ns * 1e-9 - 3.2) < 0.03
     comp = [i for i in run.info if int(i.get("compensated", 0))]

@@ -98,10 +98,11 @@ def test_compensation_resumes_after_an_emulator_restart_and_garbage_is_not_execu
     assert in_motion.sum() > 100
     assert np.max(run.executed.blend_weight[in_motion]) >= 0.95, "compensation did not resume after the restart"
     # the garbage did not stop the robot: from 1 s after it (robot clock = this machine's monotonic clock, no
-    # offset injected on the robot) every tick ran normally
+    # offset injected on the robot) no tick stopped (the deadman's bridge of commands late on a loaded machine,
+    # "continuing", is no stop)
     after_garbage = run.executed.t_robot_ns > (events["garbage_done"] + 1.0) * 1e9
     modes = {str(i.get("mode")) for i, a in zip(run.executed.info, after_garbage) if a}
-    assert after_garbage.sum() > 300 and modes <= {"running", "resuming"}, modes
+    assert after_garbage.sum() > 300 and modes <= {"running", "resuming", "continuing"}, modes
     # no executed reference ever took the garbage's 1 km value
     assert np.all(np.abs(run.executed.reference[:, 4]) < 10.0)
     assert abs(run.theta_est_ns - run.theta_true_ns) < 50e6  # clock sync survived the outage (< 50 ms)

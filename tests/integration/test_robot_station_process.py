@@ -39,7 +39,7 @@ def test_station_process_publishes_frames_and_telemetry_and_counts_rejected_comm
     keys = Keys("ci_robot")
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "robot_station", "--robot-id", keys.robot_id, "--duration-s", "2.0",
+        [sys.executable, "-m", "robot_station", "--robot-id", keys.robot_id, "--duration-s", "4.0",
          "--listen", endpoint, "--stats-json", str(stats_path), "--scene", "bottle_table"],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
@@ -109,7 +109,7 @@ def test_station_process_publishes_frames_and_telemetry_and_counts_rejected_comm
 
     # frames arrived from both cameras, decodable, the announced size, captured in order
     for cam, fs in frames.items():
-        assert len(fs) >= 10, (cam, len(fs), out)  # about 60 in 2 s on an idle machine
+        assert len(fs) >= 10, (cam, len(fs), out)  # about 90 in 4 s on an idle machine (the render process starts beside the running loop)
         img = cv2.imdecode(np.frombuffer(fs[-1].jpeg, np.uint8), cv2.IMREAD_COLOR)
         assert img.shape == (fs[-1].height, fs[-1].width, 3) == (240, 320, 3)
         t = [f.t_capture_ns for f in fs]
@@ -122,4 +122,4 @@ def test_station_process_publishes_frames_and_telemetry_and_counts_rejected_comm
     assert stats["link"]["commands_received"] >= 50
     rejected = stats["link"]["commands_rejected"]
     assert rejected.get("range", 0) == 1 and sum(rejected.values()) == 2, rejected
-    assert stats["ticks"] >= 190 and stats["late_tick_fraction"] < 0.25  # (a loaded CI machine is late more often)
+    assert stats["ticks"] >= 390 and stats["late_tick_fraction"] < 0.25  # (a loaded CI machine is late more often)
