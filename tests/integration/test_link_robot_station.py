@@ -59,9 +59,12 @@ def test_real_stations_through_the_emulator(tmp_path: Path, spawn, loopback_endp
     # the robot's final estimate against the true offset (the robot clock is the machine's monotonic clock;
     # the estimate was taken within a few seconds before t_end_mono: 50 ppm of that is well under 1 ms)
     truth = float(truth_theta_ns([t_end_mono], op_out["operator_clock"])[0])
-    # within 8 ms on a quiet machine; each side's late wake-ups (this machine's floor beyond a quiet one's) make
-    # its direction look longer, and the estimate is off by half the difference
-    theta_bound_ns = delay_bound_ms(8.0, 0.0, floor) * 1e6
+    # two-way timestamps are unbiased only when both stations take as long to receive: a busy robot process
+    # (cameras, 100 Hz loop) hands its pongs and commands to Python later than the operator its pings, its
+    # direction looks longer and the estimate is off by half the difference (within 8 ms on a quiet machine;
+    # 10.8 ms on a slower CI machine and under a 1.5-CPU quota, both low): 15 ms, plus the floor's excess per
+    # wake-up (the accuracy itself is `teleop bench clock`'s)
+    theta_bound_ns = delay_bound_ms(15.0, 0.0, floor) * 1e6
     assert abs(link["clock"]["theta_ns"] - truth) < theta_bound_ns, (theta_bound_ns, floor)
     # video reached the operator with the robot's estimate inside, about 200 ms after capture
     assert op_out["frames_received"] > 50 and op_out["telemetry_received"] > 100
