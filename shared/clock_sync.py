@@ -298,6 +298,7 @@ class OffsetEstimator:
         self.last_step: dict[str, float] | None = None  # what the newest detected step looked like (for the log)
         self._added = 0
         self._gated = np.ones(0, dtype=bool)
+        self._rtt_median_ns = math.nan  # the window's median round trip, as of the last fit (the gate's) [ns]
         self._drift_cache: tuple[int, tuple[float, float] | None] | None = None
         self._extra = OneWayColumns(self.config.max_forward_one_way)
         self._extra_lock = threading.Lock()
@@ -353,7 +354,7 @@ class OffsetEstimator:
         """Which samples of the window take part in the fit (round-trip spike suppression), shape (n,) bool."""
         cfg = self.config
         rtt = self._samples.col("round_trip_ns")
-        med = float(np.median(rtt))
+        med = self._rtt_median_ns = float(np.median(rtt))
         sd = max(1.4826 * float(np.median(np.abs(rtt - med))), cfg.rtt_gate_floor_ns)
         keep = rtt <= med + cfg.rtt_gate_mads * sd
         return keep if int(keep.sum()) >= cfg.min_samples else np.ones_like(keep)
@@ -506,7 +507,7 @@ class OffsetEstimator:
         t = self._samples.col("t_robot_ns")[self._gated][-n:]
         off = self._samples.col("offset_ns")[self._gated][-n:]
         rtt = self._samples.col("round_trip_ns")
-        excess = np.maximum(0.0, rtt[self._gated][-n:] - float(np.median(rtt)))
+        excess = np.maximum(0.0, rtt[self._gated][-n:] - self._rtt_median_ns)
         return off - (a + b * (t - int(t_ref)).astype(np.float64) * 1e-9), excess
 
     def _detect_step(self) -> bool:
@@ -550,7 +551,7 @@ class OffsetEstimator:
             scale_ns=scale,
             cov=cov,
             n_samples=len(self._samples),
-            round_trip_ns_median=float(np.median(self._samples.col("round_trip_ns"))),
+            round_trip_ns_median=self._rtt_median_ns,
             steps_detected=self._steps,
             converged_std_ns=self.config.converged_std_ns,
             converged_min_samples=self.config.converged_min_samples,
