@@ -146,8 +146,7 @@ class _Probe:
         self.key_id: str = signer.key_id  # the genuine operator's key id (what a forger copies)
         self.ticks: list[TickSample] = []
         self.rss: list[tuple[int, float]] = []
-        self.sent: list[tuple[int, bytes]] = []  # (t_ns, payload) of every genuine command
-        self.sent_seq: list[tuple[int, int]] = []  # (t_ns, seq) of every genuine command
+        self.sent: list[tuple[int, int, bytes]] = []  # (t_ns, seq, payload) of every genuine command
         self.paused = threading.Event()
         self.stop = threading.Event()
         self._pid = robot_pid
@@ -182,8 +181,7 @@ class _Probe:
                 v[6] += 0.02 * np.sin(k / 50.0)  # the right hand moves gently
                 cmd = self.link.send_command(v)
                 t_sent = time.monotonic_ns()
-                self.sent.append((t_sent, cmd.encode()))
-                self.sent_seq.append((t_sent, cmd.seq))
+                self.sent.append((t_sent, cmd.seq, cmd.encode()))
             if k % 100 == 0:
                 self.link.announce(900_000_000)
             k += 1
@@ -201,11 +199,11 @@ class _Probe:
             time.sleep(0.05)
 
     def sent_between(self, t0_ns: int, t1_ns: int) -> int:
-        return sum(1 for t, _ in self.sent if t0_ns <= t <= t1_ns)
+        return sum(1 for t, _, _ in self.sent if t0_ns <= t <= t1_ns)
 
     def seqs_between(self, t0_ns: int, t1_ns: int) -> tuple[int, int] | None:
         """(first, last) seq of the genuine commands sent in [t0, t1], None: none."""
-        s = [q for t, q in self.sent_seq if t0_ns <= t <= t1_ns]
+        s = [q for t, q, _ in self.sent if t0_ns <= t <= t1_ns]
         return (s[0], s[-1]) if s else None
 
     def wait_drained(self, timeout_s: float) -> bool:
@@ -214,7 +212,7 @@ class _Probe:
         machine the genuine commands of a paused probe may still be arriving a second later: a window measured
         from a fixed delay after the pause counted them as the attacker's."""
         deadline = time.monotonic() + timeout_s
-        last = self.sent_seq[-1][1] if self.sent_seq else -1
+        last = self.sent[-1][1] if self.sent else -1
         while time.monotonic() < deadline:
             if self.ticks and self.ticks[-1].command_seq >= last:
                 return True
@@ -410,9 +408,9 @@ def _attacks(probe: _Probe, folders: dict[str, Path], robot_ep: str, keys, cfg: 
         drained = probe.wait_drained(5.0)
         time.sleep(0.05)
         t_measure = time.monotonic_ns()
-        fresh = [p for t, p in probe.sent if t >= t_fresh]
+        fresh = [p for t, _, p in probe.sent if t >= t_fresh]
         b = next(w for w in windows if w["name"] == "baseline")  # accepted in full then, far behind by now
-        old = [p for t, p in probe.sent if b["t0_ns"] <= t <= b["t1_ns"]]
+        old = [p for t, _, p in probe.sent if b["t0_ns"] <= t <= b["t1_ns"]]
         items = fresh + old
         n = _flood(pub, lambda i: items[i % len(items)], cfg.flood_rate_hz, len(items) / cfg.flood_rate_hz)
         return {"sent": n, "recent": len(fresh), "older": len(old), "t_measure_ns": t_measure, "genuine_drained": drained}
